@@ -1,0 +1,146 @@
+"""Sphere surface meshes from gmsh, refined around defect cores, cached on disk.
+
+A mesh is built once on rank 0, stored as node/cell arrays (``.npz``) under the
+cache folder keyed by a hash of its parameters, and distributed by dolfinx.
+The cache folder is ``$FEM_SHELLS_MESH_CACHE`` or the project's ``meshes/``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from fem_shells import compat
+
+#: Bump when the meshing recipe changes, so that stale cached meshes are not reused.
+MESH_RECIPE_VERSION = 2
+
+#: Growth of the element size per unit distance away from a core (dimensionless).
+SIZE_GRADING = 0.4
+
+GMSH_TRIANGLE = {1: 2, 2: 9}  # geometry degree -> gmsh element id
+
+# Orientation flip (swap vertices 1 and 2) in gmsh's node order for each degree.
+_FLIP = {1: [0, 2, 1], 2: [0, 2, 1, 5, 4, 3]}
+
+
+@dataclass(frozen=True)
+class SphereMeshSpec:
+    """Everything that determines a sphere mesh (lengths in units of R)."""
+
+    radius: float = 1.0
+    size: float = 0.2
+    degree: int = 2
+    refine_points: tuple = ()
+    core_size: float | None = None
+
+    def key(self) -> str:
+        data = asdict(self) | {"recipe": MESH_RECIPE_VERSION}
+        data["refine_points"] = [[round(c, 12) for c in p] for p in self.refine_points]
+        return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    default = Path(__file__).resolve().parents[1] / "meshes"
+    return Path(os.environ.get("FEM_SHELLS_MESH_CACHE", default))
+
+
+def _generate(spec: SphereMeshSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Run gmsh: return (nodes (n, 3), cells (m, 3 or 6)) in gmsh node order."""
+    gmsh = compat.import_gmsh()
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.option.setNumber("General.NumThreads", 1)
+        gmsh.model.add("sphere")
+        gmsh.model.occ.addSphere(0.0, 0.0, 0.0, spec.radius)
+        point_tags = [gmsh.model.occ.addPoint(*(spec.radius * np.asarray(p) / np.linalg.norm(p)))
+                      for p in spec.refine_points]
+        gmsh.model.occ.synchronize()
+        surfaces = [tag for dim, tag in gmsh.model.getEntities(2)]
+        gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+        gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+        gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", spec.size)
+        gmsh.option.setNumber("Mesh.Algorithm", 6)
+        if point_tags:
+            core = spec.core_size
+            dist = gmsh.model.mesh.field.add("Distance")
+            gmsh.model.mesh.field.setNumbers(dist, "PointsList", point_tags)
+            thr = gmsh.model.mesh.field.add("Threshold")
+            gmsh.model.mesh.field.setNumber(thr, "InField", dist)
+            gmsh.model.mesh.field.setNumber(thr, "SizeMin", core)
+            gmsh.model.mesh.field.setNumber(thr, "SizeMax", spec.size)
+            gmsh.model.mesh.field.setNumber(thr, "DistMin", 2 * core)
+            gmsh.model.mesh.field.setNumber(thr, "DistMax", 2 * core + (spec.size - core) / SIZE_GRADING)
+            gmsh.model.mesh.field.setAsBackgroundMesh(thr)
+        gmsh.model.mesh.generate(2)
+        gmsh.model.mesh.setOrder(spec.degree)
+        tags, coords, _ = gmsh.model.mesh.getNodes()
+        coords = coords.reshape(-1, 3)
+        etype = GMSH_TRIANGLE[spec.degree]
+        cells = np.concatenate([gmsh.model.mesh.getElementsByType(etype, s)[1] for s in surfaces])
+        cells = cells.reshape(-1, 3 if spec.degree == 1 else 6)
+        gmsh.model.remove()
+    finally:
+        gmsh.finalize()
+    # Keep only the nodes the triangles use, numbered 0..n-1 in first-use order.
+    used, inverse = np.unique(cells.ravel(), return_inverse=True)
+    index_of_tag = {t: i for i, t in enumerate(tags)}
+    nodes = coords[[index_of_tag[t] for t in used]]
+    cells = inverse.reshape(cells.shape)
+    return nodes, _orient_outward(nodes, cells, spec.degree)
+
+
+def _orient_outward(nodes: np.ndarray, cells: np.ndarray, degree: int) -> np.ndarray:
+    """Order each triangle's vertices so that (x1-x0)×(x2-x0) points away from the centre."""
+    x0, x1, x2 = (nodes[cells[:, i]] for i in range(3))
+    outward = np.einsum("ij,ij->i", np.cross(x1 - x0, x2 - x0), x0 + x1 + x2) > 0
+    cells = cells.copy()
+    cells[~outward] = cells[~outward][:, _FLIP[degree]]
+    return cells
+
+
+def sphere_arrays(spec: SphereMeshSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and outward-oriented cells (gmsh order) of ``spec``, from cache or gmsh."""
+    path = cache_dir() / f"sphere-{spec.key()}.npz"
+    if path.exists():
+        with np.load(path) as data:
+            return data["nodes"], data["cells"]
+    nodes, cells = _generate(spec)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npz", delete=False) as tmp:
+        np.savez(tmp, nodes=nodes, cells=cells)
+    os.replace(tmp.name, path)
+    return nodes, cells
+
+
+def sphere_mesh(radius: float = 1.0, size: float = 0.2, degree: int = 2,
+                refine_points=(), core_size: float | None = None,
+                comm: MPI.Comm = MPI.COMM_WORLD):
+    """Triangulated sphere of ``radius`` (tdim 2, gdim 3), outward oriented.
+
+    ``size`` is the global element size, ``degree`` the geometry degree (1 or 2);
+    elements shrink to ``core_size`` within ``2 core_size`` of each of
+    ``refine_points`` (projected onto the sphere) and grow back with slope
+    ``SIZE_GRADING``. Built on rank 0, distributed over ``comm``.
+    """
+    if degree not in GMSH_TRIANGLE:
+        raise ValueError(f"mesh degree must be 1 or 2, got {degree}")
+    points = tuple(tuple(float(c) for c in p) for p in refine_points)
+    if points and core_size is None:
+        raise ValueError("refine_points need a core_size")
+    spec = SphereMeshSpec(float(radius), float(size), int(degree), points,
+                          float(core_size) if points else None)
+    if comm.rank == 0:
+        nodes, cells = sphere_arrays(spec)
+    else:
+        nodes = np.empty((0, 3))
+        cells = np.empty((0, 3 if degree == 1 else 6), dtype=np.int64)
+    return compat.mesh_from_arrays(comm, nodes, cells, GMSH_TRIANGLE[degree])
