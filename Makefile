@@ -1,0 +1,44 @@
+# Two commands on a fresh Debian 12 machine (as root):
+#   make demo   set everything up, run the default demo
+#   make test   set everything up, run the test suite
+# Set-up is idempotent: a second run takes seconds.
+
+PY       := /usr/bin/python3
+VENV     := .venv
+VPY      := $(VENV)/bin/python
+APT_PKGS := python3-dolfinx python3-petsc4py python3-slepc4py python3-gmsh python3-meshio \
+            python3-scipy python3-sympy python3-matplotlib python3-rich python3-pytest \
+            python3-venv python3-pip openmpi-bin
+STAMP    := $(VENV)/.installed
+
+.PHONY: setup demo test test-all benchmarks clean
+
+setup: $(STAMP)
+
+.apt-done:
+	@if ! dpkg -s $(APT_PKGS) >/dev/null 2>&1; then \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PKGS); fi
+	@touch $@
+
+$(STAMP): .apt-done pyproject.toml constraints.txt requirements.txt
+	@test -x $(VPY) || $(PY) -m venv --system-site-packages $(VENV)
+	@$(VPY) -m pip install -q -c constraints.txt -r requirements.txt
+	@$(VPY) -m pip install -q -c constraints.txt --no-deps --no-build-isolation -e .
+	@$(VPY) -c "import dolfinx, petsc4py, slepc4py, gmsh, numpy; assert numpy.__version__ == '$$(grep ^numpy== constraints.txt | cut -d= -f3)'"
+	@touch $@
+
+demo: setup
+	$(VENV)/bin/fem-shells run scenes/sphere_buckling.toml -o results/sphere_buckling
+	@echo "demo results: results/sphere_buckling/results.json (shape: results/sphere_buckling/shape.xdmf)"
+
+test: setup
+	$(VPY) -m pytest -q
+
+test-all: setup
+	$(VPY) -m pytest -q -m "slow or not slow"
+
+benchmarks: setup
+	$(VPY) benchmarks/buckling_accuracy.py
+
+clean:
+	rm -rf $(VENV) .apt-done results meshes/*.npz

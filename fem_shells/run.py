@@ -1,0 +1,218 @@
+"""Run a scene: build only what it asks for, solve, write results as they come.
+
+The pipeline is mesh → shell model (the energy terms the scene names) →
+the requested analyses in order (equilibrium, buckling, spectroscopy).
+``results.json`` is rewritten atomically after every stage, so a run that
+dies keeps everything computed before; ``results.json["computed"]`` lists
+what was built and solved, in order.
+"""
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+from mpi4py import MPI
+
+from fem_shells import io
+from fem_shells.scene import Scene, SceneError, to_toml
+
+
+class SolverFailure(RuntimeError):
+    """A solver gave up; the message says where and why, results so far are on disk."""
+
+
+@contextmanager
+def _timed(timings: dict, key: str):
+    start = time.perf_counter()
+    yield
+    timings[key] = time.perf_counter() - start
+
+
+def _refuse_unsupported(scene: Scene) -> None:
+    """Scenes that validate but ask for physics this version does not have yet."""
+    if scene["defects"]["layout"] != "none":
+        raise SceneError("defects.layout: a defected rest metric (disclinations as Gaussian-curvature "
+                         "sources) is not implemented in this version; use layout = 'none'")
+
+
+def shell_parameters(scene: Scene):
+    from fem_shells.shell import ShellParameters
+
+    s = scene["shell"]
+    return ShellParameters(radius=s["radius"], young=s["young"], poisson=s["poisson"], bending=scene.bending,
+                           rest_curvature=s["rest_curvature"],
+                           rest_mean_curvature=s["rest_mean_curvature"] or None,
+                           bending_model=s["bending_model"])
+
+
+def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
+    """Mesh and :class:`~fem_shells.shell.ShellModel` for ``scene``."""
+    from fem_shells.mesh import sphere_mesh
+    from fem_shells.shell import ShellModel
+
+    m = scene["mesh"]
+    sites = [d.position for d in scene.disclinations()]
+    mesh = sphere_mesh(scene["shell"]["radius"], m["size"], m["degree"], refine_points=sites,
+                       core_size=scene.core_size if sites else None, comm=comm)
+    return ShellModel(mesh, shell_parameters(scene), quadrature_degree=m["quadrature_degree"] or None)
+
+
+def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+    """Run ``scene`` into folder ``output``; return the results dict."""
+    _refuse_unsupported(scene)
+    out = Path(output)
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    comm.barrier()
+    log = io.setup_logging(out / "log.txt" if comm.rank == 0 else None, comm)
+    io.write_text_atomic(out / "scene.toml", to_toml(scene), comm)
+    derived = scene.derived()
+    timings: dict = {}
+    computed: list = []
+    results = io.Results(out / "results.json", comm,
+                         parameters={**{k: v for k, v in scene["shell"].items()}, **derived},
+                         timings=timings, computed=computed)
+    log.info("γ = %.4g, h/R = %.4g, p_c = %.6g", derived["fvk"], derived["aspect_ratio"], derived["p_c_classical"])
+
+    with _timed(timings, "setup"):
+        model = build_model(scene, comm)
+    computed += ["mesh"] + [f"energy.{k}" for k in model.energy]
+    results["mesh"] = {"cells": comm.allreduce(model.mesh.topology.index_map(2).size_local),
+                       "dofs": model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs}
+    log.info("mesh: %d cells, %d dofs", results["mesh"]["cells"], results["mesh"]["dofs"])
+
+    if scene.asks("equilibrium"):
+        with _timed(timings, "equilibrium"):
+            results["equilibrium"] = _equilibrium(scene, model, petsc_options, log)
+        computed.append("equilibrium")
+        results.flush()
+    if scene.asks("buckling"):
+        with _timed(timings, "buckling"):
+            results["buckling"], modes = _buckling(scene, model, petsc_options)
+        computed.append("buckling")
+        if scene["output"]["xdmf"] and modes:
+            io.write_xdmf(out / "modes.xdmf", model.mesh, modes, comm)
+        results.flush()
+    if scene.asks("spectroscopy"):
+        with _timed(timings, "spectroscopy"):
+            results["spectroscopy"] = _spectroscopy(scene, model)
+        computed.append("spectroscopy")
+        results.flush()
+    if scene["output"]["xdmf"]:
+        with _timed(timings, "output"):
+            io.write_xdmf(out / "shape.xdmf", model.mesh, [model.displacement()], comm)
+    results.flush()
+    log.info("results in %s", out / "results.json")
+    return results.data
+
+
+def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
+    from rich.progress import Progress
+
+    from fem_shells.solvers.newton import SolverError, solve_equilibrium
+
+    eq, control = scene["analysis.equilibrium"], scene["load"]["control"]
+    target = {}
+    if control == "pressure":
+        target["pressure"] = eq["pressure"] or eq["pressure_ratio"] * scene.derived()["p_c_classical"]
+    else:
+        target["volume_ratio"] = eq["volume_ratio"]
+    solver = scene["solver"]
+    with Progress(disable=model.comm.rank != 0, transient=True) as bar:
+        task = bar.add_task("equilibrium", total=eq["steps"])
+        try:
+            res = solve_equilibrium(model, steps=eq["steps"], petsc_options=_petsc_dict(petsc_options),
+                                    rtol=solver["rtol"], atol=solver["atol"],
+                                    max_iterations=solver["max_iterations"],
+                                    progress=lambda step, *_: bar.update(task, completed=step), **target)
+        except SolverError as err:
+            raise SolverFailure(str(err)) from err
+    log.info("equilibrium: p = %.6g, V/V0 = %.6f, %d Newton iterations",
+             res.pressure, res.volume_ratio, res.newton_iterations)
+    return {"pressure": res.pressure, "volume": res.volume, "volume_ratio": res.volume_ratio,
+            "energy": res.energy, "newton_iterations": res.newton_iterations}
+
+
+def _buckling(scene: Scene, model, petsc_options):
+    from fem_shells.buckling_analysis import linear_buckling
+
+    result = linear_buckling(model, scene["analysis.buckling"]["modes"])
+    return {"modes": result.levels}, result.mode_functions
+
+
+def _spectroscopy(scene: Scene, model) -> dict:
+    from fem_shells.spectroscopy import spectrum_of_mesh
+
+    sp = scene["analysis.spectroscopy"]
+    points, cells, displacement = model_shape_arrays(model)
+    if model.comm.rank != 0:
+        return {}
+    return spectrum_of_mesh(points, cells, displacement, lmax=sp["lmax"], estimator=sp["estimator"])
+
+
+def model_shape_arrays(model):
+    """Reference nodes, cells (gmsh/dolfinx order) and nodal displacement, gathered on rank 0."""
+    import numpy as np
+
+    mesh, comm = model.mesh, model.comm
+    u = model.displacement()
+    nloc = mesh.geometry.index_map().size_local
+    x = mesh.geometry.x[:nloc]
+    gnodes = mesh.geometry.index_map().local_to_global(np.arange(len(mesh.geometry.x), dtype=np.int32))
+    ncells = mesh.topology.index_map(2).size_local
+    dofmap = mesh.geometry.dofmap.array.reshape(-1, mesh.geometry.dofmap.num_nodes)
+    cells = gnodes[dofmap[:ncells]]
+    # displacement at geometry nodes: P2 on a P2 mesh shares the node set; evaluate by interpolation
+    disp = _values_at_geometry_nodes(u, mesh)[:nloc]
+    start = mesh.geometry.index_map().local_range[0]
+    parts = comm.gather((start, x, disp, cells), root=0)
+    if comm.rank != 0:
+        return None, None, None
+    n = sum(len(p[1]) for p in parts)
+    X, D = np.zeros((n, 3)), np.zeros((n, 3))
+    for s, xx, dd, _ in parts:
+        X[s:s + len(xx)], D[s:s + len(dd)] = xx, dd
+    return X, np.vstack([p[3] for p in parts]), D
+
+
+def _values_at_geometry_nodes(u, mesh):
+    """u evaluated at every (local) geometry node, by interpolating into a space with those nodes."""
+    import dolfinx
+    import numpy as np
+    import ufl
+
+    degree = mesh.geometry.cmap.degree
+    V = dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", degree))
+    w = dolfinx.fem.Function(V)
+    w.interpolate(u)
+    # map geometry nodes to dofs of V cell by cell (both use the same local node layout)
+    gdofs = mesh.geometry.dofmap.array.reshape(-1, mesh.geometry.dofmap.num_nodes)
+    vdofs = V.dofmap.list.array.reshape(-1, V.dofmap.dof_layout.num_dofs)
+    values = np.zeros((len(mesh.geometry.x), 3))
+    arr = w.x.array.reshape(-1, 3)
+    values[gdofs.ravel()] = arr[vdofs.ravel()]
+    return values
+
+
+def _petsc_dict(options) -> dict:
+    """['-ksp_type', 'preonly', '-pc_type', 'lu'] → {'ksp_type': 'preonly', 'pc_type': 'lu'}."""
+    out, key = {}, None
+    for item in options:
+        if item.startswith("-") and not _is_number(item):
+            key = item.lstrip("-")
+            out[key] = ""
+        elif key is not None:
+            out[key] = item
+            key = None
+        else:
+            raise SceneError(f"PETSc option {item!r}: expected -name [value]")
+    return out
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
