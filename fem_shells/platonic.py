@@ -114,3 +114,32 @@ def solid_alm(name: str, estimator: str = "surface", lmax: int = 12,
         return sp.alm_surface(None, sub, pts, lmax=lmax, quadrature=order,
                               weights="solid_angle")
     raise ValueError(f"estimator must be one of {sp.ESTIMATORS}, got {estimator!r}")
+
+
+def icosphere(level: int, p2: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Unit-sphere mesh: the icosahedron 4-split ``level`` times, new nodes
+    (edge midpoints) projected onto the sphere; ``p2`` adds projected edge
+    midpoints as 6-node triangles (VTK edge order (0,1), (1,2), (2,0))."""
+    pts, tri = solid("icosahedron")
+    v = list(pts)
+
+    def midpoints(f):
+        cache = {}
+
+        def mid(a, b):
+            key = (min(a, b), max(a, b))
+            if key not in cache:
+                m = v[a] + v[b]
+                v.append(m / np.linalg.norm(m))
+                cache[key] = len(v) - 1
+            return cache[key]
+        return np.array([[mid(a, b), mid(b, c), mid(c, a)] for a, b, c in f])
+
+    for _ in range(level):
+        m = midpoints(tri)
+        tri = np.concatenate([np.stack([tri[:, 0], m[:, 0], m[:, 2]], 1),
+                              np.stack([tri[:, 1], m[:, 1], m[:, 0]], 1),
+                              np.stack([tri[:, 2], m[:, 2], m[:, 1]], 1), m])
+    if p2:
+        tri = np.concatenate([tri, midpoints(tri)], axis=1)
+    return np.array(v), tri

@@ -236,7 +236,7 @@ def _shape_functions(cells: np.ndarray, qp: np.ndarray, x_ref: np.ndarray):
 
 
 def alm_surface(reference: np.ndarray | None, cells: np.ndarray, deformed: np.ndarray | None = None,
-                lmax: int = 12, quadrature: int | str = "radon7", weights: str = "reference",
+                lmax: int = 12, quadrature: int | str = "radon7", weights: str = "solid_angle",
                 centre: bool = True) -> list[np.ndarray]:
     """Surface estimator a_lm = Σ_q w_q |φ_q - c| Y*_lm(φ_q - c) on a P1/P2 mesh.
 
@@ -246,12 +246,14 @@ def alm_surface(reference: np.ndarray | None, cells: np.ndarray, deformed: np.nd
     dolfinx order, detected from the reference geometry). φ is interpolated
     with the element's shape functions at the points of
     ``triangle_quadrature(quadrature)``.
-    ``weights="reference"``: w_q = reference area element |∂ξX × ∂ηX| w̃_q
-    (a_lm = ∫_{S_ref} |φ| Y*(φ̂) dA_ref, the design's definition, equal to
-    ∫ r(Ω) Y* dΩ when the displacement is radial on a unit reference sphere).
-    ``weights="solid_angle"``: w_q = (φ-c)·(∂ξφ × ∂ηφ)/|φ-c|³ w̃_q, the solid
-    angle of the deformed element, so a_lm = ∫ r(Ω) Y*(Ω) dΩ of the deformed
-    surface whatever its parametrisation (``reference`` may be None).
+    ``weights="solid_angle"`` (default): w_q = (φ-c)·(∂ξφ × ∂ηφ)/|φ-c|³ w̃_q,
+    the solid angle of the deformed element seen from c, so a_lm =
+    ∫ r(Ω) Y*(Ω) dΩ of the deformed surface whatever its parametrisation
+    (a function of the shape alone; ``reference`` may be None).
+    ``weights="reference"``: w_q = reference area element |∂ξX × ∂ηX| w̃_q,
+    a_lm = ∫_{S_ref} |φ| Y*(φ̂) dA_ref (design.md §2.9 literally); equal to
+    the above only for radial displacements of a unit reference sphere, it
+    also counts tangential sliding of the nodes (docs/spectroscopy.md).
     c = centroid of the deformed surface, ∫ φ dA / ∫ dA (if ``centre``)."""
     cells = np.asarray(cells, dtype=np.int64)
     phi_nodes = np.asarray(deformed if deformed is not None else reference, dtype=float)
@@ -332,16 +334,16 @@ def spectrum(alm: list[np.ndarray], noise_floor: float = NOISE_FLOOR) -> dict:
 
 def spectrum_of_mesh(points, cells, displacement=None, estimator: str = "surface",
                      lmax: int = 12, noise_floor: float = NOISE_FLOOR,
-                     quadrature: int | str = "radon7") -> dict:
+                     quadrature: int | str = "radon7", weights: str = "solid_angle") -> dict:
     """Spectrum of the shape points + displacement (points: reference nodes).
 
-    ``surface``: alm_surface with reference-area weights; ``vertex``:
-    alm_vertex over the nodes the cells use (P2 edge nodes included)."""
+    ``surface``: alm_surface with ``weights``; ``vertex``: alm_vertex over
+    the nodes the cells use (P2 edge nodes included)."""
     points = np.asarray(points, dtype=float)
     cells = np.asarray(cells, dtype=np.int64)
     phi = points if displacement is None else points + np.asarray(displacement, dtype=float)
     if estimator == "surface":
-        alm = alm_surface(points, cells, phi, lmax=lmax, quadrature=quadrature)
+        alm = alm_surface(points, cells, phi, lmax=lmax, quadrature=quadrature, weights=weights)
     elif estimator == "vertex":
         alm = alm_vertex(phi[np.unique(cells)], lmax)
     else:

@@ -14,34 +14,6 @@ from fem_shells import spectroscopy as sp
 RNG_SEED = 20240607
 
 
-def icosphere(level, p2=False):
-    """Unit sphere: icosahedron, `level` times 4-split with midpoints projected
-    onto the sphere; p2 adds projected edge midpoints (VTK edge order)."""
-    v = [x for x in pl.vertices("icosahedron")]
-    f = pl.solid("icosahedron")[1]
-
-    def midpoints(f):
-        cache = {}
-
-        def mid(a, b):
-            k = (min(a, b), max(a, b))
-            if k not in cache:
-                m = v[a] + v[b]
-                v.append(m / np.linalg.norm(m))
-                cache[k] = len(v) - 1
-            return cache[k]
-        return np.array([[mid(a, b), mid(b, c), mid(c, a)] for a, b, c in f])
-
-    for _ in range(level):
-        m = midpoints(f)
-        f = np.concatenate([np.stack([f[:, 0], m[:, 0], m[:, 2]], 1),
-                            np.stack([f[:, 1], m[:, 1], m[:, 0]], 1),
-                            np.stack([f[:, 2], m[:, 2], m[:, 1]], 1), m])
-    if p2:
-        f = np.concatenate([f, midpoints(f)], axis=1)
-    return np.array(v), f
-
-
 def real_shape_vector(rng, l):
     """Random a_l of a real function: a_{-m} = (-1)^m conj(a_m)."""
     a = np.zeros(2 * l + 1, dtype=complex)
@@ -130,7 +102,7 @@ def test_odd_l_triple_sum_cancels():
 
 def test_rotations_scalings_translations_leave_invariants_unchanged():
     rng = np.random.default_rng(RNG_SEED)
-    x, cells = icosphere(2)
+    x, cells = pl.icosphere(2)
     deformed = x * (1 + 0.1 * rng.standard_normal((len(x), 1)))
     cloud = rng.standard_normal((300, 3)) * [1.0, 0.8, 1.3] + 0.2
     solid_pts, solid_tri = pl.split_triangles(*pl.solid("tetrahedron"), 2)
@@ -180,7 +152,7 @@ def test_mesh_of_analytic_shape_converges_to_closed_form():
     eps = 0.2
     err = []
     for level in (3, 4, 5):
-        x, cells = icosphere(level)
+        x, cells = pl.icosphere(level)
         r = 1 + eps * real_ylm(4, 0, x)
         q = sp.spectrum_of_mesh(x, cells, x * (r - 1)[:, None])["Q"][4]
         err.append(abs(q - eps / math.sqrt(36 * math.pi)))
@@ -199,7 +171,7 @@ def test_sphere_mesh_asphericity_falls_at_geometric_rate():
     An icosphere keeps icosahedral symmetry (as does the symmetric rule), so
     Q_l vanishes to rounding except l = 6, 10, 12 (the icosahedral ones)."""
     levels = (3, 4, 5, 6)
-    q = np.array([sp.spectrum_of_mesh(*icosphere(k))["Q"] for k in levels])
+    q = np.array([sp.spectrum_of_mesh(*pl.icosphere(k))["Q"] for k in levels])
     for l in (6, 10):
         assert abs(fitted_rate(levels, q[:, l]) - 2) < 0.1
     assert abs(fitted_rate(levels[1:], q[1:, 12]) - 2) < 0.1
@@ -210,12 +182,26 @@ def test_sphere_mesh_asphericity_falls_at_geometric_rate():
 def test_p2_sphere_mesh_converges_at_fourth_order():
     """Isoparametric P2 triangles: Q_6 falls as h⁴."""
     levels = (2, 3, 4)
-    q6 = [sp.spectrum_of_mesh(*icosphere(k, p2=True))["Q"][6] for k in levels]
+    q6 = [sp.spectrum_of_mesh(*pl.icosphere(k, p2=True))["Q"][6] for k in levels]
     assert abs(fitted_rate(levels, q6) - 4) < 0.25
 
 
+@pytest.mark.parametrize("p2", [False, True])
+def test_tangential_sliding_of_nodes_leaves_sphere_spherical(p2):
+    """Nodes slid along a unit sphere (same shape): solid-angle weights still
+    see a sphere (Q_l at the mesh level, < 1e-5 at level 4 where the unslid
+    mesh has Q_6 ~ 3e-5 (P1)); reference-area weights count the sliding."""
+    x, cells = pl.icosphere(4 if not p2 else 3, p2)
+    phi = x + 0.1 * (np.array([0, 0, 1.0]) - x[:, 2:3] * x)
+    phi /= np.linalg.norm(phi, axis=1)[:, None]
+    q = sp.spectrum_of_mesh(x, cells, phi - x)["Q"]
+    assert max(q[1:6]) < 1e-5
+    q_ref = sp.spectrum_of_mesh(x, cells, phi - x, weights="reference")["Q"]
+    assert q_ref[1] > 1e-2
+
+
 def test_p2_edge_order_is_detected():
-    x, cells = icosphere(2, p2=True)
+    x, cells = pl.icosphere(2, p2=True)
     u = 0.05 * np.sin(3 * x[:, [1, 2, 0]])
     dolfinx_order = cells[:, [0, 1, 2, 4, 5, 3]]    # edge k opposite vertex k
     assert_same_spectrum(sp.spectrum_of_mesh(x, cells, u),
@@ -315,7 +301,7 @@ def test_tetrahedron_even_l_vertex_invariants_equal_cube():
 def test_shape_spectrum_from_vtu_and_results_directory(tmp_path, monkeypatch):
     meshio = pytest.importorskip("meshio")
     monkeypatch.chdir(tmp_path)   # meshio's TimeSeriesWriter puts the .h5 in the cwd
-    x, cells = icosphere(2)
+    x, cells = pl.icosphere(2)
     u1 = 0.1 * x * real_ylm(6, 3, x)[:, None]
     u2 = 0.1 * x * real_ylm(4, 0, x)[:, None]
     meshio.write(tmp_path / "s.vtu", meshio.Mesh(x, [("triangle", cells)],
