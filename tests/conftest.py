@@ -1,0 +1,26 @@
+"""Shared test helpers: running a script or a test file under ``mpirun -n 2``."""
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def mpirun(args, n=2, timeout=900, **kw):
+    """Run ``python args...`` on ``n`` MPI ranks (as root too); return the CompletedProcess."""
+    exe = shutil.which("mpirun") or shutil.which("mpiexec")
+    if exe is None:
+        pytest.fail("mpirun not found: install openmpi-bin (make setup does)")
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1", PYTHONPATH=str(ROOT))
+    cmd = [exe, "-n", str(n), sys.executable, *map(str, args)]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=ROOT, **kw)
+
+
+@pytest.fixture
+def run_mpi():
+    return mpirun
