@@ -1,0 +1,483 @@
+"""Nonlinear Kirchhoff–Love (Koiter) shell on a reference sphere: UFL form factories.
+
+Physics and conventions: see ``docs/theory.md``.  Summary:
+
+* reference surface S = the mesh (tdim 2, gdim 3, P1 or P2 geometry), unit
+  cell normal N (outward), P = I - N⊗N;
+* unknowns: displacement u in [P2]^3, and (Koiter bending) the moment tensor
+  sigma in HHJ degree 1 (Hellan–Herrmann–Johnson, Neunteufel & Schöberl 2019);
+* deformed position phi = x_h + u, x_h the interpolated reference coordinates,
+  F = grad(phi) (= P + grad u), C = F^T F;
+* stretching: eps = (e^{-2 omega} C - P)/2,
+  W_s = Y/(2(1-nu^2)) [(1-nu) tr(eps^2) + nu tr(eps)^2], U_s = int W_s e^{2 omega} dA;
+* bending (mixed, saddle point in sigma):
+  L_b(u, sigma) = <Hess_nu(phi) - bbar, sigma> - 1/2 int sigma : A^{-1} sigma dA,
+  with the distributional Hessian <Hess_nu phi, sigma> = sum_T int_T sigma:P(nu.grad grad phi)P dA
+  - sum_T int_{dT} ({nu}.F mu_hat) sigma_{mu_hat mu_hat} ds; max over sigma gives
+  U_b = int (kappa/2) e^{-2 omega}[(1-nu)|b-bbar|^2 + nu tr(b-bbar)^2] dA;
+* load: Pi = U_s + L_b + p V, p > 0 compresses; V = 1/3 int phi . (a1 x a2) dxi.
+
+Each energy term is a small factory taking a :class:`Kinematics`; the
+:class:`ShellModel` composes the terms the parameters ask for.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import dolfinx
+import dolfinx.fem
+import dolfinx.fem.petsc
+
+from fem_shells import compat
+
+compat.patch_ffcx_hessian()
+compat.patch_ufl_mixed_hessian()
+
+#: Default quadrature degree (see docs/theory.md, "Quadrature").
+DEFAULT_QUADRATURE_DEGREE = 4
+
+
+# ---------------------------------------------------------------------------
+# parameters
+# ---------------------------------------------------------------------------
+@dataclass
+class ShellParameters:
+    """Material and geometry of the shell.
+
+    radius: reference sphere radius R; young: 2D Young's modulus Y (force/length);
+    poisson: nu; bending: bending rigidity kappa = E h^3 / (12 (1 - nu^2));
+    rest_curvature: "sphere" (bbar = H0 R x discrete curvature of the
+    reference, H0 = rest_mean_curvature or 1/R) or "flat" (bbar = 0);
+    bending_model: "koiter" (HHJ mixed) or "none" (pure membrane).
+    """
+
+    radius: float = 1.0
+    young: float = 1.0
+    poisson: float = 1.0 / 3.0
+    bending: float = 1.0e-4
+    rest_curvature: str = "sphere"
+    rest_mean_curvature: float | None = None
+    bending_model: str = "koiter"
+
+    def __post_init__(self):
+        if self.rest_curvature not in ("sphere", "flat"):
+            raise ValueError(f"rest_curvature must be 'sphere' or 'flat', got {self.rest_curvature!r}")
+        if self.bending_model not in ("koiter", "none"):
+            raise ValueError(f"bending_model must be 'koiter' or 'none', got {self.bending_model!r}")
+        if not (-1.0 < self.poisson < 1.0):
+            raise ValueError(f"poisson must lie in (-1, 1), got {self.poisson}")
+        if self.radius <= 0 or self.young <= 0 or self.bending < 0:
+            raise ValueError("radius and young must be > 0, bending >= 0")
+
+    @classmethod
+    def from_gamma(cls, gamma: float, radius: float = 1.0, young: float = 1.0, **kw):
+        """Parameters with Föppl–von Kármán number gamma = Y R^2 / kappa."""
+        return cls(radius=radius, young=young, bending=young * radius**2 / gamma, **kw)
+
+    @property
+    def gamma(self) -> float:
+        return self.young * self.radius**2 / self.bending if self.bending > 0 else math.inf
+
+    @property
+    def critical_pressure(self) -> float:
+        """Classical buckling pressure p_c = 4 sqrt(kappa Y) / R^2."""
+        return 4.0 * math.sqrt(self.bending * self.young) / self.radius**2
+
+    @property
+    def thickness(self) -> float:
+        """h = sqrt(12 (1 - nu^2) kappa / Y)."""
+        return math.sqrt(12.0 * (1.0 - self.poisson**2) * self.bending / self.young)
+
+    @property
+    def curvature_factor(self) -> float:
+        """c = H0 R: bbar = c x (discrete reference curvature) for 'sphere', 0 for 'flat'."""
+        if self.rest_curvature == "flat":
+            return 0.0
+        h0 = self.rest_mean_curvature if self.rest_mean_curvature is not None else 1.0 / self.radius
+        return h0 * self.radius
+
+
+# ---------------------------------------------------------------------------
+# kinematics and form factories
+# ---------------------------------------------------------------------------
+def _normalize(v):
+    return v / ufl.sqrt(ufl.dot(v, v))
+
+
+@dataclass
+class Kinematics:
+    """Reference and deformed geometry of one state (UFL expressions)."""
+
+    mesh: dolfinx.mesh.Mesh
+    x_ref: dolfinx.fem.Function     # interpolated reference coordinates (vector P2)
+    u: ufl.core.expr.Expr           # displacement
+
+    @property
+    def phi(self):
+        return self.x_ref + self.u
+
+    def reference_tangents(self, r=None):
+        J = ufl.Jacobian(self.mesh)
+        if r is not None:
+            J = J(r)
+        return ufl.as_vector([J[i, 0] for i in range(3)]), ufl.as_vector([J[i, 1] for i in range(3)])
+
+    def N(self, r=None):
+        """Unit reference cell normal (t1 x t2 normalised; = ufl.CellNormal in ffcx 0.5)."""
+        t1, t2 = self.reference_tangents(r)
+        return _normalize(ufl.cross(t1, t2))
+
+    def P(self, r=None):
+        N = self.N(r)
+        return ufl.Identity(3) - ufl.outer(N, N)
+
+    def F(self, r=None):
+        """Surface deformation gradient grad(phi) = P + grad(u) (3x3, F N = 0)."""
+        F = ufl.grad(self.phi)
+        return F(r) if r is not None else F
+
+    def C(self):
+        F = self.F()
+        return F.T * F
+
+    def deformed_tangents(self, r=None):
+        t1, t2 = self.reference_tangents(r)
+        F = self.F(r)
+        return F * t1, F * t2
+
+    def area_normal(self, r=None):
+        """Deformed normal times deformed/reference area ratio (cof(F + N⊗N) N)."""
+        t1, t2 = self.reference_tangents(r)
+        a1, a2 = self.deformed_tangents(r)
+        return ufl.cross(a1, a2) / ufl.sqrt(ufl.dot(ufl.cross(t1, t2), ufl.cross(t1, t2)))
+
+    def nu(self, r=None):
+        """Unit deformed normal."""
+        a1, a2 = self.deformed_tangents(r)
+        return _normalize(ufl.cross(a1, a2))
+
+
+def stretching_energy(kin: Kinematics, young, poisson, omega, dx):
+    """U_s = int W_s(eps) e^{2 omega} dA, eps = (e^{-2 omega} C - P)/2."""
+    P = kin.P()
+    eps = 0.5 * (ufl.exp(-2 * omega) * kin.C() - P)
+    tr = ufl.tr(eps)
+    W = young / (2 * (1 - poisson**2)) * ((1 - poisson) * ufl.inner(eps, eps) + poisson * tr**2)
+    return W * ufl.exp(2 * omega) * dx
+
+
+def volume(kin: Kinematics, dx):
+    """V = 1/3 int phi . cof(F + N⊗N) N dA (exact for a closed continuous surface)."""
+    return ufl.dot(kin.phi, kin.area_normal()) / 3.0 * dx
+
+
+def _cell_hessian(kin: Kinematics, phi, normal):
+    P = kin.P()
+    return P * ufl.dot(normal, ufl.grad(ufl.grad(phi))) * P
+
+
+def hessian_pairing(kin: Kinematics, sigma, dx, dS, deformed=True):
+    """<Hess_n(phi), sigma>: distributional Hessian of phi contracted with the normal.
+
+    Cell part: int_T sigma : P (n . grad grad phi) P dA.
+    Edge part: - sum over the two sides s of int_E ({n} . F_s mu_s) sigma_s(mu_s, mu_s) ds,
+    with mu_s = FacetNormal (the reference conormal of side s), F_s mu_s the
+    derivative of phi along it, and {n} the normalised average of the two
+    sides' unit normals.  deformed=True: phi = x_ref + u, n = nu (deformed);
+    False: phi = x_ref, n = N (the reference surface's discrete curvature).
+    """
+    if deformed:
+        phi, normal = kin.phi, kin.nu
+        Fs = kin.F
+    else:
+        phi, normal = kin.x_ref, kin.N
+        Fs = lambda r: ufl.grad(kin.x_ref)(r)  # noqa: E731
+    cell = ufl.inner(sigma, _cell_hessian(kin, phi, normal())) * dx
+    mu = ufl.FacetNormal(kin.mesh)
+    avg = _normalize(normal("+") + normal("-"))
+    edge = 0
+    for r in ("+", "-"):
+        edge += ufl.dot(avg, Fs(r) * mu(r)) * ufl.dot(mu(r), sigma(r) * mu(r))
+    return cell - edge * dS
+
+
+def hessian_pairing_weighted(kin, sigma, weight, dx, dS, deformed=False):
+    """Like :func:`hessian_pairing` with the integrand multiplied by a scalar weight field."""
+    if deformed:
+        phi, normal, Fs = kin.phi, kin.nu, kin.F
+    else:
+        phi, normal = kin.x_ref, kin.N
+        Fs = lambda r: ufl.grad(kin.x_ref)(r)  # noqa: E731
+    cell = weight * ufl.inner(sigma, _cell_hessian(kin, phi, normal())) * dx
+    mu = ufl.FacetNormal(kin.mesh)
+    avg = _normalize(normal("+") + normal("-"))
+    edge = 0
+    for r in ("+", "-"):
+        edge += ufl.dot(avg, Fs(r) * mu(r)) * ufl.dot(mu(r), sigma(r) * mu(r))
+    return cell - ufl.avg(weight) * edge * dS
+
+
+def bending_compliance(kin: Kinematics, sigma, kappa, poisson, omega, dx):
+    """1/2 int sigma : A^{-1} sigma dA, A^{-1} s = e^{2 omega}/(kappa (1-nu)) (s - nu/(1+nu) tr(s) P)."""
+    P = kin.P()
+    Ainv = ufl.exp(2 * omega) / (kappa * (1 - poisson)) * (sigma - poisson / (1 + poisson) * ufl.tr(sigma) * P)
+    return 0.5 * ufl.inner(sigma, Ainv) * dx
+
+
+def koiter_hhj_lagrangian(kin: Kinematics, sigma, kappa, poisson, omega, curvature_factor, dx, dS):
+    """L_b(u, sigma) = <Hess_nu(phi) - bbar, sigma> - 1/2 int sigma : A^{-1} sigma.
+
+    bbar = c e^{2 omega} x (discrete curvature of the reference surface, same
+    operator on phi = x_ref, n = N); c = H0 R ('sphere') or 0 ('flat').
+    """
+    L = hessian_pairing(kin, sigma, dx, dS, deformed=True)
+    if not (isinstance(curvature_factor, (int, float)) and curvature_factor == 0.0):
+        L -= curvature_factor * hessian_pairing_weighted(kin, sigma, ufl.exp(2 * omega), dx, dS)
+    return L - bending_compliance(kin, sigma, kappa, poisson, omega, dx)
+
+
+# ---------------------------------------------------------------------------
+# the model
+# ---------------------------------------------------------------------------
+PIN_CHOICES = {
+    # 3-2-1 point pins: (target direction, components fixed)
+    "z": (((0, 0, 1), (0, 1, 2)), ((0, 0, -1), (0, 1)), ((1, 0, 0), (1,))),
+    "x": (((1, 0, 0), (0, 1, 2)), ((-1, 0, 0), (1, 2)), ((0, 1, 0), (2,))),
+}
+
+
+def _nearest_vertex(mesh, direction, radius):
+    """Global mesh node nearest to radius * direction (identical on all ranks)."""
+    target = radius * np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    x = mesh.geometry.x
+    nloc = mesh.geometry.index_map().size_local if hasattr(mesh.geometry, "index_map") else len(x)
+    x = x[:nloc]
+    if len(x):
+        d = np.linalg.norm(x - target, axis=1)
+        i = int(np.argmin(d))
+        best = (float(d[i]), tuple(x[i]))
+    else:
+        best = (math.inf, (0.0, 0.0, 0.0))
+    allbest = mesh.comm.allgather(best)
+    return np.array(min(allbest)[1])
+
+
+class ShellModel:
+    """Nonlinear Koiter shell on a sphere mesh (pressure or volume load).
+
+    ShellModel(mesh, params, omega=None, quadrature_degree=None, pins="z")
+
+    Attributes (all public; the buckling and continuation solvers use them):
+
+    mesh, params (:class:`ShellParameters`), comm
+    space          dolfinx FunctionSpace of the state: mixed [P2]^3 x HHJ1 for
+                   bending_model "koiter", plain [P2]^3 for "none"
+    state          dolfinx Function on ``space`` (u, sigma); starts at the rest state 0
+    u, sigma       UFL split of ``state`` (sigma is None for "none")
+    u_space        (W.sub(0), collapsed P2 vector space, dof map collapsed -> parent)
+    x_ref          interpolated reference coordinates (P2 vector Function)
+    omega          conformal factor (Function or Constant 0)
+    pressure       dolfinx.fem.Constant: the pressure p (p > 0 compresses)
+    bcs            list of homogeneous DirichletBCs: the 3-2-1 rigid-mode pins
+    dx, dS         measures with the quadrature degree set
+    energy         dict of UFL scalar forms: "stretching", "bending" (1/2 sigma:A^-1 sigma,
+                   equal to the bending energy at sigma-stationarity),
+                   "bending_lagrangian" (L_b), "pressure_work" (p V)
+    lagrangian     UFL form Pi = U_s + L_b + p V
+    residual_form  UFL: dPi/dstate in the test direction (with p a Constant)
+    jacobian_form  UFL: d(residual)/dstate
+    volume_form    UFL scalar: V(phi)
+    dvolume_form   UFL 1-form dV/dstate (= d residual / dp)
+    compiled       dict of dolfinx.fem.Form: "residual", "jacobian", "volume",
+                   "dvolume", plus one per energy key
+
+    Methods: volume(), energies() -> dict of floats (with "total" = stretching
+    + bending), displacement() -> collapsed P2 vector Function (a copy),
+    set_displacement(f), solve_moments() (sigma for the current u),
+    assemble_residual(b=None), assemble_jacobian(A=None), assemble_dvolume(b=None)
+    -> PETSc objects with the pins applied (rows zeroed / identity on the diagonal),
+    reference_volume (V0 of the undeformed mesh).
+    """
+
+    def __init__(self, mesh, params: ShellParameters, omega=None, quadrature_degree=None, pins="z"):
+        self.mesh = mesh
+        self.params = params
+        self.comm = mesh.comm
+        q = DEFAULT_QUADRATURE_DEGREE if quadrature_degree is None else int(quadrature_degree)
+        self.quadrature_degree = q
+        md = {"quadrature_degree": q}
+        self.dx = ufl.Measure("dx", domain=mesh, metadata=md)
+        self.dS = ufl.Measure("dS", domain=mesh, metadata=md)
+        cell = mesh.ufl_cell()
+        Pu = ufl.VectorElement("Lagrange", cell, 2, dim=3)
+        self.has_bending = params.bending_model == "koiter" and params.bending > 0
+        if self.has_bending:
+            self.space = dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement([Pu, ufl.FiniteElement("HHJ", cell, 1)]))
+            Wu = self.space.sub(0)
+            Vu, umap = Wu.collapse()
+        else:
+            self.space = dolfinx.fem.FunctionSpace(mesh, Pu)
+            Wu, Vu, umap = self.space, self.space, None
+        self.state = dolfinx.fem.Function(self.space, name="state")
+        if umap is None:
+            umap = np.arange(len(self.state.x.array), dtype=np.int32)
+        self.u_space = (Wu, Vu, np.asarray(umap, dtype=np.int32))
+        if self.has_bending:
+            self.u, self.sigma = ufl.split(self.state)
+        else:
+            self.u, self.sigma = self.state, None
+        self.x_ref = dolfinx.fem.Function(Vu, name="x_ref")
+        self.x_ref.interpolate(lambda x: x)
+        self.omega = omega if omega is not None else dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
+        self.pressure = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
+        self.kin = Kinematics(mesh, self.x_ref, self.u)
+
+        # material constants as dolfinx Constants: one compiled form serves every value
+        c = lambda v: dolfinx.fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
+        self.constants = {"young": c(params.young), "poisson": c(params.poisson),
+                          "bending": c(max(params.bending, 1e-300)),
+                          "curvature_factor": c(params.curvature_factor)}
+        Y, nu, kappa, cf = (self.constants[k] for k in ("young", "poisson", "bending", "curvature_factor"))
+
+        # energy terms, built only if asked
+        self.energy = {}
+        self.energy["stretching"] = stretching_energy(self.kin, Y, nu, self.omega, self.dx)
+        self.volume_form = volume(self.kin, self.dx)
+        L = self.energy["stretching"]
+        if self.has_bending:
+            self.energy["bending_lagrangian"] = koiter_hhj_lagrangian(
+                self.kin, self.sigma, kappa, nu, self.omega,
+                cf if params.rest_curvature == "sphere" else 0.0, self.dx, self.dS)
+            self.energy["bending"] = bending_compliance(self.kin, self.sigma, kappa, nu, self.omega, self.dx)
+            L = L + self.energy["bending_lagrangian"]
+        self.energy["pressure_work"] = self.pressure * self.volume_form
+        self.lagrangian = L + self.energy["pressure_work"]
+        v = ufl.TestFunction(self.space)
+        dw = ufl.TrialFunction(self.space)
+        self.residual_form = ufl.derivative(self.lagrangian, self.state, v)
+        self.jacobian_form = ufl.derivative(self.residual_form, self.state, dw)
+        self.dvolume_form = ufl.derivative(self.volume_form, self.state, v)
+
+        f = dolfinx.fem.form
+        self.compiled = {"residual": f(self.residual_form), "jacobian": f(self.jacobian_form),
+                         "volume": f(self.volume_form), "dvolume": f(self.dvolume_form)}
+        for k, e in self.energy.items():
+            self.compiled[k] = f(e)
+
+        self.pins = pins
+        self.bcs = self._make_pins(pins)
+        self.reference_volume = self.volume()
+
+    # -- rigid modes ------------------------------------------------------
+    def _make_pins(self, choice):
+        Wu, Vu, _ = self.u_space
+        bcs = []
+        self.pin_points = []
+        for direction, comps in PIN_CHOICES[choice]:
+            point = _nearest_vertex(self.mesh, direction, self.params.radius)
+            self.pin_points.append(point)
+            for c in comps:
+                sub = Wu.sub(c)
+                dofs = compat.locate_point_dofs(sub, sub.collapse()[0], point)
+                bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
+        return bcs
+
+    # -- scalars ----------------------------------------------------------
+    def _scalar(self, key):
+        return self.comm.allreduce(dolfinx.fem.assemble_scalar(self.compiled[key]), op=MPI.SUM)
+
+    def volume(self) -> float:
+        return self._scalar("volume")
+
+    def energies(self) -> dict:
+        out = {"stretching": self._scalar("stretching")}
+        out["bending"] = self._scalar("bending") if self.has_bending else 0.0
+        if self.has_bending:
+            out["bending_lagrangian"] = self._scalar("bending_lagrangian")
+        out["total"] = out["stretching"] + out["bending"]
+        out["pressure_work"] = float(self.pressure.value) * self.volume()
+        return out
+
+    # -- state access -----------------------------------------------------
+    def displacement(self) -> dolfinx.fem.Function:
+        if self.has_bending:
+            return self.state.sub(0).collapse()
+        out = dolfinx.fem.Function(self.space)
+        out.x.array[:] = self.state.x.array
+        return out
+
+    def set_displacement(self, f) -> None:
+        """Copy a displacement (Function on the collapsed P2 space, or callable x -> (3, n))."""
+        Wu, Vu, umap = self.u_space
+        g = dolfinx.fem.Function(Vu)
+        if callable(f) and not isinstance(f, dolfinx.fem.Function):
+            g.interpolate(f)
+        else:
+            g.x.array[:] = f.x.array
+        self.state.x.array[umap] = g.x.array
+        self.state.x.scatter_forward()
+
+    # -- PETSc assembly ---------------------------------------------------
+    def assemble_residual(self, b=None, bcs=None):
+        bcs = self.bcs if bcs is None else bcs
+        form = self.compiled["residual"]
+        if b is None:
+            b = dolfinx.fem.petsc.create_vector(form)
+        with b.localForm() as loc:
+            loc.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(b, form)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        dolfinx.fem.petsc.set_bc(b, bcs)
+        return b
+
+    def assemble_dvolume(self, b=None, bcs=None):
+        bcs = self.bcs if bcs is None else bcs
+        form = self.compiled["dvolume"]
+        if b is None:
+            b = dolfinx.fem.petsc.create_vector(form)
+        with b.localForm() as loc:
+            loc.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(b, form)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        dolfinx.fem.petsc.set_bc(b, bcs)
+        return b
+
+    def assemble_jacobian(self, A=None, bcs=None):
+        bcs = self.bcs if bcs is None else bcs
+        form = self.compiled["jacobian"]
+        if A is None:
+            A = dolfinx.fem.petsc.create_matrix(form)
+        A.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(A, form, bcs)
+        A.assemble()
+        return A
+
+    def u_bcs(self):
+        """Homogeneous BCs on every displacement dof (used to solve for sigma at fixed u)."""
+        Wu, Vu, umap = self.u_space
+        zero = dolfinx.fem.Function(Vu)
+        return [dolfinx.fem.dirichletbc(zero, [umap.astype(np.int32), np.arange(len(umap), dtype=np.int32)], Wu)]
+
+    def solve_moments(self, petsc_options=None):
+        """Solve the (linear) sigma equations at the current u: afterwards
+        energies()["bending"] is the bending energy of the current shape."""
+        if not self.has_bending:
+            return
+        from fem_shells.solvers.newton import LinearSolver
+
+        bcs = self.u_bcs()
+        A = self.assemble_jacobian(bcs=bcs)
+        b = self.assemble_residual(bcs=bcs)
+        solver = LinearSolver(self.comm, A, petsc_options=petsc_options, prefix="fem_shells_moments_")
+        dx = b.duplicate()
+        solver.solve(b, dx)
+        self.state.vector.axpy(-1.0, dx)
+        self.state.x.scatter_forward()
+        solver.destroy()
+        A.destroy(); b.destroy(); dx.destroy()

@@ -1,0 +1,286 @@
+"""Newton's method with load stepping on PETSc (KSP preonly + LU/MUMPS).
+
+The solver knows nothing of shells: it needs an object ("problem") with
+
+    state (dolfinx Function), pressure (dolfinx Constant: the load parameter),
+    assemble_residual(b), assemble_jacobian(A), assemble_dvolume(b)
+    (PETSc objects, constrained rows zeroed), volume() (the constraint
+    functional) and energies() (dict of floats), reference_volume, comm.
+
+Pressure control: R(w; p) = 0 at the prescribed p, stepped from the current
+value.  Volume control: p is a global unknown (Lagrange multiplier of
+V(w) = V*), handled by bordering: two solves with one factorisation per
+Newton iteration.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from petsc4py import PETSc
+
+from fem_shells import compat
+
+_COUNTER = itertools.count()
+
+
+class SolverError(RuntimeError):
+    """Newton failure. Attributes: step, load, history (list of dicts), last_good (dict)."""
+
+    def __init__(self, message, step=None, load=None, history=None, last_good=None):
+        super().__init__(message)
+        self.step = step
+        self.load = load
+        self.history = history or []
+        self.last_good = last_good
+
+
+@dataclass
+class EquilibriumResult:
+    converged: bool
+    pressure: float
+    volume: float
+    volume_ratio: float
+    energy: dict
+    newton_iterations: int          # total over all load steps
+    steps: int = 0
+    history: list = field(default_factory=list)  # one dict per Newton iteration
+
+    def as_dict(self) -> dict:
+        return {"converged": self.converged, "pressure": self.pressure, "volume": self.volume,
+                "volume_ratio": self.volume_ratio, "energy": dict(self.energy),
+                "newton_iterations": self.newton_iterations, "steps": self.steps}
+
+
+DEFAULT_LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+
+
+class LinearSolver:
+    """KSP wrapper: defaults preonly + LU (MUMPS); ``petsc_options`` (dict) override
+    them, and any option already in the PETSc database under ``prefix`` applies."""
+
+    def __init__(self, comm, A, petsc_options=None, prefix=None):
+        self.prefix = prefix or f"fem_shells_newton{next(_COUNTER)}_"
+        opts = dict(DEFAULT_LU)
+        opts.update(petsc_options or {})
+        db = PETSc.Options()
+        for k, v in opts.items():
+            if not db.hasName(f"{self.prefix}{k}"):
+                db[f"{self.prefix}{k}"] = v
+        self.ksp = PETSc.KSP().create(comm)
+        self.ksp.setOptionsPrefix(self.prefix)
+        self.ksp.setOperators(A)
+        self.ksp.setFromOptions()
+        pc = self.ksp.getPC()
+        if pc.getType() == "lu" and pc.getFactorSolverType() == "mumps":
+            # saddle-point (HHJ) systems are indefinite: allow delayed pivoting / null pivots
+            pc.setFactorSetUpSolverType()
+            F = pc.getFactorMatrix()
+            F.setMumpsIcntl(24, 1)   # null pivot detection
+            F.setMumpsCntl(3, 0.0)
+
+    def set_operator(self, A):
+        self.ksp.setOperators(A)
+
+    def solve(self, b, x):
+        self.ksp.solve(b, x)
+        reason = self.ksp.getConvergedReason()
+        if reason < 0:
+            raise SolverError(f"linear solve failed (KSP reason {reason})")
+        return x
+
+    def destroy(self):
+        self.ksp.destroy()
+
+
+class NewtonSolver:
+    """Newton iteration for one load value, pressure or volume control.
+
+    Converged when ||R|| <= atol + rtol * r_ref AND ||dw||_inf <= stol * (1 + ||w||_inf)
+    (r_ref = the norm of the load vector |p| ||dV|| plus the initial residual);
+    backtracking line search on ||R|| (halving up to ``max_halvings`` times).
+    """
+
+    def __init__(self, problem, petsc_options=None, prefix=None, rtol=1e-10, atol=1e-12, stol=1e-9,
+                 max_it=25, max_halvings=6):
+        self.p = problem
+        self.rtol, self.atol, self.stol = rtol, atol, stol
+        self.max_it, self.max_halvings = max_it, max_halvings
+        self.A = problem.assemble_jacobian()
+        self.b = problem.assemble_residual()
+        self.dV = problem.assemble_dvolume()
+        self.dw = self.b.duplicate()
+        self.z = self.b.duplicate()
+        self.w0 = self.b.duplicate()
+        self.lin = LinearSolver(problem.comm, self.A, petsc_options, prefix)
+
+    def destroy(self):
+        for o in (self.A, self.b, self.dV, self.dw, self.z, self.w0):
+            o.destroy()
+        self.lin.destroy()
+
+    def _x(self):
+        return self.p.state.vector
+
+    def _set_state(self, vec):
+        vec.copy(self._x())
+        self.p.state.x.scatter_forward()
+
+    def _residual_norm(self, target_volume):
+        self.p.assemble_residual(self.b)
+        r = self.b.norm()
+        g = 0.0
+        if target_volume is not None:
+            g = self.p.volume() - target_volume
+        return r, g
+
+    def solve(self, pressure=None, target_volume=None, log=None):
+        """Solve at fixed ``pressure`` (pressure control) or with V = ``target_volume``
+        (the pressure Constant is then the unknown multiplier, starting from its value).
+        Returns (iterations, history); raises SolverError on failure (the state and
+        pressure are then restored to their values on entry)."""
+        prob = self.p
+        vol_ctrl = target_volume is not None
+        x = self._x()
+        w_entry = x.copy()
+        p_entry = float(prob.pressure.value)
+        if not vol_ctrl:
+            prob.pressure.value = pressure
+        history = []
+        prob.assemble_dvolume(self.dV)
+        r, g = self._residual_norm(target_volume)
+        vscale = max(abs(prob.reference_volume), 1e-300)
+        r_ref = max(r, abs(float(prob.pressure.value)) * self.dV.norm(), 1e-300)
+        inc = math.inf
+        try:
+            for it in range(self.max_it + 1):
+                rec = {"iteration": it, "residual": r, "volume_error": g / vscale,
+                       "pressure": float(prob.pressure.value), "increment": inc}
+                history.append(rec)
+                if log:
+                    log(rec)
+                if not all(math.isfinite(v) for v in (r, g)):
+                    break
+                small_r = r <= self.atol + self.rtol * r_ref and abs(g) <= 1e-12 * vscale
+                if small_r and (it == 0 and r <= self.atol or
+                                inc <= self.stol * (1.0 + x.norm(PETSc.NormType.NORM_INFINITY))):
+                    return it, history
+                if it == self.max_it:
+                    break
+                # Newton direction: J dw = R (the step is -dw)
+                prob.assemble_jacobian(self.A)
+                self.lin.set_operator(self.A)
+                self.lin.solve(self.b, self.dw)
+                dp = 0.0
+                if vol_ctrl:
+                    # bordering: J z = dV;  step -(dw + dp z), dp from dV.step = -g
+                    prob.assemble_dvolume(self.dV)
+                    self.lin.solve(self.dV, self.z)
+                    dp = (g - self.dV.dot(self.dw)) / self.dV.dot(self.z)
+                    self.dw.axpy(dp, self.z)
+                x.copy(self.w0)
+                p0 = float(prob.pressure.value)
+                merit_old = r + abs(g) / vscale * r_ref
+                alpha = 1.0
+                for _ in range(self.max_halvings + 1):
+                    self.w0.copy(x)
+                    x.axpy(-alpha, self.dw)
+                    prob.state.x.scatter_forward()
+                    if vol_ctrl:
+                        prob.pressure.value = p0 + alpha * dp
+                    r_new, g_new = self._residual_norm(target_volume)
+                    merit_new = r_new + abs(g_new) / vscale * r_ref
+                    if math.isfinite(merit_new) and (merit_new <= (1 - 1e-4 * alpha) * merit_old
+                                                     or r_new <= self.atol + self.rtol * r_ref):
+                        break
+                    alpha *= 0.5
+                else:
+                    # no decrease found: take the full Newton step (the iteration limit
+                    # catches a real failure)
+                    self.w0.copy(x)
+                    x.axpy(-1.0, self.dw)
+                    prob.state.x.scatter_forward()
+                    if vol_ctrl:
+                        prob.pressure.value = p0 + dp
+                    r_new, g_new = self._residual_norm(target_volume)
+                    alpha = 1.0
+                rec["step_length"] = alpha
+                inc = alpha * self.dw.norm(PETSc.NormType.NORM_INFINITY)
+                r, g = r_new, g_new
+        except SolverError as e:
+            history.append({"error": str(e)})
+        w_entry.copy(x)
+        prob.state.x.scatter_forward()
+        prob.pressure.value = p_entry
+        w_entry.destroy()
+        raise SolverError("Newton did not converge", history=history)
+
+
+def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_options=None,
+                      options_prefix=None, progress=None, max_cutbacks=6, rtol=1e-10, atol=1e-12,
+                      stol=1e-9, max_it=25) -> EquilibriumResult:
+    """Equilibrium of ``model`` under pressure control (``pressure``) or volume control
+    (``volume_ratio`` = V*/V0, V0 = model.reference_volume).
+
+    The load goes from the current state (its pressure, its volume) to the target in
+    ``steps`` equal increments; a failed step is halved (up to ``max_cutbacks`` times
+    in a row).  ``petsc_options`` (dict) and ``options_prefix`` configure the KSP
+    (default preonly + LU MUMPS).  ``progress(record)`` is called per Newton iteration
+    and per converged step.  On failure raises :class:`SolverError` (step, load,
+    history) with model.state / model.pressure left at the last converged step.
+    """
+    if (pressure is None) == (volume_ratio is None):
+        raise ValueError("give exactly one of pressure= or volume_ratio=")
+    steps = max(int(steps), 1)
+    newton = NewtonSolver(model, petsc_options, options_prefix, rtol=rtol, atol=atol, stol=stol,
+                          max_it=max_it)
+    vol_ctrl = volume_ratio is not None
+    v0 = model.reference_volume
+    start = model.volume() / v0 if vol_ctrl else float(model.pressure.value)
+    target = float(volume_ratio if vol_ctrl else pressure)
+    history = []
+    total_it = 0
+    t, dt = 0.0, 1.0 / steps
+    cut = 0
+    step = 0
+    try:
+        while t < 1.0 - 1e-14:
+            dt = min(dt, 1.0 - t)
+            load = start + (t + dt) * (target - start)
+
+            def log(rec, step=step, load=load):
+                rec = dict(rec, step=step, load=load)
+                history.append(rec)
+                if progress:
+                    progress(rec)
+            try:
+                if vol_ctrl:
+                    its, _ = newton.solve(target_volume=load * v0, log=log)
+                else:
+                    its, _ = newton.solve(pressure=load, log=log)
+            except SolverError as e:
+                cut += 1
+                if cut > max_cutbacks:
+                    last = {"pressure": float(model.pressure.value), "volume_ratio": model.volume() / v0}
+                    raise SolverError(
+                        f"Newton failed at step {step}, load {load:.6g} "
+                        f"({'V/V0' if vol_ctrl else 'p'}), after {max_cutbacks} cutbacks; last converged "
+                        f"state kept (p = {last['pressure']:.6g}, V/V0 = {last['volume_ratio']:.6g}); "
+                        f"residuals of the last attempt: "
+                        f"{[h.get('residual') for h in e.history if 'residual' in h]}",
+                        step=step, load=load, history=history, last_good=last) from None
+                dt *= 0.5
+                continue
+            total_it += its
+            t += dt
+            step += 1
+            cut = 0
+            if progress:
+                progress({"step": step, "load": load, "converged": True, "newton_iterations": its})
+    finally:
+        newton.destroy()
+    vol = model.volume()
+    return EquilibriumResult(True, float(model.pressure.value), vol, vol / v0, model.energies(),
+                             total_it, step, history)
