@@ -364,12 +364,12 @@ def _read_shape(path: Path, index: int):
     cells = None
     point_data = {}
     if path.suffix.lower() == ".xdmf":
-        with meshio.xdmf.TimeSeriesReader(str(path)) as reader:
-            points, cell_blocks = reader.read_points_cells()
-            if reader.num_steps > 0:
-                k = range(reader.num_steps)[index]
-                _, point_data, _ = reader.read_data(k)
-        if not point_data:
+        try:   # a time series (dolfinx write_mesh + write_function, meshio TimeSeriesWriter)
+            with meshio.xdmf.TimeSeriesReader(str(path)) as reader:
+                points, cell_blocks = reader.read_points_cells()
+                if reader.num_steps > 0:
+                    _, point_data, _ = reader.read_data(range(reader.num_steps)[index])
+        except meshio.ReadError:   # a single grid
             mesh = meshio.read(str(path))
             points, cell_blocks, point_data = mesh.points, mesh.cells, mesh.point_data
     else:

@@ -315,3 +315,35 @@ def test_shape_spectrum_from_vtu_and_results_directory(tmp_path, monkeypatch):
     for index, u in ((0, u1), (-1, u2)):
         assert_same_spectrum(sp.shape_spectrum_from_file(tmp_path, index=index),
                              sp.spectrum_of_mesh(x, cells, u), tol=1e-14)
+
+
+@pytest.mark.parametrize("degree", [1, 2])
+def test_shape_spectrum_from_dolfinx_xdmf(tmp_path, degree):
+    """dolfinx write_mesh + write_function("displacement") round trip, P1 and
+    P2 (dolfinx's in-memory P2 edge order, VTK order in the file)."""
+    dolfinx = pytest.importorskip("dolfinx")
+    import dolfinx.fem
+    import dolfinx.io
+    import dolfinx.mesh
+    import ufl
+    from mpi4py import MPI
+
+    x, cells = pl.icosphere(2, p2=degree == 2)
+    if degree == 2:
+        cells = cells[:, [0, 1, 2, 4, 5, 3]]          # dolfinx: edge k opposite vertex k
+    domain = ufl.Mesh(ufl.VectorElement("Lagrange", ufl.Cell("triangle", geometric_dimension=3),
+                                        degree))
+    mesh = dolfinx.mesh.create_mesh(MPI.COMM_SELF, cells, x, domain)
+    u = dolfinx.fem.Function(dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", degree)),
+                             name="displacement")
+    u.interpolate(lambda X: 0.1 * X * np.sin(3 * X[0]))
+    with dolfinx.io.XDMFFile(MPI.COMM_SELF, str(tmp_path / "shape.xdmf"), "w") as f:
+        f.write_mesh(mesh)
+        f.write_function(u, 0.0)
+    expect = sp.spectrum_of_mesh(x, cells, 0.1 * x * np.sin(3 * x[:, :1]))
+    in_memory = sp.spectrum_of_mesh(mesh.geometry.x, mesh.geometry.dofmap.array.reshape(len(cells), -1),
+                                    u.x.array.reshape(-1, 3))
+    # node renumbering changes the summation order: rounding ~1e-16 in a_lm,
+    # amplified in W_l by 1/Q_l (Q_l down to ~1e-4 here)
+    assert_same_spectrum(in_memory, expect, tol=1e-11)
+    assert_same_spectrum(sp.shape_spectrum_from_file(tmp_path), expect, tol=1e-11)
