@@ -1,0 +1,289 @@
+r"""Closed forms of the continuum shell theory that the code discretises.
+
+Everything here is for a sphere of reference radius R with the energy of
+design.md §2.4–2.6 (ω = 0):
+
+    W_s = Y/(2(1-ν²)) [(1-ν) tr ε² + ν (tr ε)²],   ε = ½(C - P)
+    W_b = (κ/2) [(1-ν)|b - b̄|² + ν (tr(b - b̄))²],  b_ij = ∂_i∂_j φ · n
+    Π   = ∫ (W_s + W_b) dA + p V(φ)              (p > 0 compresses)
+
+with indices raised by the reference metric, and ``rest_curvature`` either
+``"sphere"`` (b̄ = the reference curvature: the rest sphere is stress free)
+or ``"flat"`` (b̄ = 0).
+
+Uniform states
+--------------
+φ = λ X.  Per unit reference area (R = 1 units, see below)
+
+    Π/(4π) = Y(λ²-1)²/(4(1-ν)) + κ(1+ν)(λ-λ̄)² + p λ³/3,
+
+λ̄ = 1 (sphere) or 0 (flat), so the uniform equilibria satisfy
+
+    f(λ, p) = Y λ(λ²-1)/(1-ν) + 2κ(1+ν)(λ-λ̄) + p λ² = 0.
+
+With flat rest curvature the rest sphere is *not* an equilibrium at p = 0:
+the equilibrium there is the uniformly shrunk sphere λ0² = 1 - 2(1-ν²)/γ,
+with a compressive membrane prestress s0 = -κ(1+ν)/R² and a bending moment
+μ0 = -κ(1+ν)λ0/R.  Linear buckling for ``flat`` is about that state.
+
+Second variation on harmonic fields
+-----------------------------------
+Perturb a uniform state by u = R a Y_lm N + R² c ∇Y_lm (poloidal) or
+u = R² c N×∇Y_lm (toroidal), Y_lm real and unit-normalised on the unit
+sphere, L = l(l+1).  With e_ij = (w/R) g_ij + ∇_i v_j, θ_i = ∂_i w - v_i/R
+and B1 = ∇∇w - w g/R² - 2 sym∇v/R (the first variation of b) the exact
+second-order energy about φ = λX is (R = 1)
+
+    E2 = (s0/2) ∫(|θ|² + |e|²) + (λ²/2) Y/(1-ν²) ∫[(1-ν)|sym e|² + ν(tr e)²]
+         - (μ0/λ) ∫ (div e)·θ + (κ/2) ∫[(1-ν)|B1|² + ν(tr B1)²]
+         + (pλ/2) ∫[2w² + 2w div v + |v|²],
+
+s0 = Y(λ²-1)/(2(1-ν)) (membrane prestress), μ0 = κ(1+ν)(λ̄-λ) (bending
+prestress).  The integrals reduce, with ∫|∇Y|² = L, ∫|∇∇Y|² = L(L-1),
+Δ∇Y = (1-L)∇Y, to the 2×2 quadratic forms in (a, c) of
+:func:`harmonic_energy_matrix` (the curl part decouples as a 1×1 form).
+tests/test_theory.py checks them against a direct symbolic expansion of
+the nonlinear energy.
+
+Linear buckling
+---------------
+At a uniform equilibrium (λ0, p0) the code solves (K + Δp dK/dp) x = 0 with
+dK/dp = ∂_λK λ' + ∂_pK, λ' = -f_p/f_λ (the pre-buckling path).  Per l this
+is the 2×2 pencil K0 + Δp K1, so p_l = p0 + Δp is a root of the quadratic
+det(K0 + Δp K1) = 0 (:func:`buckling_pressure_l`).  For the stress-free
+sphere at leading order in 1/γ this is the classical
+
+    p_l R/Y ≈ [ (1-ν²)... ] → min_l p_l = 4 sqrt(κY)/R²  at L ≈ sqrt(γ)·(1+O(1/√γ)).
+
+l = 0: uniform contraction; its root is the linearised fold of the uniform
+branch, p_0 ≈ 2Y/((1-ν)R) ≫ p_c (not a buckling mode).
+l = 1: the translation (a = c) is in the kernel of K0 and K1 for every p (a
+zero mode of the follower load); the remaining l = 1 direction is a
+membrane mode with p_1 ≈ Y/((1-ν)R) ≫ p_c.  Neither is reported as
+buckling by :func:`buckling_levels`.
+
+Units: every function takes dimensional (Y, κ, R) and uses
+p_l(Y, κ, R) = p_l(Y, κ/R², 1)/R.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "foppl_von_karman",
+    "classical_buckling_pressure",
+    "uniform_equilibrium_stretch",
+    "harmonic_energy_matrix",
+    "buckling_pencil",
+    "buckling_pressure_l",
+    "buckling_pressures_l",
+    "buckling_levels",
+    "toroidal_buckling_pressure_l",
+]
+
+_REST = {"sphere": 1.0, "flat": 0.0}
+
+
+def _rest(rest_curvature: str) -> float:
+    try:
+        return _REST[rest_curvature]
+    except KeyError:
+        raise ValueError(f"rest_curvature must be 'sphere' or 'flat', got {rest_curvature!r}")
+
+
+def foppl_von_karman(young: float, bending: float, radius: float) -> float:
+    """γ = Y R²/κ."""
+    return young * radius**2 / bending
+
+
+def classical_buckling_pressure(young: float, bending: float, radius: float) -> float:
+    """Zoelly/Hutchinson classical buckling pressure p_c = 4 sqrt(κ Y)/R²."""
+    return 4.0 * math.sqrt(bending * young) / radius**2
+
+
+def uniform_equilibrium_stretch(pressure: float, young: float, poisson: float, bending: float,
+                                radius: float = 1.0, rest_curvature: str = "sphere") -> float:
+    """Stretch λ of the uniform equilibrium φ = λX at pressure p.
+
+    Solves f(λ, p) = Yλ(λ²-1)/(1-ν) + 2κ(1+ν)(λ-λ̄)/R² + pRλ² = 0 (R = 1
+    units: κ → κ/R², p → pR) by Newton from λ = 1 (the branch through the
+    rest state).  For ``flat`` and p = 0: λ0² = 1 - 2(1-ν²)κ/(YR²).
+    """
+    lb = _rest(rest_curvature)
+    k = bending / radius**2
+    p = pressure * radius
+    nu = poisson
+    lam = 1.0
+    for _ in range(100):
+        f = young * lam * (lam**2 - 1) / (1 - nu) + 2 * k * (1 + nu) * (lam - lb) + p * lam**2
+        df = young * (3 * lam**2 - 1) / (1 - nu) + 2 * k * (1 + nu) + 2 * p * lam
+        step = f / df
+        lam -= step
+        if abs(step) < 1e-15:
+            break
+    return lam
+
+
+def _forms(L: float, nu: float):
+    """Unit-sphere quadratic forms (2×2 in (a, c)) of the poloidal field."""
+    A = np.array([1.0, 0.0])
+    C = np.array([0.0, 1.0])
+    D = A - 2 * C  # coefficient of ∇∇Y in B1
+    sym = lambda M: 0.5 * (M + M.T)  # noqa: E731
+    Qs = np.array([[L + 2, -2 * L], [-2 * L, L**2]])  # ∫|θ|² + |e|²
+    Qm = (1 + nu) * np.array([[2.0, -L], [-L, L * (L - 1 + nu) / (1 + nu)]])  # membrane
+    Qb = (1 - nu) * (L * (L - 1) * np.outer(D, D) + L * (np.outer(A, D) + np.outer(D, A))
+                     + 2 * np.outer(A, A)) + nu * np.outer(L * D + 2 * A, L * D + 2 * A)
+    Qmu = sym(L * np.outer(A + (1 - L) * C, A - C))  # ∫ (div e)·θ
+    Qv = np.array([[2.0, -L], [-L, L]])  # V''/λ
+    return Qs, Qm, Qb, Qmu, Qv
+
+
+def harmonic_energy_matrix(l: int, young: float, poisson: float, bending: float,
+                           stretch: float, pressure: float, radius: float = 1.0,
+                           rest_curvature: str = "sphere", derivative: str | None = None):
+    r"""2×2 matrix H with E2 = ½ (a, c) H (a, c)ᵀ · (Y_lm normalisation) about φ = λX.
+
+    Poloidal field u = R a Y_lm N + R² c ∇Y_lm, R = 1 units (pass κ/R², pR):
+
+        H = s0 Qs + λ² Y/(1-ν²) Qm - 2(μ0/λ) Qμ + κ Qb + pλ Qv
+
+    with s0 = Y(λ²-1)/(2(1-ν)), μ0 = κ(1+ν)(λ̄-λ) and, L = l(l+1), d = a - 2c,
+
+        Qs = (a-c)²L + 2a² - 2acL + c²L(L-1)
+        Qm = (1-ν)(2a² - 2acL + c²L(L-1)) + ν(2a - cL)²
+        Qb = (1-ν)(d²L(L-1) + 2adL + 2a²) + ν(dL + 2a)²
+        Qμ = L (a + c(1-L))(a - c)
+        Qv = 2a² - 2acL + c²L.
+
+    ``derivative="stretch"`` or ``"pressure"`` returns ∂H/∂λ or ∂H/∂p.
+    """
+    lb = _rest(rest_curvature)
+    Y, nu, k = young, poisson, bending / radius**2
+    p = pressure * radius
+    lam = stretch
+    L = l * (l + 1.0)
+    Qs, Qm, Qb, Qmu, Qv = _forms(L, nu)
+    if derivative is None:
+        s0 = Y * (lam**2 - 1) / (2 * (1 - nu))
+        mu0 = k * (1 + nu) * (lb - lam)
+        return s0 * Qs + lam**2 * Y / (1 - nu**2) * Qm - 2 * mu0 / lam * Qmu + k * Qb + p * lam * Qv
+    if derivative == "stretch":
+        # d(mu0/λ)/dλ = -κ(1+ν) λ̄/λ²
+        return (Y * lam / (1 - nu) * Qs + 2 * lam * Y / (1 - nu**2) * Qm
+                + 2 * k * (1 + nu) * lb / lam**2 * Qmu + p * Qv)
+    if derivative == "pressure":
+        return lam * Qv  # per unit (pR)
+    raise ValueError(derivative)
+
+
+def buckling_pencil(l: int, young: float, poisson: float, bending: float, radius: float = 1.0,
+                    rest_curvature: str = "sphere", pressure: float = 0.0):
+    """(K0, K1, p0): the 2×2 linear-buckling pencil of level l about the uniform equilibrium
+    at pressure p0 (R = 1 units: the roots Δp of det(K0 + Δp K1) are in units of Y/R... i.e.
+    the dimensional critical pressure is p0 + Δp/R).
+
+    K0 = H(λ0, p0), K1 = ∂_λH λ' + ∂_pH, λ' = -f_p/f_λ = -λ0²/f_λ.
+    """
+    lb = _rest(rest_curvature)
+    Y, nu, k = young, poisson, bending / radius**2
+    lam0 = uniform_equilibrium_stretch(pressure, young, poisson, bending, radius, rest_curvature)
+    p0 = pressure * radius
+    f_lam = Y * (3 * lam0**2 - 1) / (1 - nu) + 2 * k * (1 + nu) + 2 * p0 * lam0
+    dlam = -lam0**2 / f_lam
+    args = (l, young, poisson, bending, lam0, pressure, radius, rest_curvature)
+    K0 = harmonic_energy_matrix(*args)
+    K1 = dlam * harmonic_energy_matrix(*args, derivative="stretch") \
+        + harmonic_energy_matrix(*args, derivative="pressure")
+    del lb
+    return K0, K1, pressure
+
+
+def buckling_pressures_l(l: int, young: float, poisson: float, bending: float, radius: float = 1.0,
+                         rest_curvature: str = "sphere", pressure: float = 0.0) -> np.ndarray:
+    """All real roots p of det(K0 + (p - p0) R K1) = 0 for the poloidal level l (sorted).
+
+    For l = 1 the translation a = c spans the common kernel; the pencil is
+    reduced to the complement (the direction (1, 0)) and one root returned.
+    """
+    K0, K1, p0 = buckling_pencil(l, young, poisson, bending, radius, rest_curvature, pressure)
+    if l == 0:
+        roots = [-K0[0, 0] / K1[0, 0]]
+    elif l == 1:
+        roots = [-K0[0, 0] / K1[0, 0]]
+    else:
+        # det(K0 + t K1) = α t² + β t + δ
+        a2 = np.linalg.det(K1)
+        a0 = np.linalg.det(K0)
+        a1 = K0[0, 0] * K1[1, 1] + K0[1, 1] * K1[0, 0] - 2 * K0[0, 1] * K1[0, 1]
+        roots = np.roots([a2, a1, a0]) if abs(a2) > 0 else np.array([-a0 / a1])
+        roots = [r.real for r in np.atleast_1d(roots) if abs(r.imag) <= 1e-12 * abs(r)]
+    return np.sort(p0 + np.asarray(roots, dtype=float) / radius)
+
+
+def buckling_pressure_l(l: int, young: float, poisson: float, bending: float, radius: float = 1.0,
+                        rest_curvature: str = "sphere", pressure: float = 0.0) -> float:
+    r"""Critical pressure p_l of level l of the linearised theory (lowest root above p0).
+
+    p_l = p0 + Δp/R, Δp the smallest positive root of the quadratic
+    det(K0 + Δp K1) = 0 of the 2×2 pencil (:func:`buckling_pencil`), with
+    K0 = H(λ0, p0) and K1 = ∂_λH·λ' + ∂_pH (:func:`harmonic_energy_matrix`).
+    Leading order for ``sphere``, γ = YR²/κ → ∞, L = l(l+1):
+
+        p_l R/Y ≈ 2/L · [ (L-2)/(L - 1 + ν) · ... ]  →  min_l p_l = 4 sqrt(κY)/R².
+
+    Returns inf if there is no root above p0 (e.g. l = 1 reduced pencil
+    with no positive root).
+    """
+    r = buckling_pressures_l(l, young, poisson, bending, radius, rest_curvature, pressure)
+    r = r[r > pressure]
+    return float(r[0]) if r.size else math.inf
+
+
+def toroidal_buckling_pressure_l(l: int, young: float, poisson: float, bending: float,
+                                 radius: float = 1.0, rest_curvature: str = "sphere",
+                                 pressure: float = 0.0) -> float:
+    r"""Critical pressure of the toroidal (curl) field u = R² c N×∇Y_lm, which decouples.
+
+    E2 = ½c² h,  h = s0 L² + λ² Y L(L-2)/(2(1+ν)) - 2(μ0/λ) L(L-1) + 2κ(1-ν) L(L-2) + pλL.
+    l = 1 is the rigid rotation (h ≡ 0, returns inf).  These are membrane
+    modes, p ~ Y/R ≫ p_c.
+    """
+    if l < 2:
+        return math.inf
+    lb = _rest(rest_curvature)
+    Y, nu, k = young, poisson, bending / radius**2
+    lam = uniform_equilibrium_stretch(pressure, young, poisson, bending, radius, rest_curvature)
+    p0 = pressure * radius
+    L = l * (l + 1.0)
+    f_lam = Y * (3 * lam**2 - 1) / (1 - nu) + 2 * k * (1 + nu) + 2 * p0 * lam
+    dlam = -lam**2 / f_lam
+    mu0 = k * (1 + nu) * (lb - lam)
+    s0 = Y * (lam**2 - 1) / (2 * (1 - nu))
+    h0 = s0 * L**2 + lam**2 * Y * L * (L - 2) / (2 * (1 + nu)) - 2 * mu0 / lam * L * (L - 1) \
+        + 2 * k * (1 - nu) * L * (L - 2) + p0 * lam * L
+    dh_dlam = Y * lam / (1 - nu) * L**2 + 2 * lam * Y * L * (L - 2) / (2 * (1 + nu)) \
+        + 2 * k * (1 + nu) * lb / lam**2 * L * (L - 1) + p0 * L
+    h1 = dh_dlam * dlam + lam * L
+    dp = -h0 / h1
+    return pressure + dp / radius if dp > 0 else math.inf
+
+
+def buckling_levels(young: float, poisson: float, bending: float, radius: float = 1.0,
+                    rest_curvature: str = "sphere", nlevels: int = 4, lmax: int | None = None,
+                    pressure: float = 0.0):
+    """The lowest ``nlevels`` buckling levels [(p_l, l, 2l+1), ...] sorted by pressure, l ≥ 2.
+
+    l = 0 (uniform contraction) and l = 1 (translation + membrane mode) are
+    not buckling levels and are excluded.
+    """
+    if lmax is None:
+        g = foppl_von_karman(young, bending, radius)
+        lmax = int(4 * g**0.25) + 3 * nlevels + 4
+    levels = [(buckling_pressure_l(l, young, poisson, bending, radius, rest_curvature, pressure), l,
+               2 * l + 1) for l in range(2, lmax + 1)]
+    levels.sort()
+    return levels[:nlevels]

@@ -1,0 +1,146 @@
+"""The closed forms of fem_shells.theory against a direct expansion of the nonlinear energy.
+
+No FEM: the exact nonlinear Koiter energy of design.md §2.4–2.6 is written
+for an axisymmetric field on the sphere with sympy, differentiated twice
+symbolically, and integrated with Gauss quadrature in θ; the result must
+equal the hand-reduced harmonic forms of ``harmonic_energy_matrix``.
+"""
+
+import functools
+import math
+
+import numpy as np
+import pytest
+
+from fem_shells import theory
+
+sp = pytest.importorskip("sympy")
+
+
+@functools.lru_cache(maxsize=None)
+def _second_variation(l):
+    """λ, p, Y, ν, κ, λ̄, a, c -> d²Π/ds² of φ = λX + s(a P_l N + c P_l' e_θ), R = 1."""
+    th, ph, s = sp.symbols("theta phi s", real=True)
+    lam, p, Y, nu, k, lb, a, c = sp.symbols("lam p Y nu k lb a c", real=True)
+    x = sp.cos(th)
+    P = sp.legendre(l, x)
+    w = a * P
+    v = c * sp.diff(P, th)  # ∇Y = ∂_θ Y e_θ on the unit sphere
+    X = sp.Matrix([sp.sin(th) * sp.cos(ph), sp.sin(th) * sp.sin(ph), sp.cos(th)])
+    et = sp.diff(X, th)
+    phi = lam * X + s * (w * X + v * et)
+    d = [th, ph]
+    g = sp.Matrix([[1, 0], [0, sp.sin(th) ** 2]])
+    gi = g.inv()
+    dphi = [sp.diff(phi, q) for q in d]
+    C = sp.Matrix(2, 2, lambda i, j: dphi[i].dot(dphi[j]))
+    eps = gi * (C - g) / 2
+    Ws = Y / (2 * (1 - nu**2)) * ((1 - nu) * (eps * eps).trace() + nu * eps.trace() ** 2)
+    nt = dphi[0].cross(dphi[1])
+    n = nt / sp.sqrt(nt.dot(nt))
+    b = sp.Matrix(2, 2, lambda i, j: sp.diff(phi, d[i], d[j]).dot(n))
+    bbar = -lb * g  # X_ij · N = -g_ij
+    beta = gi * (b - bbar)
+    Wb = k / 2 * ((1 - nu) * (beta * beta).trace() + nu * beta.trace() ** 2)
+    dens = ((Ws + Wb) * sp.sin(th) + p / 3 * phi.dot(nt)).subs(ph, 0)
+    f = sp.lambdify((th, s, lam, p, Y, nu, k, lb, a, c), dens, "numpy")
+
+    def d2(th, *args):
+        # d²/ds² at s = 0: fourth-order Richardson of central differences
+        def cd(h):
+            return (f(th, h, *args) - 2 * f(th, 0.0, *args) + f(th, -h, *args)) / h**2
+        h = 2e-3
+        return (4 * cd(h / 2) - cd(h)) / 3
+
+    return d2
+
+
+def _direct_matrix(l, lam, p, Y, nu, k, lb):
+    f = _second_variation(l)
+    xg, wg = np.polynomial.legendre.leggauss(120)
+    th = 0.5 * math.pi * (xg + 1)
+    wq = 0.5 * math.pi * wg
+
+    def q(a, c):
+        return 2 * math.pi * float(np.sum(wq * f(th, lam, p, Y, nu, k, lb, a, c)))
+
+    norm = 4 * math.pi / (2 * l + 1)  # ∫ P_l² dΩ
+    haa, hcc, h11 = q(1, 0), q(0, 1), q(1, 1)
+    hac = 0.5 * (h11 - haa - hcc)
+    return np.array([[haa, hac], [hac, hcc]]) / norm
+
+
+@pytest.mark.parametrize("rest", ["sphere", "flat"])
+@pytest.mark.parametrize("l", [0, 1, 2, 3, 5])
+@pytest.mark.parametrize("lam,p", [(1.0, 0.0), (0.97, 0.3)])
+def test_harmonic_forms_match_nonlinear_energy(l, lam, p, rest):
+    Y, nu, k = 7.0, 0.3, 0.05
+    lb = 1.0 if rest == "sphere" else 0.0
+    H = theory.harmonic_energy_matrix(l, Y, nu, k, lam, p, rest_curvature=rest)
+    Hd = _direct_matrix(l, lam, p, Y, nu, k, lb)
+    if l == 0:  # no tangential field
+        H, Hd = H[:1, :1], Hd[:1, :1]
+    assert np.allclose(H, Hd, rtol=1e-7, atol=1e-7 * np.abs(H).max())
+
+
+def test_stretch_derivative_consistent():
+    args = dict(young=3.0, poisson=0.3, bending=0.01)
+    for rest in ("sphere", "flat"):
+        h = 1e-6
+        Hp = theory.harmonic_energy_matrix(4, stretch=0.98 + h, pressure=0.1, rest_curvature=rest, **args)
+        Hm = theory.harmonic_energy_matrix(4, stretch=0.98 - h, pressure=0.1, rest_curvature=rest, **args)
+        dH = theory.harmonic_energy_matrix(4, stretch=0.98, pressure=0.1, rest_curvature=rest,
+                                           derivative="stretch", **args)
+        assert np.allclose((Hp - Hm) / (2 * h), dH, rtol=1e-6)
+
+
+def test_uniform_equilibrium():
+    Y, nu, k = 100.0, 1 / 3, 0.1
+    lam0 = theory.uniform_equilibrium_stretch(0.0, Y, nu, k, rest_curvature="flat")
+    assert lam0 == pytest.approx(math.sqrt(1 - 2 * k * (1 - nu**2) / Y), rel=1e-14)
+    assert theory.uniform_equilibrium_stretch(0.0, Y, nu, k) == 1.0
+    # radius scaling: p_l(Y, κ, R) = p_l(Y, κ/R², 1)/R
+    assert theory.buckling_pressure_l(6, Y, nu, k, radius=2.0) == pytest.approx(
+        theory.buckling_pressure_l(6, Y, nu, k / 4, radius=1.0) / 2, rel=1e-12)
+
+
+def test_translation_is_common_zero_mode():
+    for lam, p in [(1.0, 0.0), (0.95, 2.0)]:
+        for rest in ("sphere", "flat"):
+            H = theory.harmonic_energy_matrix(1, 5.0, 0.3, 0.02, lam, p, rest_curvature=rest)
+            assert np.allclose(H @ [1.0, 1.0], 0, atol=1e-12)
+            dH = theory.harmonic_energy_matrix(1, 5.0, 0.3, 0.02, lam, p, rest_curvature=rest,
+                                               derivative="stretch")
+            assert np.allclose(dH @ [1.0, 1.0], 0, atol=1e-12)
+
+
+@pytest.mark.parametrize("rest", ["sphere", "flat"])
+def test_large_gamma_limit(rest):
+    """min_l p_l → 4 sqrt(κY)/R² with an O(1/sqrt γ) correction; at L ≈ sqrt γ."""
+    nu, k = 1 / 3, 1.0
+    errs = []
+    for g in [1e4, 1e5, 1e6, 1e7]:
+        for R in (1.0, 0.62):
+            Y = g * k / R**2
+            pc = theory.classical_buckling_pressure(Y, k, R)
+            p, l, mult = theory.buckling_levels(Y, nu, k, R, rest, nlevels=1)[0]
+            assert mult == 2 * l + 1
+            assert abs(l * (l + 1) / math.sqrt(g) - 1) < 2.5 / g**0.25
+            errs.append(abs(p / pc - 1))
+            assert abs(p / pc - 1) < 6.0 / math.sqrt(g)
+    assert errs[-1] < 2e-3
+
+
+def test_l0_l1_are_not_buckling():
+    nu, k = 1 / 3, 1.0
+    for g in [1e3, 1e4]:
+        Y = g
+        pc = theory.classical_buckling_pressure(Y, k, 1.0)
+        p0 = theory.buckling_pressures_l(0, Y, nu, k)
+        p1 = theory.buckling_pressures_l(1, Y, nu, k)
+        # uniform fold and the membrane l = 1 direction: p ~ Y/R, far above p_c
+        assert p0[0] == pytest.approx(2 * Y / (1 - nu), rel=0.2)
+        assert p1[0] == pytest.approx(Y / (1 - nu), rel=0.2)
+        assert min(p0[0], p1[0]) > 10 * pc
+        assert all(l >= 2 for _, l, _ in theory.buckling_levels(Y, nu, k, nlevels=6))
+        assert theory.toroidal_buckling_pressure_l(2, Y, nu, k) > 3 * pc
