@@ -52,6 +52,9 @@ class Results:
         self.path, self.comm, self.data = Path(path), comm, dict(initial)
         self.flush()
 
+    def __getitem__(self, key: str):
+        return self.data[key]
+
     def __setitem__(self, key: str, value) -> None:
         self.data[key] = value
         self.flush()

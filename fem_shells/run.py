@@ -19,7 +19,14 @@ from fem_shells.scene import Scene, SceneError, to_toml
 
 
 class SolverFailure(RuntimeError):
-    """A solver gave up; the message says where and why, results so far are on disk."""
+    """A solver gave up; the message says where and why, results so far are on disk.
+
+    ``report`` holds the stage, step, load, last converged state and residual history.
+    """
+
+    def __init__(self, message: str, report: dict):
+        super().__init__(message)
+        self.report = report
 
 
 @contextmanager
@@ -83,8 +90,15 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     log.info("mesh: %d cells, %d dofs", results["mesh"]["cells"], results["mesh"]["dofs"])
 
     if scene.asks("equilibrium"):
-        with _timed(timings, "equilibrium"):
-            results["equilibrium"] = _equilibrium(scene, model, petsc_options, log)
+        try:
+            with _timed(timings, "equilibrium"):
+                results["equilibrium"] = _equilibrium(scene, model, petsc_options, log)
+        except SolverFailure as failure:
+            results["failure"] = failure.report
+            if scene["output"]["xdmf"]:  # the last converged state, to look at or restart from
+                io.write_xdmf(out / "shape.xdmf", model.mesh, [model.displacement()], comm)
+            log.error("%s", failure)
+            raise
         computed.append("equilibrium")
         results.flush()
     if scene.asks("buckling"):
@@ -119,15 +133,20 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
     else:
         target["volume_ratio"] = eq["volume_ratio"]
     solver = scene["solver"]
+    def progress(record):
+        if record.get("converged"):
+            bar.update(task, advance=1, description=f"equilibrium, load {record['load']:.5g}")
+
     with Progress(disable=model.comm.rank != 0, transient=True) as bar:
         task = bar.add_task("equilibrium", total=eq["steps"])
         try:
             res = solve_equilibrium(model, steps=eq["steps"], petsc_options=_petsc_dict(petsc_options),
-                                    rtol=solver["rtol"], atol=solver["atol"],
-                                    max_iterations=solver["max_iterations"],
-                                    progress=lambda step, *_: bar.update(task, completed=step), **target)
+                                    rtol=solver["rtol"], atol=solver["atol"], max_it=solver["max_iterations"],
+                                    progress=progress, **target)
         except SolverError as err:
-            raise SolverFailure(str(err)) from err
+            report = {"stage": "equilibrium", "message": str(err), "step": err.step, "load": err.load,
+                      "last_converged": err.last_good, "history": err.history}
+            raise SolverFailure(str(err), report) from err
     log.info("equilibrium: p = %.6g, V/V0 = %.6f, %d Newton iterations",
              res.pressure, res.volume_ratio, res.newton_iterations)
     return {"pressure": res.pressure, "volume": res.volume, "volume_ratio": res.volume_ratio,

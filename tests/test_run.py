@@ -1,0 +1,82 @@
+"""`fem-shells run`: files written, only the requested effects built, failures reported.
+
+Each run uses a coarse P2 sphere so that the file stays fast; the physics
+numbers behind these runs are asserted in the shell and buckling tests.
+"""
+import json
+
+import pytest
+
+from fem_shells.cli import main
+from fem_shells.scene import load_scene
+
+MEMBRANE = """
+[shell]
+young = 1.0
+bending_model = "none"
+[mesh]
+size = 0.35
+[analysis.equilibrium]
+pressure = -0.05
+steps = 2
+"""
+
+
+def _scene(tmp_path, text):
+    path = tmp_path / "scene.toml"
+    path.write_text(text)
+    return path
+
+
+def test_membrane_run_builds_no_bending_no_eigensolver(tmp_path, monkeypatch):
+    import fem_shells.run as pipeline
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("called although the scene did not ask for it")
+
+    monkeypatch.setattr(pipeline, "_buckling", forbidden)
+    monkeypatch.setattr(pipeline, "_spectroscopy", forbidden)
+    out = tmp_path / "out"
+    assert main(["run", str(_scene(tmp_path, MEMBRANE)), "-o", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["computed"] == ["mesh", "energy.stretching", "energy.pressure_work", "equilibrium"]
+    assert "buckling" not in results and "spectroscopy" not in results
+    assert results["equilibrium"]["energy"]["bending"] == 0.0
+    assert results["equilibrium"]["volume_ratio"] > 1.0  # p < 0 inflates
+    for key in ("fvk", "thickness", "p_c_classical"):
+        assert key in results["parameters"]
+    assert set(results["timings"]) >= {"setup", "equilibrium"}
+    assert load_scene(out / "scene.toml").data == load_scene(_scene(tmp_path, MEMBRANE)).data
+    assert (out / "log.txt").read_text().strip()
+    assert (out / "shape.xdmf").exists() and (out / "shape.h5").exists()
+    assert not list(out.glob(".*")), "temporary files left behind"
+
+
+def test_koiter_run_builds_bending(tmp_path):
+    out = tmp_path / "out"
+    text = MEMBRANE.replace('bending_model = "none"', 'bending = 1e-3')
+    assert main(["run", str(_scene(tmp_path, text)), "-o", str(out), "--set", "output.xdmf=false"]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert "energy.bending" in results["computed"]
+    assert not (out / "shape.xdmf").exists()
+
+
+def test_solver_failure_exits_3_and_keeps_results(tmp_path, capsys):
+    out = tmp_path / "out"
+    text = MEMBRANE + "[solver]\nmax_iterations = 1\n"
+    assert main(["run", str(_scene(tmp_path, text)), "-o", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "step" in err and "residual" in err
+    results = json.loads((out / "results.json").read_text())
+    assert results["computed"][0] == "mesh" and "equilibrium" not in results
+    failure = results["failure"]
+    assert failure["stage"] == "equilibrium" and failure["step"] >= 0 and failure["history"]
+    assert failure["last_converged"]["pressure"] == 0.0  # nothing converged: the rest state is kept
+    assert (out / "shape.xdmf").exists()
+
+
+def test_defected_scene_is_refused_until_the_metric_exists(tmp_path, capsys):
+    text = MEMBRANE + '[defects]\nlayout = "tetrahedral"\n'
+    assert main(["run", str(_scene(tmp_path, text)), "-o", str(tmp_path / "out")]) == 2
+    assert "defects.layout" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
