@@ -1,0 +1,270 @@
+"""Linear buckling and tangent eigenvalues of a :class:`fem_shells.shell.ShellModel`.
+
+Linear buckling at an equilibrium (state w0, pressure p0) of the pressure-
+controlled model R(w; p) = 0 (design.md §2.7):
+
+    K = ∂R/∂w (w0, p0),   z = dw0/dp:  K z = -∂R/∂p = -V'(w0),
+    dK/dp = K'(w0)[z] + ∂K/∂p = (d/dw K)[z] + V''(w0)         (UFL derivatives)
+    (K + Δp dK/dp) x = 0  ⇔  K x = Δp B x,  B = -dK/dp,
+
+the critical pressures p0 + Δp (Δp > 0).  K and dK/dp are the full mixed
+(u, σ) HHJ matrices: K is a saddle point, B is indefinite with, in
+general, u–σ blocks (the change of the curvature operator along z).  The
+pins are identity rows of K and zero rows of B (infinite eigenvalues).
+This is exactly the linearisation of :mod:`fem_shells.theory`
+(``buckling_pressure_l``) for the sphere.
+
+Only pressure control is implemented here; under volume control the modes
+with l ≥ 2 have ∫w = 0 to first order and their pressures are the same.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import ufl
+from petsc4py import PETSc
+
+import dolfinx
+import dolfinx.fem
+import dolfinx.fem.petsc
+
+from fem_shells.modes import HarmonicProjector, group_multiplets
+from fem_shells.solvers.buckling import generalized_eigen, lowest_tangent_eigenvalues
+
+__all__ = ["BucklingResult", "linear_buckling", "tangent_eigenvalues"]
+
+
+@dataclass
+class BucklingResult:
+    """levels: JSON-ready list sorted by pressure of {"pressure", "l", "l_fraction",
+    "multiplicity"} (one entry per mode); mode_functions: the displacement of each
+    mode (vector Function of the mesh's geometry degree, for XDMF); pressure0: p0;
+    residuals, timings (s), dofs."""
+
+    levels: list
+    mode_functions: list
+    pressure0: float
+    residuals: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+    dofs: int = 0
+    raw_modes: list = field(default_factory=list)  # collapsed P2 displacements
+
+    def multiplets(self):
+        """[(mean pressure, l, multiplicity, mean l_fraction)], one per multiplet."""
+        out, seen = [], set()
+        for m in self.levels:
+            key = m["group"]
+            if key in seen:
+                continue
+            seen.add(key)
+            g = [x for x in self.levels if x["group"] == key]
+            out.append((float(np.mean([x["pressure"] for x in g])), g[0]["l"], len(g),
+                        float(np.mean([x["l_fraction"] for x in g]))))
+        return sorted(out)
+
+
+_FORM_CACHE: dict = {}
+
+
+def _forms(model):
+    """Compiled dK/dp form and the path-tangent Function z (cached per model)."""
+    key = id(model)
+    if key in _FORM_CACHE and _FORM_CACHE[key][0] is model:
+        return _FORM_CACHE[key][1:]
+    z = dolfinx.fem.Function(model.space, name="dstate_dp")
+    dK = ufl.derivative(model.jacobian_form, model.state, z) + ufl.derivative(model.dvolume_form, model.state)
+    form = dolfinx.fem.form(dK)
+    _FORM_CACHE[key] = (model, form, z)
+    return form, z
+
+
+def _dK_dp_central_difference(model, z, K, fd_strain):
+    """-dK/dp by a central difference along the pre-buckling path (w0 + εz, p0 + ε)."""
+    from mpi4py import MPI
+
+    x0 = model.state.vector.copy()
+    p0 = float(model.pressure.value)
+    zmax = model.comm.allreduce(float(np.max(np.abs(z.x.array))) if z.x.array.size else 0.0, op=MPI.MAX)
+    eps = fd_strain * model.params.radius / max(zmax, 1e-300)
+    mats = []
+    for s in (+1.0, -1.0):
+        x0.copy(model.state.vector)
+        model.state.vector.axpy(s * eps, z.vector)
+        model.state.x.scatter_forward()
+        model.pressure.value = p0 + s * eps
+        mats.append(model.assemble_jacobian())
+    x0.copy(model.state.vector)
+    model.state.x.scatter_forward()
+    model.pressure.value = p0
+    x0.destroy()
+    Bm = mats[1]
+    Bm.axpy(-1.0, mats[0], structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+    Bm.scale(1.0 / (2 * eps))   # = -(K+ - K-)/(2ε); pin rows: 1 - 1 = 0
+    mats[0].destroy()
+    return Bm
+
+
+class _RigidRemover:
+    """u <- u - (t + ω × x), its L2 projection on the rigid motions removed.
+
+    The pins make each eigenvector the continuum mode plus the rigid motion
+    that zeroes the pinned dofs (rigid motions are in the kernel of K and B),
+    and a translation would show up as l = 1 normal content."""
+
+    def __init__(self, mesh, V, dx):
+        from mpi4py import MPI
+
+        self.comm, self.MPI = mesh.comm, MPI
+        x = ufl.SpatialCoordinate(mesh)
+        self.u = dolfinx.fem.Function(V)
+        f = dolfinx.fem.form
+        red = self._red
+        self.area = red(f(1.0 * dx))
+        self.J = np.array([[red(f(((ufl.dot(x, x) if i == j else 0) - x[i] * x[j]) * dx)) for j in range(3)]
+                           for i in range(3)])
+        xc = ufl.cross(x, self.u)
+        self.ft = [f(self.u[i] * dx) for i in range(3)]
+        self.fm = [f(xc[i] * dx) for i in range(3)]
+        self.X = V.tabulate_dof_coordinates()
+
+    def _red(self, form):
+        return self.comm.allreduce(dolfinx.fem.assemble_scalar(form), op=self.MPI.SUM)
+
+    def __call__(self, u):
+        self.u.x.array[:] = u.x.array
+        t = np.array([self._red(g) for g in self.ft]) / self.area
+        om = np.linalg.solve(self.J, np.array([self._red(g) for g in self.fm]))
+        a = u.x.array.reshape(-1, 3)
+        a -= t[None, :] + np.cross(om[None, :], self.X[: len(a)])
+        return t, om
+
+
+def _output_function(mesh, u):
+    """u (P2 vector) in a vector space of the geometry degree (XDMF writes those)."""
+    deg = mesh.geometry.cmap.degree
+    if u.function_space.ufl_element().degree() == deg:
+        return u
+    V = dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", deg), dim=3)
+    out = dolfinx.fem.Function(V, name=u.name)
+    out.interpolate(u)
+    return out
+
+
+def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | None = None,
+                    multiplet_tol: float = 0.01, tol: float = 1e-10, petsc_options=None,
+                    extra: int = 4, method: str = "difference", fd_strain: float = 1e-5) -> BucklingResult:
+    """The lowest ``nmodes`` critical pressures (above p0) of ``model`` at its current state.
+
+    The model's state must be an equilibrium at pressure p0 = model.pressure.value
+    (for a stress-free rest sphere: the rest state, p0 = 0).  ``target`` is the
+    shift of the shift-and-invert, as Δp (0: the smallest |Δp|).  Each mode
+    is classified by its normal displacement (:class:`HarmonicProjector`,
+    l ≤ lmax; default from γ).  Modes with dominant l ≤ 1 are not buckling
+    (translation / membrane modes at p ~ Y/R) and are dropped.
+
+    method: "difference" (default): dK/dp = [K(w0 + εz, p0 + ε) - K(w0 - εz, p0 - ε)]/(2ε),
+    reusing the compiled tangent (error O(ε²); ε set so that ε·max|z| = fd_strain·R);
+    "exact": the UFL third derivative (exact, but ffcx 0.5 takes minutes to compile it).
+    """
+    from fem_shells.solvers.newton import LinearSolver
+
+    t0 = time.perf_counter()
+    timings = {}
+    p0 = float(model.pressure.value)
+    nmodes = int(nmodes)
+    if nmodes <= 0:
+        return BucklingResult([], [], p0)
+    if method == "exact":
+        form, z = _forms(model)
+    else:
+        form, z = None, dolfinx.fem.Function(model.space, name="dstate_dp")
+    timings["compile"] = time.perf_counter() - t0
+
+    t = time.perf_counter()
+    K = model.assemble_jacobian()
+    rhs = model.assemble_dvolume()
+    rhs.scale(-1.0)
+    lin = LinearSolver(model.comm, K, petsc_options=petsc_options, prefix="fem_shells_buckling_path_")
+    lin.solve(rhs, z.vector)
+    z.x.scatter_forward()
+    lin.destroy()
+    if method == "exact":
+        B = dolfinx.fem.petsc.assemble_matrix(form, model.bcs, diagonal=0.0)
+        B.assemble()
+        B.scale(-1.0)
+    else:
+        B = _dK_dp_central_difference(model, z, K, fd_strain)
+    timings["assemble"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    res = generalized_eigen(K, B, nmodes + extra, target=target, tol=tol, filter=lambda lam: lam > 0,
+                            prefix="fem_shells_buckling_")
+    timings["eigensolve"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    if lmax is None:
+        g = model.params.gamma
+        lmax = int(min(40, 3 * g**0.25 + 8)) if math.isfinite(g) else 20
+    proj = HarmonicProjector(model.mesh, lmax)
+    w = dolfinx.fem.Function(model.space)
+    rigid = _RigidRemover(model.mesh, model.u_space[1], model.dx)
+    modes, ls, fr, ps, rs = [], [], [], [], []
+    for lam, vec, r in zip(res.values, res.vectors, res.residuals):
+        vec.copy(w.vector)
+        w.x.scatter_forward()
+        u = w.sub(0).collapse() if model.has_bending else w.copy()
+        rigid(u)
+        l, f = proj.classify(u)
+        if l <= 1:
+            continue
+        nrm = math.sqrt(model.comm.allreduce(float(np.sum(u.x.array[:u.function_space.dofmap.index_map.size_local * 3] ** 2)), op=__import__("mpi4py").MPI.SUM))
+        u.x.array[:] /= nrm if nrm > 0 else 1.0
+        modes.append(u); ls.append(l); fr.append(f); ps.append(p0 + float(lam)); rs.append(float(r))
+    for v in res.vectors:
+        v.destroy()
+    K.destroy(); B.destroy(); rhs.destroy()
+    order = np.argsort(ps, kind="stable")[:nmodes]
+    ps = [ps[i] for i in order]; ls = [ls[i] for i in order]; fr = [fr[i] for i in order]
+    modes = [modes[i] for i in order]; rs = [rs[i] for i in order]
+    groups = group_multiplets(ps, ls, multiplet_tol)
+    levels = [None] * len(ps)
+    for gi, g in enumerate(groups):
+        for i in g:
+            levels[i] = {"pressure": ps[i], "l": ls[i], "l_fraction": fr[i], "multiplicity": len(g),
+                         "group": gi}
+    outs = []
+    for i, u in enumerate(modes):
+        u.name = f"mode_{i}"
+        outs.append(_output_function(model.mesh, u))
+    timings["classify"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+    dofs = model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs
+    return BucklingResult(levels, outs, p0, rs, timings, dofs, modes)
+
+
+def displacement_mass_matrix(model):
+    """Mass matrix of the displacement dofs only (zero on σ and on the pins)."""
+    if model.has_bending:
+        u, _ = ufl.split(ufl.TrialFunction(model.space))
+        v, _ = ufl.split(ufl.TestFunction(model.space))
+    else:
+        u, v = ufl.TrialFunction(model.space), ufl.TestFunction(model.space)
+    M = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(ufl.inner(u, v) * model.dx), model.bcs,
+                                          diagonal=0.0)
+    M.assemble()
+    return M
+
+
+def tangent_eigenvalues(model, nev: int = 6, target: float = 0.0, tol: float = 1e-10):
+    """The ``nev`` eigenvalues μ nearest ``target`` of K x = μ M_u x at the current state
+    (K the mixed tangent, M_u the displacement mass matrix: the eigenvalues of the
+    condensed displacement Hessian; the σ dofs and pins are infinite).  Negative μ mean
+    instability.  Returns (values ascending, EigenResult)."""
+    K = model.assemble_jacobian()
+    M = displacement_mass_matrix(model)
+    res = lowest_tangent_eigenvalues(K, nev, M, target=target, tol=tol)
+    K.destroy(); M.destroy()
+    return res.values, res

@@ -1,0 +1,110 @@
+"""Classification of shell modes by the spherical-harmonic content of their normal displacement.
+
+w = u · X/|X| is interpolated into scalar P2 and projected on the real,
+orthonormal spherical harmonics Y_lm(X/|X|) (l ≤ lmax) in the L2 inner
+product of the reference surface (P2 mass matrix, so the coefficients are
+c_lm = ∫ w Y_lm dA / R²).  The fraction of the mode's norm in level l is
+Σ_m c_lm² / (∫ w² dA / R²); the dominant l is the level with the largest
+fraction.  Modes are grouped into multiplets: equal dominant l and
+pressures within a relative tolerance.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+from scipy.special import sph_harm
+
+import dolfinx
+import dolfinx.fem
+import dolfinx.fem.petsc
+
+__all__ = ["real_spherical_harmonics", "HarmonicProjector", "group_multiplets"]
+
+
+def real_spherical_harmonics(lmax: int, points: np.ndarray) -> np.ndarray:
+    """(n, (lmax+1)²) array of orthonormal real Y_lm at the directions of ``points``
+    (column l² + l + m for m = -l..l)."""
+    p = np.asarray(points, dtype=float)
+    r = np.linalg.norm(p, axis=1)
+    r[r == 0] = 1.0
+    polar = np.arccos(np.clip(p[:, 2] / r, -1.0, 1.0))
+    azim = np.arctan2(p[:, 1], p[:, 0])
+    out = np.empty((len(p), (lmax + 1) ** 2))
+    for l in range(lmax + 1):
+        for m in range(0, l + 1):
+            y = sph_harm(m, l, azim, polar)
+            if m == 0:
+                out[:, l * l + l] = y.real
+            else:
+                s = math.sqrt(2.0) * (-1) ** m
+                out[:, l * l + l + m] = s * y.real
+                out[:, l * l + l - m] = s * y.imag
+    return out
+
+
+class HarmonicProjector:
+    """Spherical-harmonic content of the normal component of displacement fields on ``mesh``.
+
+    HarmonicProjector(mesh, lmax, quadrature_degree=6)
+    .normal_component(u) -> scalar P2 Function w = u·X/|X|
+    .power(u) -> (fractions[l], coefficients[(lmax+1)²], norm²) on every rank
+    .classify(u) -> (dominant l, fraction in it)
+    """
+
+    def __init__(self, mesh, lmax: int, quadrature_degree: int = 6):
+        self.mesh = mesh
+        self.lmax = int(lmax)
+        self.V = dolfinx.fem.FunctionSpace(mesh, ("Lagrange", 2))
+        x = ufl.SpatialCoordinate(mesh)
+        self._N = x / ufl.sqrt(ufl.dot(x, x))
+        w, v = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
+        dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": quadrature_degree})
+        self.M = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(w * v * dx))
+        self.M.assemble()
+        self._area = mesh.comm.allreduce(
+            dolfinx.fem.assemble_scalar(dolfinx.fem.form(1.0 * dx)), op=MPI.SUM)
+        self.radius = math.sqrt(self._area / (4 * math.pi))
+        nown = self.V.dofmap.index_map.size_local
+        self._Y = real_spherical_harmonics(self.lmax, self.V.tabulate_dof_coordinates()[:nown])
+        self._w = dolfinx.fem.Function(self.V, name="w")
+        self._Mw = self.M.createVecLeft()
+
+    def normal_component(self, u) -> dolfinx.fem.Function:
+        expr = dolfinx.fem.Expression(ufl.dot(u, self._N), self.V.element.interpolation_points())
+        self._w.interpolate(expr)
+        return self._w
+
+    def power(self, u):
+        w = self.normal_component(u)
+        self.M.mult(w.vector, self._Mw)
+        norm2 = w.vector.dot(self._Mw) / self.radius**2
+        nown = self.V.dofmap.index_map.size_local
+        c = self._Y.T @ self._Mw.array_r[:nown] / self.radius**2
+        c = self.mesh.comm.allreduce(c, op=MPI.SUM)
+        per_l = np.array([np.sum(c[l * l:(l + 1) ** 2] ** 2) for l in range(self.lmax + 1)])
+        return per_l / norm2 if norm2 > 0 else per_l * 0, c, norm2
+
+    def classify(self, u):
+        frac, _, _ = self.power(u)
+        l = int(np.argmax(frac))
+        return l, float(frac[l])
+
+
+def group_multiplets(pressures, ls, rel_tol: float = 0.01):
+    """Group modes (sorted by pressure) into multiplets: same dominant l and pressure within
+    ``rel_tol`` of the multiplet's mean.  Returns a list of index lists."""
+    groups: list[list[int]] = []
+    for i in np.argsort(pressures, kind="stable"):
+        p, l = pressures[i], ls[i]
+        for g in groups:
+            if ls[g[0]] == l:
+                mean = float(np.mean([pressures[j] for j in g]))
+                if abs(p - mean) <= rel_tol * abs(mean):
+                    g.append(int(i))
+                    break
+        else:
+            groups.append([int(i)])
+    return groups

@@ -1,0 +1,118 @@
+"""SLEPc eigenvalue solvers that know nothing of shells.
+
+generalized_eigen(A, B, nev, target)
+    A x = λ B x by shift-and-invert about ``target`` with a MUMPS LU of
+    A - target·B.  Neither A nor B need be definite (the HHJ tangent is a
+    saddle point, B = -dK/dp is indefinite and singular on the moment
+    dofs), so the problem is posed as GNHEP (non-Hermitian generalised): a
+    Hermitian type (GHEP) needs B positive semidefinite, and GHIEP (indefinite
+    B) is less robust in SLEPc 3.18 than Krylov–Schur on the non-Hermitian
+    form.  The eigenvalues of the symmetric pencil are real; any imaginary
+    parts are returned so that a caller can check them.  Rows of constrained
+    dofs must carry 1 on A's diagonal and 0 in B (dolfinx
+    ``assemble_matrix(..., bcs, diagonal=0.0)`` for B): they become infinite
+    eigenvalues, i.e. θ = 1/(λ - target) = 0 after the shift-and-invert,
+    and are never returned.  So do the dofs on which B vanishes (moments).
+
+lowest_tangent_eigenvalues(K, nev, M=None)
+    The eigenvalues of K nearest ``target`` (default 0): K x = μ M x, M a
+    mass matrix (possibly singular, e.g. only on displacement dofs: then the
+    eigenvalues are those of the Schur complement of K on them), or the
+    standard problem if M is None.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from petsc4py import PETSc
+from slepc4py import SLEPc
+
+_COUNTER = itertools.count()
+
+
+@dataclass
+class EigenResult:
+    """Converged eigenpairs: ``values`` (real parts, sorted as asked), ``imag``,
+    ``vectors`` (PETSc Vecs, real parts), ``residuals`` (relative, ||Ax-λBx||/(|λ|·||x||)),
+    ``iterations``, ``nconv``."""
+
+    values: np.ndarray
+    imag: np.ndarray
+    vectors: list
+    residuals: np.ndarray
+    iterations: int
+    nconv: int
+
+
+def _lu_options(prefix):
+    """MUMPS LU for the shift-and-invert solves (options under ``prefix``st_)."""
+    db = PETSc.Options()
+    for k, v in {"st_ksp_type": "preonly", "st_pc_type": "lu", "st_pc_factor_mat_solver_type": "mumps",
+                 "st_mat_mumps_icntl_14": 80,  # workspace headroom for indefinite pivoting
+                 "st_mat_mumps_icntl_24": 1,   # null pivot detection
+                 }.items():
+        if not db.hasName(prefix + k):
+            db[prefix + k] = v
+
+
+def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, ncv: int | None = None,
+                      max_it: int = 500, problem_type: str = "gnhep", sort: str = "real",
+                      filter=None, prefix: str | None = None) -> EigenResult:
+    """``nev`` eigenpairs of A x = λ B x nearest ``target`` (shift-and-invert, MUMPS).
+
+    sort: "real" (ascending λ) or "distance" (ascending |λ - target|).
+    filter: optional callable λ -> bool applied before sorting (e.g. λ > 0).
+    ``prefix``: PETSc options prefix (``-<prefix>eps_...`` overrides apply).
+    """
+    comm = A.getComm()
+    eps = SLEPc.EPS().create(comm)
+    eps.setOperators(A, B)
+    types = {"gnhep": SLEPc.EPS.ProblemType.GNHEP, "ghep": SLEPc.EPS.ProblemType.GHEP,
+             "ghiep": SLEPc.EPS.ProblemType.GHIEP, "nhep": SLEPc.EPS.ProblemType.NHEP,
+             "hep": SLEPc.EPS.ProblemType.HEP}
+    ptype = problem_type if B is not None else {"gnhep": "nhep", "ghep": "hep"}.get(problem_type, problem_type)
+    eps.setProblemType(types[ptype])
+    eps.setType(SLEPc.EPS.Type.KRYLOVSCHUR)
+    eps.setTarget(target)
+    eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
+    eps.setDimensions(nev=nev, ncv=ncv if ncv else max(2 * nev + 10, nev + 20))
+    eps.setTolerances(tol=tol, max_it=max_it)
+    st = eps.getST()
+    st.setType(SLEPc.ST.Type.SINVERT)
+    st.setShift(target)
+    prefix = prefix or f"fem_shells_eig{next(_COUNTER)}_"
+    _lu_options(prefix)
+    eps.setOptionsPrefix(prefix)
+    eps.setFromOptions()
+    eps.solve()
+    nconv = eps.getConverged()
+    vals, imag, vecs, res = [], [], [], []
+    vr = A.createVecRight()
+    vi = A.createVecRight()
+    for i in range(nconv):
+        lam = eps.getEigenpair(i, vr, vi)
+        if filter is not None and not filter(lam.real):
+            continue
+        vals.append(lam.real)
+        imag.append(lam.imag)
+        vecs.append(vr.copy())
+        res.append(eps.computeError(i, SLEPc.EPS.ErrorType.RELATIVE))
+    vr.destroy(); vi.destroy()
+    its = eps.getIterationNumber()
+    eps.destroy()
+    vals = np.asarray(vals)
+    key = vals if sort == "real" else np.abs(vals - target)
+    order = np.argsort(key, kind="stable")
+    return EigenResult(vals[order], np.asarray(imag)[order], [vecs[i] for i in order],
+                       np.asarray(res)[order], its, nconv)
+
+
+def lowest_tangent_eigenvalues(K, nev: int, M=None, target: float = 0.0, tol: float = 1e-10,
+                               prefix: str | None = None) -> EigenResult:
+    """The ``nev`` eigenvalues μ of K x = μ M x (or K x = μ x) nearest ``target``, by
+    real part ascending.  With the constrained rows of K = identity rows and of M = 0
+    the constraints are infinite and not returned."""
+    return generalized_eigen(K, M, nev, target=target, tol=tol, sort="real", prefix=prefix,
+                             problem_type="gnhep")
