@@ -1,0 +1,107 @@
+# # Buckling modes of a stress-free spherical shell
+#
+# This demo computes the linear buckling levels of a perfect sphere under
+# a follower pressure, classifies each mode by the spherical harmonic
+# content of its normal displacement, compares the critical pressures with
+# the mode-by-mode theory of `fem_shells.theory` and renders one mode of
+# each of the first levels, coloured by its normal displacement.
+#
+# Run it serially (`/usr/bin/python3 demos/buckling_modes.py`); `--small`
+# (or `FEM_SHELLS_DEMO_SMALL=1`) uses a coarse mesh for the tests.
+#
+# Rendering: pyvista is not installed in this environment, so the
+# pictures are drawn with matplotlib's `plot_trisurf` (Agg, off screen).
+
+# +
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+from scipy.spatial import cKDTree
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fem_shells import theory  # noqa: E402
+from fem_shells.buckling_analysis import linear_buckling  # noqa: E402
+from fem_shells.mesh import sphere_mesh  # noqa: E402
+from fem_shells.shell import ShellModel, ShellParameters  # noqa: E402
+
+small = "--small" in sys.argv or os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
+# -
+
+# ## Parameters
+# Föppl–von Kármán number γ = Y R²/κ = 1000 (h/R ≈ 0.1), ν = 1/3, R = 1,
+# rest curvature = the sphere's (stress free at p = 0).
+
+gamma = 1e3
+size = 0.3 if small else 0.15
+params = ShellParameters.from_gamma(gamma)
+pc = params.critical_pressure
+levels_th = theory.buckling_levels(params.young, params.poisson, params.bending, 1.0, nlevels=3)
+nmodes = sum(m for _, _, m in levels_th)
+
+# ## Model and linear buckling
+# The rest state is the equilibrium at p = 0, so no Newton solve is needed.
+
+t0 = time.perf_counter()
+mesh = sphere_mesh(1.0, size, 2, comm=MPI.COMM_WORLD)
+model = ShellModel(mesh, params)
+result = linear_buckling(model, nmodes)
+wall = time.perf_counter() - t0
+
+lines = []
+for p, l, mult, frac in result.multiplets():
+    p_l = theory.buckling_pressure_l(l, params.young, params.poisson, params.bending, 1.0)
+    lines.append(f"l = {l:2d}  x{mult:2d}  p/p_c = {p / pc:.5f}  theory {p_l / pc:.5f}  "
+                 f"error {p / p_l - 1:+.2e}  l-fraction {frac:.4f}")
+summary = (f"h/R = {size}, {result.dofs} dofs, wall {wall:.1f} s "
+           f"(eigen-solve {result.timings['eigensolve']:.1f} s)")
+if MPI.COMM_WORLD.rank == 0:
+    print(summary)
+    print("\n".join(lines))
+
+# ## Rendering
+# One mode per level: the reference sphere displaced by 0.15 R × mode
+# (normalised to unit max displacement), coloured by u·N.
+
+# +
+if MPI.COMM_WORLD.size == 1:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = mesh.geometry.x
+    tri = mesh.geometry.dofmap.array.reshape(-1, mesh.geometry.dofmap.num_nodes)[:, :3]
+    tri = np.unique(tri, axis=0)
+    verts = np.unique(tri)
+    shown = {}
+    for m, u in zip(result.levels, result.raw_modes):
+        shown.setdefault(m["l"], (m, u))
+    n = len(shown)
+    fig = plt.figure(figsize=(4 * n, 4.3))
+    for k, (l, (m, u)) in enumerate(sorted(shown.items(), key=lambda kv: kv[1][0]["pressure"])):
+        X = u.function_space.tabulate_dof_coordinates()
+        idx = cKDTree(X).query(x[verts])[1]
+        U = np.zeros_like(x)
+        U[verts] = u.x.array.reshape(-1, 3)[idx]
+        U /= np.abs(U).max()
+        N = x / np.linalg.norm(x, axis=1)[:, None]
+        w = np.sum(U * N, axis=1)
+        y = x + 0.15 * U
+        ax = fig.add_subplot(1, n, k + 1, projection="3d")
+        surf = ax.plot_trisurf(y[:, 0], y[:, 1], y[:, 2], triangles=tri, cmap="coolwarm",
+                               linewidth=0, antialiased=False)
+        surf.set_array(w[tri].mean(axis=1))
+        surf.set_clim(-1, 1)
+        ax.set_box_aspect((1, 1, 1)); ax.set_axis_off()
+        ax.set_title(f"l = {l} (x{m['multiplicity']}),  p_l/p_c = {m['pressure'] / pc:.4f}")
+    fig.suptitle(f"Buckling modes of a stress-free sphere, γ = {gamma:g} (colour: u·N)")
+    out = ROOT / "docs" / ("buckling_modes_small.png" if small else "buckling_modes.png")
+    fig.savefig(out, dpi=100)
+    (out.with_suffix(".txt")).write_text(summary + "\n" + "\n".join(lines) + "\n")
+    print("wrote", out)
+# -

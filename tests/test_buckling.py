@@ -1,0 +1,128 @@
+"""Linear buckling of the stress-free sphere against the mode-by-mode theory (fem_shells.theory)."""
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from fem_shells import theory
+from fem_shells.buckling_analysis import linear_buckling, tangent_eigenvalues
+from fem_shells.mesh import sphere_mesh
+from fem_shells.shell import ShellModel, ShellParameters
+from fem_shells.solvers.buckling import generalized_eigen
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: test meshes: (γ, element size / R)
+TEST_MESH = {1e3: 0.15, 1e4: 0.1}
+
+
+def run(gamma, size, nmodes, radius=1.0, comm=MPI.COMM_WORLD, **kw):
+    mesh = sphere_mesh(radius, size * radius, 2, comm=comm)
+    par = ShellParameters.from_gamma(gamma, radius=radius)
+    model = ShellModel(mesh, par)
+    return par, model, linear_buckling(model, nmodes, **kw)
+
+
+def theory_p(par, l):
+    return theory.buckling_pressure_l(l, par.young, par.poisson, par.bending, par.radius)
+
+
+def test_generalized_eigen_small_pencil():
+    """A x = λ B x with B singular and a constrained row: only the finite eigenvalues come out."""
+    n = 6
+    A = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
+    B = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
+    a = [2.0, -3.0, 5.0, 1.0, 7.0, 4.0]   # indefinite A
+    b = [1.0, -1.0, 0.5, 0.0, 0.0, 2.0]   # singular, indefinite B
+    for i in range(n):
+        A[i, i] = a[i]
+        B[i, i] = b[i]
+    A.assemble(); B.assemble()
+    res = generalized_eigen(A, B, 4, target=0.0)
+    assert np.allclose(np.sort(res.values), np.sort([2.0, 3.0, 10.0, 2.0]), rtol=1e-10)
+    assert np.all(np.abs(res.imag) < 1e-10)
+
+
+def _levels(result):
+    return {l: (p, m, f) for p, l, m, f in result.multiplets()}
+
+
+@pytest.mark.parametrize("gamma", [1e3, pytest.param(1e4, marks=pytest.mark.slow)])
+def test_levels_match_theory(gamma):
+    """Lowest four l-levels: p_l within 1% of the formula, multiplicity 2l+1, spread < 1%,
+    no l = 0 or 1 among them."""
+    par = ShellParameters.from_gamma(gamma)
+    expected = theory.buckling_levels(par.young, par.poisson, par.bending, 1.0, nlevels=4)
+    nmodes = sum(m for _, _, m in expected)
+    par, model, res = run(gamma, TEST_MESH[gamma], nmodes)
+    assert all(m["l"] >= 2 for m in res.levels)
+    got = _levels(res)
+    for p_th, l, mult in expected:
+        assert l in got, f"level l={l} missing: {res.multiplets()}"
+        p, m, frac = got[l]
+        assert m == 2 * l + 1
+        assert abs(p / p_th - 1) < 0.01
+        ps = [x["pressure"] for x in res.levels if x["l"] == l]
+        assert (max(ps) - min(ps)) / p < 0.01
+        assert frac > 0.95
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("radius", [1.0, 0.62])
+def test_minimum_at_gamma_1e4(radius):
+    """The lowest level: within 1% of the formula's minimum, which is p_c (1 + O(1/sqrt γ)):
+    the exact linearisation lies 3.2% below 4 sqrt(κY)/R² at γ = 10^4 (docs/theory.md)."""
+    gamma = 1e4
+    par = ShellParameters.from_gamma(gamma, radius=radius)
+    p_th, l, mult = theory.buckling_levels(par.young, par.poisson, par.bending, radius, nlevels=1)[0]
+    par, model, res = run(gamma, TEST_MESH[gamma], mult, radius=radius)
+    p0 = res.levels[0]["pressure"]
+    assert res.levels[0]["l"] in (9, 10)
+    assert abs(p0 / p_th - 1) < 0.01
+    assert abs(p0 / par.critical_pressure - 1) < 4.5 / math.sqrt(gamma)
+
+
+def test_convergence_rate():
+    """Error of the lowest level vs h: fitted rate at least the benchmark's (docs/buckling_rate.json)."""
+    gamma, sizes = 1e3, [0.4, 0.3, 0.2]
+    errs = []
+    for h in sizes:
+        par, model, res = run(gamma, h, 11)
+        lv = res.levels[0]
+        errs.append(abs(lv["pressure"] / theory_p(par, lv["l"]) - 1))
+    rate = np.polyfit(np.log(sizes), np.log(errs), 1)[0]
+    ref = ROOT / "docs" / "buckling_rate.json"
+    expected = json.loads(ref.read_text())["rate"] if ref.exists() else 2.0
+    assert errs[-1] < errs[0]
+    assert rate > expected - 0.5, (rate, errs)
+
+
+def test_tangent_eigenvalues_positive_at_rest():
+    par, model, _ = run(1e3, 0.3, 0)
+    vals, res = tangent_eigenvalues(model, 4)
+    assert len(vals) >= 4 and np.all(vals > 0)
+
+
+@pytest.mark.mpi
+def test_mpi_agrees(run_mpi, tmp_path):
+    script = tmp_path / "b.py"
+    out = tmp_path / "b.json"
+    script.write_text(f"""
+import json
+from mpi4py import MPI
+import sys; sys.path.insert(0, {str(ROOT)!r})
+from tests.test_buckling import run
+par, model, res = run(1e3, 0.3, 11)
+if MPI.COMM_WORLD.rank == 0:
+    json.dump([m["pressure"] for m in res.levels], open({str(out)!r}, "w"))
+""")
+    proc = run_mpi([script])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    par_p = json.loads(out.read_text())
+    par, model, res = run(1e3, 0.3, 11, comm=MPI.COMM_SELF)
+    ser = [m["pressure"] for m in res.levels]
+    assert np.allclose(par_p, ser, rtol=1e-6)
