@@ -305,19 +305,20 @@ def alm_radial(r_func, lmax: int = 12, n: int = 64) -> list[np.ndarray]:
 # Invariants and JSON form
 # --------------------------------------------------------------------------
 
-def invariants(alm: list[np.ndarray], noise_floor: float = NOISE_FLOOR):
-    """(Q, W) lists for l = 0..lmax.
+def invariants(alm: list[np.ndarray], noise_floor=NOISE_FLOOR):
+    """(Q, W) lists for l = 0..lmax; ``noise_floor`` a number or one per l.
 
     Q_l = (Σ_m|a_lm|²/(2l+1))^{1/2} / a_00; W_l = wl_value(l, a_l) for even
     l, 0.0 for odd l (the 3j symbol (l l l; ·) is odd under exchange of two
     columns when 3l is odd, the product a a a is even: the sum cancels), and
     None where l > 0 and Q_l < noise_floor (W_l is 0/0 there)."""
     a00 = alm[0][0].real
+    floors = np.broadcast_to(np.asarray(noise_floor, dtype=float), (len(alm),))
     q, w = [], []
     for l, a in enumerate(alm):
         ql = math.sqrt(float(np.sum(np.abs(a) ** 2)) / (2 * l + 1)) / a00
         q.append(ql)
-        if l > 0 and ql < noise_floor:
+        if l > 0 and ql < floors[l]:
             w.append(None)
         elif l % 2:
             w.append(0.0)
@@ -326,28 +327,43 @@ def invariants(alm: list[np.ndarray], noise_floor: float = NOISE_FLOOR):
     return q, w
 
 
-def spectrum(alm: list[np.ndarray], noise_floor: float = NOISE_FLOOR) -> dict:
+def spectrum(alm: list[np.ndarray], noise_floor=NOISE_FLOOR) -> dict:
     """JSON-ready {"l": [...], "Q": [...], "W": [...]} (W entries may be None)."""
     q, w = invariants(alm, noise_floor)
     return {"l": list(range(len(alm))), "Q": q, "W": w}
 
 
+MESH_NOISE_FACTOR = 10.0
+"""With a displacement, W_l is undefined unless Q_l exceeds MESH_NOISE_FACTOR
+times the Q_l of the reference mesh itself: the discrete sphere is not round
+(P2 geometry: Q_l ~ h^4), and below that level W_l measures the mesh."""
+
+
 def spectrum_of_mesh(points, cells, displacement=None, estimator: str = "surface",
-                     lmax: int = 12, noise_floor: float = NOISE_FLOOR,
+                     lmax: int = 12, noise_floor=None,
                      quadrature: int | str = "radon7", weights: str = "solid_angle") -> dict:
     """Spectrum of the shape points + displacement (points: reference nodes).
 
     ``surface``: alm_surface with ``weights``; ``vertex``: alm_vertex over
-    the nodes the cells use (P2 edge nodes included)."""
+    the nodes the cells use (P2 edge nodes included). ``noise_floor`` None:
+    NOISE_FLOOR, raised per l to MESH_NOISE_FACTOR × Q_l(reference mesh)
+    when a displacement is given."""
     points = np.asarray(points, dtype=float)
     cells = np.asarray(cells, dtype=np.int64)
-    phi = points if displacement is None else points + np.asarray(displacement, dtype=float)
-    if estimator == "surface":
-        alm = alm_surface(points, cells, phi, lmax=lmax, quadrature=quadrature, weights=weights)
-    elif estimator == "vertex":
-        alm = alm_vertex(phi[np.unique(cells)], lmax)
-    else:
+
+    def alm_of(phi):
+        if estimator == "surface":
+            return alm_surface(points, cells, phi, lmax=lmax, quadrature=quadrature, weights=weights)
+        if estimator == "vertex":
+            return alm_vertex(phi[np.unique(cells)], lmax)
         raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
+
+    if displacement is None:
+        return spectrum(alm_of(points), NOISE_FLOOR if noise_floor is None else noise_floor)
+    alm = alm_of(points + np.asarray(displacement, dtype=float))
+    if noise_floor is None:
+        reference_q, _ = invariants(alm_of(points), np.inf)
+        noise_floor = np.maximum(NOISE_FLOOR, MESH_NOISE_FACTOR * np.asarray(reference_q))
     return spectrum(alm, noise_floor)
 
 

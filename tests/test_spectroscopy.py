@@ -347,3 +347,15 @@ def test_shape_spectrum_from_dolfinx_xdmf(tmp_path, degree):
     # amplified in W_l by 1/Q_l (Q_l down to ~1e-4 here)
     assert_same_spectrum(in_memory, expect, tol=1e-11)
     assert_same_spectrum(sp.shape_spectrum_from_file(tmp_path), expect, tol=1e-11)
+
+
+def test_mesh_noise_floor_hides_w_of_a_round_state_only():
+    """A uniformly scaled discrete sphere has the mesh's own Q_l: every W_l (l > 0) is
+    undefined; an l = 4 bump of 1e-3 stands far above that floor and W_4 is reported."""
+    x, cells = pl.icosphere(3, p2=True)
+    round_state = sp.spectrum_of_mesh(x, cells, 0.1 * x)
+    assert all(w is None for w in round_state["W"][1:])
+    r = np.linalg.norm(x, axis=1)
+    bump = 1e-3 * np.real(sp.sph_harm_cs(4, 0, np.arccos(x[:, 2] / r), np.arctan2(x[:, 1], x[:, 0])))
+    bumped = sp.spectrum_of_mesh(x, cells, x * bump[:, None])
+    assert bumped["W"][4] is not None and abs(bumped["W"][4]) > 0.1
