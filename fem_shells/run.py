@@ -180,7 +180,7 @@ def model_shape_arrays(model):
     x = mesh.geometry.x[:nloc]
     gnodes = mesh.geometry.index_map().local_to_global(np.arange(len(mesh.geometry.x), dtype=np.int32))
     ncells = mesh.topology.index_map(2).size_local
-    dofmap = mesh.geometry.dofmap.array.reshape(-1, mesh.geometry.dofmap.num_nodes)
+    dofmap = _geometry_dofmap(mesh)
     cells = gnodes[dofmap[:ncells]]
     # displacement at geometry nodes: P2 on a P2 mesh shares the node set; evaluate by interpolation
     disp = _values_at_geometry_nodes(u, mesh)[:nloc]
@@ -195,6 +195,12 @@ def model_shape_arrays(model):
     return X, np.vstack([p[3] for p in parts]), D
 
 
+def _geometry_dofmap(mesh):
+    """(cells, nodes per cell) array of local geometry node indices."""
+    adj = mesh.geometry.dofmap
+    return adj.array.reshape(-1, len(adj.links(0)))
+
+
 def _values_at_geometry_nodes(u, mesh):
     """u evaluated at every (local) geometry node, by interpolating into a space with those nodes."""
     import dolfinx
@@ -206,7 +212,7 @@ def _values_at_geometry_nodes(u, mesh):
     w = dolfinx.fem.Function(V)
     w.interpolate(u)
     # map geometry nodes to dofs of V cell by cell (both use the same local node layout)
-    gdofs = mesh.geometry.dofmap.array.reshape(-1, mesh.geometry.dofmap.num_nodes)
+    gdofs = _geometry_dofmap(mesh)
     vdofs = V.dofmap.list.array.reshape(-1, V.dofmap.dof_layout.num_dofs)
     values = np.zeros((len(mesh.geometry.x), 3))
     arr = w.x.array.reshape(-1, 3)

@@ -80,3 +80,15 @@ def test_defected_scene_is_refused_until_the_metric_exists(tmp_path, capsys):
     assert main(["run", str(_scene(tmp_path, text)), "-o", str(tmp_path / "out")]) == 2
     assert "defects.layout" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_spectroscopy_of_the_final_state(tmp_path):
+    """A uniformly inflated membrane stays round: its spectrum is that of the mesh itself,
+    so every W_l (l > 0) is undefined, and the CLI reads the same spectrum back from disk."""
+    out = tmp_path / "out"
+    text = MEMBRANE + "[analysis.spectroscopy]\nlmax = 6\n"
+    assert main(["run", str(_scene(tmp_path, text)), "-o", str(out)]) == 0
+    spectrum = json.loads((out / "results.json").read_text())["spectroscopy"]
+    assert spectrum["l"] == list(range(7)) and spectrum["Q"][0] == 1.0
+    assert max(spectrum["Q"][1:]) < 1e-4
+    assert all(w is None for w in spectrum["W"][1:])
