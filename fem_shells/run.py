@@ -96,7 +96,7 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
         except SolverFailure as failure:
             results["failure"] = failure.report
             if scene["output"]["xdmf"]:  # the last converged state, to look at or restart from
-                io.write_xdmf(out / "shape.xdmf", model.mesh, [model.displacement()], comm)
+                _write_shape(out, model)
             log.error("%s", failure)
             raise
         computed.append("equilibrium")
@@ -115,10 +115,17 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
         results.flush()
     if scene["output"]["xdmf"]:
         with _timed(timings, "output"):
-            io.write_xdmf(out / "shape.xdmf", model.mesh, [model.displacement()], comm)
+            _write_shape(out, model)
     results.flush()
     log.info("results in %s", out / "results.json")
     return results.data
+
+
+def _write_shape(out: Path, model) -> None:
+    """``shape.xdmf``: the reference mesh and the P2 field "displacement" (warp by it in ParaView)."""
+    u = model.displacement()
+    u.name = "displacement"
+    io.write_xdmf(out / "shape.xdmf", model.mesh, [u], model.comm)
 
 
 def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:

@@ -92,3 +92,12 @@ def test_spectroscopy_of_the_final_state(tmp_path):
     assert spectrum["l"] == list(range(7)) and spectrum["Q"][0] == 1.0
     assert max(spectrum["Q"][1:]) < 1e-4
     assert all(w is None for w in spectrum["W"][1:])
+    import numpy as np
+    from fem_shells.spectroscopy import _read_shape, shape_spectrum_from_file
+
+    again = shape_spectrum_from_file(out, lmax=6)
+    assert again["Q"] == pytest.approx(spectrum["Q"], rel=1e-9, abs=1e-15)
+    x, _, u = _read_shape(out / "shape.xdmf", -1)  # the file carries the inflated shape
+    ratio = json.loads((out / "results.json").read_text())["equilibrium"]["volume_ratio"]
+    stretch = np.linalg.norm(x + u, axis=1) / np.linalg.norm(x, axis=1)
+    assert stretch == pytest.approx(np.full(len(x), ratio ** (1 / 3)), rel=1e-4)
