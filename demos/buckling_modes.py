@@ -10,7 +10,7 @@
 # (or `FEM_SHELLS_DEMO_SMALL=1`) uses a coarse mesh for the tests.
 #
 # Rendering: pyvista is not installed in this environment, so the
-# pictures are drawn with matplotlib's `plot_trisurf` (Agg, off screen).
+# pictures are drawn with matplotlib's mplot3d (Agg, off screen).
 
 # +
 import os
@@ -75,7 +75,7 @@ if MPI.COMM_WORLD.size == 1:
     import matplotlib.pyplot as plt
 
     x = mesh.geometry.x
-    tri = mesh.geometry.dofmap.array.reshape(-1, mesh.geometry.dofmap.num_nodes)[:, :3]
+    tri = mesh.geometry.dofmap.array.reshape(-1, len(mesh.geometry.dofmap.links(0)))[:, :3]
     tri = np.unique(tri, axis=0)
     verts = np.unique(tri)
     shown = {}
@@ -93,10 +93,11 @@ if MPI.COMM_WORLD.size == 1:
         w = np.sum(U * N, axis=1)
         y = x + 0.15 * U
         ax = fig.add_subplot(1, n, k + 1, projection="3d")
-        surf = ax.plot_trisurf(y[:, 0], y[:, 1], y[:, 2], triangles=tri, cmap="coolwarm",
-                               linewidth=0, antialiased=False)
-        surf.set_array(w[tri].mean(axis=1))
-        surf.set_clim(-1, 1)
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+        wc = w[tri].mean(axis=1)
+        colors = plt.get_cmap("coolwarm")(0.5 + 0.5 * wc / max(np.abs(wc).max(), 1e-300))
+        ax.add_collection3d(Poly3DCollection(y[tri], facecolors=colors, linewidths=0))
+        ax.set_xlim(-1.1, 1.1); ax.set_ylim(-1.1, 1.1); ax.set_zlim(-1.1, 1.1)
         ax.set_box_aspect((1, 1, 1)); ax.set_axis_off()
         ax.set_title(f"l = {l} (x{m['multiplicity']}),  p_l/p_c = {m['pressure'] / pc:.4f}")
     fig.suptitle(f"Buckling modes of a stress-free sphere, γ = {gamma:g} (colour: u·N)")

@@ -103,6 +103,11 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     its = eps.getIterationNumber()
     eps.destroy()
     vals = np.asarray(vals)
+    # keep the nev nearest the target (SLEPc may return more, e.g. the "infinite"
+    # eigenvalues of constrained rows when the space is exhausted)
+    near = np.argsort(np.abs(vals - target), kind="stable")[:nev]
+    vals, imag, res = vals[near], np.asarray(imag)[near], np.asarray(res)[near]
+    vecs = [vecs[i] for i in near]
     key = vals if sort == "real" else np.abs(vals - target)
     order = np.argsort(key, kind="stable")
     return EigenResult(vals[order], np.asarray(imag)[order], [vecs[i] for i in order],
