@@ -97,7 +97,12 @@ def test_spectroscopy_of_the_final_state(tmp_path):
 
     again = shape_spectrum_from_file(out, lmax=6)
     assert again["Q"] == pytest.approx(spectrum["Q"], rel=1e-9, abs=1e-15)
-    x, _, u = _read_shape(out / "shape.xdmf", -1)  # the file carries the inflated shape
+    x, _, u = _read_shape(out / "shape.xdmf", -1)  # the file carries the inflated shape:
     ratio = json.loads((out / "results.json").read_text())["equilibrium"]["volume_ratio"]
-    stretch = np.linalg.norm(x + u, axis=1) / np.linalg.norm(x, axis=1)
-    assert stretch == pytest.approx(np.full(len(x), ratio ** (1 / 3)), rel=1e-4)
+    # x + u = λ x + t (a uniform stretch, translated by the rigid-mode pins), λ³ = V/V0
+    A = np.zeros((3 * len(x), 4))
+    A[:, 0] = x.ravel()
+    A[:, 1:] = np.tile(np.eye(3), (len(x), 1))
+    fit, *_ = np.linalg.lstsq(A, (x + u).ravel(), rcond=None)
+    assert np.abs(A @ fit - (x + u).ravel()).max() < 1e-6
+    assert fit[0] == pytest.approx(ratio ** (1 / 3), rel=1e-6)
