@@ -6,11 +6,9 @@
 # the mode-by-mode theory of `fem_shells.theory` and renders one mode of
 # each of the first levels, coloured by its normal displacement.
 #
-# Run it serially (`/usr/bin/python3 demos/buckling_modes.py`); `--small`
-# (or `FEM_SHELLS_DEMO_SMALL=1`) uses a coarse mesh for the tests.
-#
-# Rendering: pyvista is not installed in this environment, so the
-# pictures are drawn with matplotlib's mplot3d (Agg, off screen).
+# Run it serially (`.venv/bin/python demos/buckling_modes.py`); `--small`
+# (or `FEM_SHELLS_DEMO_SMALL=1`) uses a coarse mesh for the tests; the
+# picture and a text summary go to `docs/` or `$FEM_SHELLS_DEMO_OUT`.
 
 # +
 import os
@@ -20,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
-from scipy.spatial import cKDTree
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -65,44 +62,21 @@ if MPI.COMM_WORLD.rank == 0:
     print("\n".join(lines))
 
 # ## Rendering
-# One mode per level: the reference sphere displaced by 0.15 R × mode
-# (normalised to unit max displacement), coloured by u·N.
+# One mode per level, rendered off screen with pyvista
+# (`fem_shells.plots.render_modes`): the reference sphere displaced by
+# 0.15 R × mode / max|mode|, coloured by the normal displacement u·N.
 
 # +
-if MPI.COMM_WORLD.size == 1:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+from fem_shells.plots import render_modes  # noqa: E402
 
-    x = mesh.geometry.x
-    tri = mesh.geometry.dofmap.array.reshape(-1, len(mesh.geometry.dofmap.links(0)))[:, :3]
-    tri = np.unique(tri, axis=0)
-    verts = np.unique(tri)
-    shown = {}
-    for m, u in zip(result.levels, result.raw_modes):
-        shown.setdefault(m["l"], (m, u))
-    n = len(shown)
-    fig = plt.figure(figsize=(4 * n, 4.3))
-    for k, (l, (m, u)) in enumerate(sorted(shown.items(), key=lambda kv: kv[1][0]["pressure"])):
-        X = u.function_space.tabulate_dof_coordinates()
-        idx = cKDTree(X).query(x[verts])[1]
-        U = np.zeros_like(x)
-        U[verts] = u.x.array.reshape(-1, 3)[idx]
-        U /= np.abs(U).max()
-        N = x / np.linalg.norm(x, axis=1)[:, None]
-        w = np.sum(U * N, axis=1)
-        y = x + 0.15 * U
-        ax = fig.add_subplot(1, n, k + 1, projection="3d")
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-        wc = w[tri].mean(axis=1)
-        colors = plt.get_cmap("coolwarm")(0.5 + 0.5 * wc / max(np.abs(wc).max(), 1e-300))
-        ax.add_collection3d(Poly3DCollection(y[tri], facecolors=colors, linewidths=0))
-        ax.set_xlim(-1.1, 1.1); ax.set_ylim(-1.1, 1.1); ax.set_zlim(-1.1, 1.1)
-        ax.set_box_aspect((1, 1, 1)); ax.set_axis_off()
-        ax.set_title(f"l = {l} (x{m['multiplicity']}),  p_l/p_c = {m['pressure'] / pc:.4f}")
-    fig.suptitle(f"Buckling modes of a stress-free sphere, γ = {gamma:g} (colour: u·N)")
-    out = ROOT / "docs" / ("buckling_modes_small.png" if small else "buckling_modes.png")
-    fig.savefig(out, dpi=100)
-    (out.with_suffix(".txt")).write_text(summary + "\n" + "\n".join(lines) + "\n")
+shown = {}
+for m, u in zip(result.levels, result.mode_functions):
+    shown.setdefault(m["l"], (m, u))
+panels = [(f"l = {l} (x{m['multiplicity']}), p_l/p_c = {m['pressure'] / pc:.4f}", u)
+          for l, (m, u) in sorted(shown.items(), key=lambda kv: kv[1][0]["pressure"])]
+if MPI.COMM_WORLD.size == 1:
+    out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "docs")) / "buckling_modes.png"
+    render_modes(panels, out, title=f"stress-free sphere, gamma = {gamma:g}; colour: u.N")
+    out.with_suffix(".txt").write_text(summary + "\n" + "\n".join(lines) + "\n")
     print("wrote", out)
 # -

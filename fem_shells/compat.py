@@ -161,3 +161,10 @@ def patch_ufl_mixed_hessian() -> None:
 
     ad.GradRuleset.reference_grad = reference_grad
     _UFL_GRAD_PATCHED = True
+
+
+def vtk_mesh(function_space):
+    """(topology, cell types, point coordinates) of a Lagrange space for pyvista (dolfinx 0.5)."""
+    import dolfinx.plot
+
+    return dolfinx.plot.create_vtk_mesh(function_space)
