@@ -271,7 +271,12 @@ def _nearest_vertex(mesh, direction, radius):
 class ShellModel:
     """Nonlinear Koiter shell on a sphere mesh (pressure or volume load).
 
-    ShellModel(mesh, params, omega=None, quadrature_degree=None, pins="z")
+    ShellModel(mesh, params, omega=None, quadrature_degree=None, pins="z", extra_terms=None)
+
+    omega: conformal factor of the rest metric (dolfinx Function or Constant; None = 0);
+    quadrature_degree: default DEFAULT_QUADRATURE_DEGREE; pins: "z" or "x" (two 3-2-1
+    pin sets, see PIN_CHOICES); extra_terms: dict name -> callable(model) -> UFL scalar
+    form added to the Lagrangian (e.g. minus the work of a dead load).
 
     Attributes (all public; the buckling and continuation solvers use them):
 
@@ -305,7 +310,8 @@ class ShellModel:
     reference_volume (V0 of the undeformed mesh).
     """
 
-    def __init__(self, mesh, params: ShellParameters, omega=None, quadrature_degree=None, pins="z"):
+    def __init__(self, mesh, params: ShellParameters, omega=None, quadrature_degree=None, pins="z",
+                 extra_terms=None):
         self.mesh = mesh
         self.params = params
         self.comm = mesh.comm
@@ -353,10 +359,14 @@ class ShellModel:
         if self.has_bending:
             self.energy["bending_lagrangian"] = koiter_hhj_lagrangian(
                 self.kin, self.sigma, kappa, nu, self.omega,
-                cf if params.rest_curvature == "sphere" else 0.0, self.dx, self.dS)
+                cf, self.dx, self.dS)
             self.energy["bending"] = bending_compliance(self.kin, self.sigma, kappa, nu, self.omega, self.dx)
             L = L + self.energy["bending_lagrangian"]
         self.energy["pressure_work"] = self.pressure * self.volume_form
+        # extra terms (e.g. the potential of a dead load, used in tests): name -> callable(model) -> UFL
+        for name, factory in (extra_terms or {}).items():
+            self.energy[name] = factory(self)
+            L = L + self.energy[name]
         self.lagrangian = L + self.energy["pressure_work"]
         v = ufl.TestFunction(self.space)
         dw = ufl.TrialFunction(self.space)

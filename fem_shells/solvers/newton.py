@@ -262,7 +262,7 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
                     its, _ = newton.solve(pressure=load, log=log)
             except SolverError as e:
                 cut += 1
-                if cut > max_cutbacks:
+                if cut > max_cutbacks or dt < 0.5**max_cutbacks / steps * (1 - 1e-12):
                     last = {"pressure": float(model.pressure.value), "volume_ratio": model.volume() / v0}
                     raise SolverError(
                         f"Newton failed at step {step}, load {load:.6g} "
@@ -277,6 +277,7 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
             t += dt
             step += 1
             cut = 0
+            dt = min(2.0 * dt, 1.0 / steps)   # grow back after a cutback
             if progress:
                 progress({"step": step, "load": load, "converged": True, "newton_iterations": its})
     finally:
