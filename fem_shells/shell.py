@@ -300,7 +300,7 @@ class ShellModel:
     volume_form    UFL scalar: V(phi)
     dvolume_form   UFL 1-form dV/dstate (= d residual / dp)
     compiled       dict of dolfinx.fem.Form: "residual", "jacobian", "volume",
-                   "dvolume", plus one per energy key
+                   "dvolume", "lagrangian", plus one per energy key
 
     Methods: volume(), energies() -> dict of floats (with "total" = stretching
     + bending), displacement() -> collapsed P2 vector Function (a copy),
@@ -376,7 +376,8 @@ class ShellModel:
 
         f = dolfinx.fem.form
         self.compiled = {"residual": f(self.residual_form), "jacobian": f(self.jacobian_form),
-                         "volume": f(self.volume_form), "dvolume": f(self.dvolume_form)}
+                         "volume": f(self.volume_form), "dvolume": f(self.dvolume_form),
+                         "lagrangian": f(self.lagrangian)}
         for k, e in self.energy.items():
             self.compiled[k] = f(e)
 
@@ -401,6 +402,10 @@ class ShellModel:
     # -- scalars ----------------------------------------------------------
     def _scalar(self, key):
         return self.comm.allreduce(dolfinx.fem.assemble_scalar(self.compiled[key]), op=MPI.SUM)
+
+    def lagrangian_value(self) -> float:
+        """Pi = U_s + L_b + p V at the current state and pressure."""
+        return self._scalar("lagrangian")
 
     def volume(self) -> float:
         return self._scalar("volume")
