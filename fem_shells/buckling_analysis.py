@@ -142,6 +142,71 @@ class _RigidRemover:
         return t, om
 
 
+def _displacement(model, vec, rigid):
+    """The displacement part of a state vector, its rigid motion removed."""
+    w = dolfinx.fem.Function(model.space)
+    vec.copy(w.vector)
+    w.x.scatter_forward()
+    u = w.sub(0).collapse() if model.has_bending else w
+    rigid(u)
+    return u
+
+
+def _dominant_l(c, lmax):
+    return int(np.argmax([np.sum(c[l * l:(l + 1) ** 2] ** 2) for l in range(lmax + 1)]))
+
+
+def _degenerate_clusters(values, rel_tol):
+    """Index lists of values chained within rel_tol of each other (sorted order)."""
+    order = np.argsort(values)
+    clusters, current = [], [int(order[0])] if len(order) else []
+    for a, b in zip(order[:-1], order[1:]):
+        if abs(values[b] - values[a]) <= rel_tol * abs(values[a]):
+            current.append(int(b))
+        else:
+            clusters.append(current)
+            current = [int(b)]
+    if current:
+        clusters.append(current)
+    return [c for c in clusters if len(c) > 1]
+
+
+def _rotate_to_pure_l(cluster, vectors, dps, coeffs, K, B, proj, model, rigid):
+    """Rotate the vectors of one degenerate cluster to definite l, in place.
+
+    With C the rows of harmonic coefficients of the cluster's modes, the
+    generalised eigenvectors y of (C Λ Cᵀ) y = μ (C Cᵀ) y, Λ = diag l(l+1),
+    combine the modes into ones of pure l (μ = l(l+1)) when the cluster spans
+    whole multiplets; their pressures are the Rayleigh quotients yᵀKy / yᵀBy.
+    """
+    import scipy.linalg
+
+    C = np.array([coeffs[i] for i in cluster])
+    lam = np.concatenate([[l * (l + 1)] * (2 * l + 1) for l in range(proj.lmax + 1)])
+    _, Y = scipy.linalg.eigh((C * lam) @ C.T, C @ C.T)
+    X = [vectors[i] for i in cluster]
+    KX, BX = [K.createVecLeft() for _ in X], [B.createVecLeft() for _ in X]
+    for x, kx, bx in zip(X, KX, BX):
+        K.mult(x, kx)
+        B.mult(x, bx)
+    Kr = np.array([[xi.dot(kx) for kx in KX] for xi in X])
+    Br = np.array([[xi.dot(bx) for bx in BX] for xi in X])
+    new = []
+    for k in range(len(cluster)):
+        y = Y[:, k]
+        v = X[0].duplicate()
+        v.set(0.0)
+        v.maxpy(list(y), X)
+        new.append((v, float(y @ Kr @ y) / float(y @ Br @ y)))
+    for v in KX + BX:
+        v.destroy()
+    for i, (v, dp) in zip(cluster, new):
+        vectors[i].destroy()
+        vectors[i] = v
+        dps[i] = dp
+        coeffs[i] = proj.power(_displacement(model, v, rigid))[1]
+
+
 def _output_function(mesh, u):
     """u (P2 vector) in a vector space of the geometry degree (XDMF writes those)."""
     deg = mesh.geometry.cmap.degree
@@ -155,7 +220,8 @@ def _output_function(mesh, u):
 
 def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | None = None,
                     multiplet_tol: float = 0.01, tol: float = 1e-10, petsc_options=None,
-                    extra: int = 4, method: str = "difference", fd_strain: float = 1e-5) -> BucklingResult:
+                    extra: int = 4, method: str = "difference", fd_strain: float = 1e-5,
+                    degeneracy_tol: float = 1e-3) -> BucklingResult:
     """The lowest ``nmodes`` critical pressures (above p0) of ``model`` at its current state.
 
     The model's state must be an equilibrium at pressure p0 = model.pressure.value
@@ -164,6 +230,12 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     is classified by its normal displacement (:class:`HarmonicProjector`,
     l ≤ lmax; default from γ).  Modes with dominant l ≤ 1 are not buckling
     (translation / membrane modes at p ~ Y/R) and are dropped.
+
+    Accidentally degenerate levels (pressures within ``degeneracy_tol``, e.g.
+    l = 8 and 11 at γ = 10⁴, 1.4e-4 apart) come out of the eigensolver as
+    arbitrary mixtures; such a cluster is rotated to the basis of pure l
+    (eigenvectors of l(l+1) in the harmonic coefficients) and each rotated
+    mode gets its Rayleigh quotient Δp = yᵀKy / yᵀBy.
 
     method: "difference" (default): dK/dp = [K(w0 + εz, p0 + ε) - K(w0 - εz, p0 - ε)]/(2ε),
     reusing the compiled tangent (error O(ε²); ε set so that ε·max|z| = fd_strain·R);
@@ -209,26 +281,29 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
         g = model.params.gamma
         lmax = int(min(40, 3 * g**0.25 + 8)) if math.isfinite(g) else 20
     proj = HarmonicProjector(model.mesh, lmax)
-    w = dolfinx.fem.Function(model.space)
     rigid = _RigidRemover(model.mesh, model.u_space[1], model.dx)
-    modes, ls, fr, ps, rs = [], [], [], [], []
-    for lam, vec, r in zip(res.values, res.vectors, res.residuals):
-        vec.copy(w.vector)
-        w.x.scatter_forward()
-        u = w.sub(0).collapse() if model.has_bending else w.copy()
-        rigid(u)
+    vectors = list(res.vectors)
+    dps = [float(lam) for lam in res.values]
+    rs = [float(r) for r in res.residuals]
+    coeffs = [proj.power(_displacement(model, v, rigid))[1] for v in vectors]
+    for cluster in _degenerate_clusters(dps, degeneracy_tol):
+        if len({_dominant_l(coeffs[i], proj.lmax) for i in cluster}) > 1:
+            _rotate_to_pure_l(cluster, vectors, dps, coeffs, K, B, proj, model, rigid)
+    modes, ls, fr, ps, kept_rs = [], [], [], [], []
+    for v, dp, r in zip(vectors, dps, rs):
+        u = _displacement(model, v, rigid)
         l, f = proj.classify(u)
         if l <= 1:
             continue
-        nrm = math.sqrt(model.comm.allreduce(float(np.sum(u.x.array[:u.function_space.dofmap.index_map.size_local * 3] ** 2)), op=__import__("mpi4py").MPI.SUM))
+        nrm = math.sqrt(model.comm.allreduce(float(np.sum(u.x.array[:u.function_space.dofmap.index_map.size_local * 3] ** 2))))
         u.x.array[:] /= nrm if nrm > 0 else 1.0
-        modes.append(u); ls.append(l); fr.append(f); ps.append(p0 + float(lam)); rs.append(float(r))
-    for v in res.vectors:
+        modes.append(u); ls.append(l); fr.append(f); ps.append(p0 + dp); kept_rs.append(r)
+    for v in vectors:
         v.destroy()
     K.destroy(); B.destroy(); rhs.destroy()
     order = np.argsort(ps, kind="stable")[:nmodes]
     ps = [ps[i] for i in order]; ls = [ls[i] for i in order]; fr = [fr[i] for i in order]
-    modes = [modes[i] for i in order]; rs = [rs[i] for i in order]
+    modes = [modes[i] for i in order]; rs = [kept_rs[i] for i in order]
     groups = group_multiplets(ps, ls, multiplet_tol)
     levels = [None] * len(ps)
     for gi, g in enumerate(groups):

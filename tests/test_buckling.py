@@ -51,7 +51,7 @@ def _levels(result):
     return {l: (p, m, f) for p, l, m, f in result.multiplets()}
 
 
-@pytest.mark.parametrize("gamma", [1e3, pytest.param(1e4, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("gamma", [1e3, 1e4])
 def test_levels_match_theory(gamma):
     """Lowest four l-levels: p_l within 1% of the formula, multiplicity 2l+1, spread < 1%,
     no l = 0 or 1 among them."""
@@ -71,7 +71,6 @@ def test_levels_match_theory(gamma):
         assert frac > 0.95
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("radius", [1.0, 0.62])
 def test_minimum_at_gamma_1e4(radius):
     """The lowest level: within 1% of the formula's minimum, which is p_c (1 + O(1/sqrt γ)):
