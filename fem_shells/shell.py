@@ -384,6 +384,9 @@ class ShellModel:
         self.pins = pins
         self.bcs = self._make_pins(pins)
         self.reference_volume = self.volume()
+        if not self.reference_volume > 0:
+            raise ValueError(f"the mesh encloses a negative volume ({self.reference_volume:.6g}): its cells are "
+                             "oriented inwards (N = t1 x t2 must point outwards); flip the cell orientation")
 
     # -- rigid modes ------------------------------------------------------
     def _make_pins(self, choice):
