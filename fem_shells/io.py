@@ -25,7 +25,14 @@ def write_text_atomic(path: str | Path, text: str, comm: MPI.Comm = MPI.COMM_WOR
         tmp.write(text)
         tmp.flush()
         os.fsync(tmp.fileno())
+    os.chmod(tmp.name, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
     os.replace(tmp.name, path)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _jsonable(value):
