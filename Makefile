@@ -16,7 +16,7 @@ STAMP    := $(VENV)/.installed
 
 setup: $(STAMP)
 
-.apt-done:
+.apt-done: Makefile
 	@if ! dpkg -s $(APT_PKGS) >/dev/null 2>&1; then \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PKGS); fi
 	@touch $@

@@ -107,3 +107,30 @@ def test_spectroscopy_of_the_final_state(tmp_path):
     # (the coarse test mesh, h = 0.35 R, is not uniform to better than ~1e-4 R)
     assert np.abs(A @ fit - (x + u).ravel()).max() < 5e-4
     assert fit[0] == pytest.approx(ratio ** (1 / 3), rel=1e-4)
+
+
+def test_buckling_run_writes_levels_and_modes(tmp_path):
+    """[analysis.buckling] at the rest state of a γ = 10³ sphere: the lowest level is the
+    l = 5 multiplet (11 modes) at the pressure of the mode-by-mode theory, and the modes
+    go to modes.xdmf."""
+    from fem_shells import theory
+
+    text = """
+[shell]
+young = 1000.0
+fvk = 1000.0
+[mesh]
+size = 0.3
+[analysis.buckling]
+modes = 11
+"""
+    out = tmp_path / "out"
+    assert main(["run", str(_scene(tmp_path, text)), "-o", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    modes = results["buckling"]["modes"]
+    assert [m["l"] for m in modes] == [5] * 11 and all(m["multiplicity"] == 11 for m in modes)
+    p5 = theory.buckling_pressure_l(5, 1000.0, 1 / 3, 1.0, 1.0)
+    assert [m["pressure"] for m in modes] == pytest.approx([p5] * 11, rel=0.01)
+    assert modes == sorted(modes, key=lambda m: m["pressure"])
+    assert (out / "modes.xdmf").exists()
+    assert results["computed"][-1] == "buckling" and "equilibrium" not in results
