@@ -121,3 +121,38 @@ def test_rest_state_and_rigid_motion_have_zero_energy_and_residual(mesh):
     b = model.assemble_residual(bcs=[])
     assert b.norm() < 1e-12, b.norm()
     b.destroy()
+
+
+def test_bending_energy_scaled_sphere_other_rest_curvature(mesh):
+    """rest_mean_curvature H0 = 1.5/R: U_b = 4 pi kappa (1 + nu)(lam - H0 R)^2."""
+    params = ShellParameters.from_gamma(1e3, rest_mean_curvature=1.5)
+    model = ShellModel(mesh, params)
+    model.set_displacement(lambda x: 0.1 * x)
+    model.solve_moments()
+    exact = 4 * math.pi * params.bending * (1 + NU) * (1.1 - 1.5) ** 2
+    assert abs(model.energies()["bending"] - exact) < 2e-4 * exact
+
+
+def test_constant_conformal_factor_rest_state():
+    """omega = const: the rest metric is e^{2 omega} g, i.e. a sphere of radius e^omega R with
+    H0 = e^{-omega}/R; phi = e^omega X is then stress free (energy and residual vanish)."""
+    import dolfinx.fem
+    from petsc4py import PETSc
+
+    mesh = sphere_mesh(size=0.4, degree=2)
+    w0 = 0.1
+    omega = dolfinx.fem.Constant(mesh, PETSc.ScalarType(w0))
+    params = ShellParameters.from_gamma(1e3, rest_mean_curvature=math.exp(-w0))
+    model = ShellModel(mesh, params, omega=omega)
+    model.set_displacement(lambda x: (math.exp(w0) - 1) * x)
+    model.solve_moments()
+    e = model.energies()
+    assert abs(e["stretching"]) < 1e-24 and abs(e["bending"]) < 1e-24, e
+    b = model.assemble_residual(bcs=[])
+    assert b.norm() < 1e-12
+    b.destroy()
+    # and the equilibrium solver finds it from the reference state at p = 0
+    model.state.x.array[:] = 0.0
+    model.state.x.scatter_forward()
+    res = solve_equilibrium(model, pressure=0.0, steps=1)
+    assert abs(res.volume_ratio - math.exp(3 * w0)) < 1e-10
