@@ -156,3 +156,24 @@ def test_constant_conformal_factor_rest_state():
     model.state.x.scatter_forward()
     res = solve_equilibrium(model, pressure=0.0, steps=1)
     assert abs(res.volume_ratio - math.exp(3 * w0)) < 1e-10
+
+
+def test_conformal_factor_as_function():
+    """omega given as a P2 Function (the defects module's form): constant value -> stress-free
+    scaled sphere; a non-uniform omega -> a converged, prestressed equilibrium."""
+    import dolfinx.fem
+
+    mesh = sphere_mesh(size=0.4, degree=2)
+    om = dolfinx.fem.Function(dolfinx.fem.FunctionSpace(mesh, ("Lagrange", 2)))
+    w0 = 0.1
+    om.x.array[:] = w0
+    model = ShellModel(mesh, ShellParameters.from_gamma(1e3, rest_mean_curvature=math.exp(-w0)), omega=om)
+    model.set_displacement(lambda x: (math.exp(w0) - 1) * x)
+    model.solve_moments()
+    e = model.energies()
+    assert abs(e["stretching"]) < 1e-24 and abs(e["bending"]) < 1e-24, e
+    om.interpolate(lambda x: 0.05 * x[2])
+    model.state.x.array[:] = 0.0
+    model.state.x.scatter_forward()
+    res = solve_equilibrium(model, pressure=0.0, steps=1)
+    assert res.converged and res.energy["total"] > 1e-6
