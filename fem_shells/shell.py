@@ -442,9 +442,10 @@ class ShellModel:
         self.state.x.scatter_forward()
 
     # -- PETSc assembly ---------------------------------------------------
-    def assemble_residual(self, b=None, bcs=None):
+    def _assemble_form_vector(self, key, b, bcs):
+        """Vector of compiled form ``key`` with the pinned rows set to 0 (homogeneous BCs)."""
         bcs = self.bcs if bcs is None else bcs
-        form = self.compiled["residual"]
+        form = self.compiled[key]
         if b is None:
             b = dolfinx.fem.petsc.create_vector(form)
         with b.localForm() as loc:
@@ -454,17 +455,13 @@ class ShellModel:
         dolfinx.fem.petsc.set_bc(b, bcs)
         return b
 
+    def assemble_residual(self, b=None, bcs=None):
+        """R = dΠ/dw (PETSc Vec, pinned rows 0)."""
+        return self._assemble_form_vector("residual", b, bcs)
+
     def assemble_dvolume(self, b=None, bcs=None):
-        bcs = self.bcs if bcs is None else bcs
-        form = self.compiled["dvolume"]
-        if b is None:
-            b = dolfinx.fem.petsc.create_vector(form)
-        with b.localForm() as loc:
-            loc.set(0.0)
-        dolfinx.fem.petsc.assemble_vector(b, form)
-        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        dolfinx.fem.petsc.set_bc(b, bcs)
-        return b
+        """dR/dp = dV/dw (PETSc Vec, pinned rows 0)."""
+        return self._assemble_form_vector("dvolume", b, bcs)
 
     def assemble_jacobian(self, A=None, bcs=None):
         bcs = self.bcs if bcs is None else bcs

@@ -134,3 +134,22 @@ modes = 11
     assert modes == sorted(modes, key=lambda m: m["pressure"])
     assert (out / "modes.xdmf").exists()
     assert results["computed"][-1] == "buckling" and "equilibrium" not in results
+
+
+@pytest.mark.mpi
+def test_run_on_two_ranks_matches_serial(tmp_path):
+    """`mpirun -n 2 fem-shells run` writes the serial equilibrium and spectrum."""
+    from conftest import mpirun
+
+    scene = _scene(tmp_path, MEMBRANE + "[analysis.spectroscopy]\nlmax = 4\n")
+    assert main(["run", str(scene), "-o", str(tmp_path / "serial")]) == 0
+    proc = mpirun(["-m", "fem_shells.cli", "run", str(scene), "-o", str(tmp_path / "parallel")])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    serial, parallel = (json.loads((tmp_path / d / "results.json").read_text()) for d in ("serial", "parallel"))
+    for key in ("pressure", "volume", "volume_ratio"):
+        assert parallel["equilibrium"][key] == pytest.approx(serial["equilibrium"][key], rel=1e-10)
+    for key in ("stretching", "total"):
+        assert parallel["equilibrium"]["energy"][key] == pytest.approx(serial["equilibrium"]["energy"][key],
+                                                                       rel=1e-10)
+    assert parallel["spectroscopy"]["Q"] == pytest.approx(serial["spectroscopy"]["Q"], rel=1e-6, abs=1e-12)
+    assert parallel["mesh"] == serial["mesh"]
