@@ -65,9 +65,43 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
     return ShellModel(mesh, shell_parameters(scene), quadrature_degree=m["quadrature_degree"] or None)
 
 
+def check_petsc_options(options: dict) -> None:
+    """Refuse PETSc options that a KSP rejects, before any work (SceneError names them)."""
+    from petsc4py import PETSc
+
+    prefix = "fem_shells_check_"
+    db = PETSc.Options()
+    for key, value in options.items():
+        db[prefix + key] = value
+    A = PETSc.Mat().createAIJ([2, 2], nnz=1, comm=MPI.COMM_SELF)
+    A.setValue(0, 0, 1.0)
+    A.setValue(1, 1, 1.0)
+    A.assemble()
+    ksp = PETSc.KSP().create(MPI.COMM_SELF)
+    try:
+        ksp.setOptionsPrefix(prefix)
+        ksp.setOperators(A)
+        ksp.setType("preonly")
+        ksp.getPC().setType("lu")
+        ksp.setFromOptions()
+        b, x = A.createVecs()
+        b.set(1.0)
+        ksp.solve(b, x)
+    except PETSc.Error as err:
+        given = " ".join(f"-{k} {v}".strip() for k, v in options.items())
+        raise SceneError(f"PETSc options after '--' ({given}): rejected by PETSc (error {err.ierr}); "
+                         "check the spelling and the value") from None
+    finally:
+        ksp.destroy()
+        A.destroy()
+        for key in options:
+            db.delValue(prefix + key)
+
+
 def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
     """Run ``scene`` into folder ``output``; return the results dict."""
     _refuse_unsupported(scene)
+    check_petsc_options(_petsc_dict(petsc_options))
     out = Path(output)
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)

@@ -153,3 +153,17 @@ def test_run_on_two_ranks_matches_serial(tmp_path):
                                                                        rel=1e-10)
     assert parallel["spectroscopy"]["Q"] == pytest.approx(serial["spectroscopy"]["Q"], rel=1e-6, abs=1e-12)
     assert parallel["mesh"] == serial["mesh"]
+
+
+def test_petsc_options_pass_through_and_bad_ones_are_refused(tmp_path, capsys):
+    """Options after `--` reach the solver (PETSc's own LU gives MUMPS's answer);
+    a misspelt one is refused before any work, exit 2, nothing written."""
+    scene = _scene(tmp_path, MEMBRANE)
+    assert main(["run", str(scene), "-o", str(tmp_path / "mumps")]) == 0
+    assert main(["run", str(scene), "-o", str(tmp_path / "petsc"), "--",
+                 "-pc_factor_mat_solver_type", "petsc"]) == 0
+    a, b = (json.loads((tmp_path / d / "results.json").read_text())["equilibrium"] for d in ("mumps", "petsc"))
+    assert b["volume"] == pytest.approx(a["volume"], rel=1e-10)
+    assert main(["run", str(scene), "-o", str(tmp_path / "bad"), "--", "-ksp_type", "nonsense"]) == 2
+    assert "-ksp_type nonsense" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
