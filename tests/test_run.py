@@ -164,6 +164,9 @@ def test_petsc_options_pass_through_and_bad_ones_are_refused(tmp_path, capsys):
                  "-pc_factor_mat_solver_type", "petsc"]) == 0
     a, b = (json.loads((tmp_path / d / "results.json").read_text())["equilibrium"] for d in ("mumps", "petsc"))
     assert b["volume"] == pytest.approx(a["volume"], rel=1e-10)
+    # one unpreconditioned GMRES iteration cannot solve the Newton systems: the solver saw it
+    assert main(["run", str(scene), "-o", str(tmp_path / "gmres"), "--", "-ksp_type", "gmres",
+                 "-pc_type", "none", "-ksp_max_it", "1"]) == 3
     assert main(["run", str(scene), "-o", str(tmp_path / "bad"), "--", "-ksp_type", "nonsense"]) == 2
     assert "-ksp_type nonsense" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
