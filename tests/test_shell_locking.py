@@ -1,0 +1,202 @@
+"""No membrane locking: the pinched sphere (a genuine bending–stretching boundary layer).
+
+A stress-free sphere (rest_curvature "sphere", R = Y = 1, nu = 1/3) is pinched by two
+opposite point forces +-P along the z axis at the poles (exact mesh nodes; the rigid-mode
+pins are the "x" set, a quarter circle away).  Linear response at the rest state:
+K w = f, K = model.assemble_jacobian(), solved with MUMPS.  The pinch
+delta = u_z(0,0,1) - u_z(0,0,-1).
+
+Reference (Reissner 1946; shallow-shell equations reduce locally to a plate on the
+Winkler foundation Y/R^2): the deflection under one point load on a thin sphere is
+delta_1 = P R / (8 sqrt(kappa Y)) = sqrt(3(1-nu^2)) P R / (4 E h^2), and for two
+far-apart loads delta = 2 delta_1, up to a relative correction from the global
+(membrane, log-singular at the loads) response that we measure as
+~ 0.44 gamma^(-1/2) ln(gamma) (0.6 % at gamma = 1e6; fitted over 1e3 ... 1e8).
+In the same limit the energy is equipartitioned: bending/total -> 1/2.
+
+Meshes: sphere_mesh(1, 0.2, 2, refine_points=poles, core_size=c l_b) with
+l_b = R gamma^(-1/4), so the boundary layer is meshed alike at each gamma.
+Measured (docs/theory.md, "No locking: the pinched sphere"): the error of delta_h
+against c = l_b/32 falls as c^2.0 (gamma = 1e2), c^2.1 (1e4), c^2.0 (1e6).
+"""
+import math
+import time
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import dolfinx.fem
+import dolfinx.fem.petsc
+
+from fem_shells import compat
+from fem_shells.mesh import sphere_mesh
+from fem_shells.shell import ShellModel, ShellParameters, _nearest_vertex
+from fem_shells.solvers.newton import LinearSolver
+
+AXIS = np.array([0.0, 0.0, 1.0])
+FRACTIONS = np.array([1 / 2, 1 / 4, 1 / 8, 1 / 16, 1 / 32])   # core size / l_b; the last is the reference
+
+
+def reissner_single(params, P=1.0):
+    """delta_1 = P R / (8 sqrt(kappa Y)): deflection under one point load on a thin sphere."""
+    return P * params.radius / (8.0 * math.sqrt(params.bending * params.young))
+
+
+def pinch_response(gamma, core_fraction, size=0.2, amplitude=1e-8):
+    """Linear response of the sphere to +-P e_z at the poles, P chosen so that delta_1 = amplitude.
+
+    Returns a dict: ratio = delta_h / (2 delta_1), bending, stretching, work (= 1/2 f.w),
+    reaction (max |K w - f| on the pinned rows, over P), cells, dofs, wall (s)."""
+    t0 = time.perf_counter()
+    lb = gamma ** -0.25
+    refine = dict(refine_points=[tuple(AXIS), tuple(-AXIS)], core_size=core_fraction * lb) if core_fraction else {}
+    mesh = sphere_mesh(1.0, size, 2, **refine)
+    params = ShellParameters.from_gamma(gamma)
+    model = ShellModel(mesh, params, pins="x")
+    a, b = _nearest_vertex(mesh, AXIS, 1.0), _nearest_vertex(mesh, -AXIS, 1.0)
+    assert np.linalg.norm(a - AXIS) < 1e-12 and np.linalg.norm(b + AXIS) < 1e-12
+    assert min(np.linalg.norm(p - q) for p in model.pin_points for q in (a, b)) > 1.0
+    d1 = reissner_single(params)
+    P = amplitude / d1
+
+    # load vector: +-P in the z component of the displacement dofs at the two poles
+    Wu = model.u_space[0]
+    nown = model.space.dofmap.index_map.size_local * model.space.dofmap.index_map_bs
+    sub = Wu.sub(2)
+    load_dofs = {}
+    for point, sign in ((a, 1.0), (b, -1.0)):
+        dofs = compat.locate_point_dofs(sub, sub.collapse()[0], point)
+        load_dofs[sign] = dofs[dofs < nown]
+    assert model.comm.allreduce(len(load_dofs[1.0]) + len(load_dofs[-1.0])) == 2
+
+    def load_vector():
+        f = dolfinx.fem.petsc.create_vector(model.compiled["residual"])
+        f.set(0.0)
+        with f.localForm() as loc:
+            for sign, dofs in load_dofs.items():
+                loc.array[dofs] = sign * P
+        return f
+
+    A = model.assemble_jacobian()
+    f = load_vector()
+    dolfinx.fem.petsc.set_bc(f, model.bcs)
+    w = f.duplicate()
+    solver = LinearSolver(model.comm, A)
+    solver.solve(f, w)
+    work = 0.5 * f.dot(w)
+    model.state.vector.array[:] = w.array
+    model.state.x.scatter_forward()
+    x = model.state.x.array
+    pinch = model.comm.allreduce(float(x[load_dofs[1.0]].sum() - x[load_dofs[-1.0]].sum()))
+    e = model.energies()
+
+    # the pins carry no reaction (self-equilibrated load): K_full w - f = 0 on the pinned rows
+    A0 = model.assemble_jacobian(bcs=[])
+    r = w.duplicate()
+    A0.mult(w, r)
+    r.axpy(-1.0, load_vector())
+    pinned = np.concatenate([bc.dof_indices()[0] for bc in model.bcs])
+    pinned = pinned[pinned < nown]
+    reaction = model.comm.allreduce(float(np.abs(r.array[pinned]).max()) if len(pinned) else 0.0, op=MPI.MAX)
+    for obj in (solver, A, A0, f, w, r):
+        obj.destroy()
+    return {"ratio": pinch / P / (2 * d1), "bending": e["bending"], "stretching": e["stretching"],
+            "work": work, "reaction": reaction / P, "cells": mesh.topology.index_map(2).size_global,
+            "dofs": model.space.dofmap.index_map.size_global, "wall": time.perf_counter() - t0}
+
+
+def fitted_rate(h, err):
+    return np.polyfit(np.log(h), np.log(err), 1)[0]
+
+
+def _study(gammas, fractions):
+    out = {}
+    for g in gammas:
+        rows = [pinch_response(g, c) for c in fractions]
+        ratios = np.array([r["ratio"] for r in rows])
+        errs = np.abs(ratios[:-1] - ratios[-1])
+        out[g] = {"rows": rows, "ratios": ratios, "errs": errs, "rate": fitted_rate(fractions[:-1], errs)}
+    return out
+
+
+@pytest.fixture(scope="module")
+def pinch_study():
+    study = _study((1e2, 1e4, 1e6), FRACTIONS)
+    if MPI.COMM_WORLD.rank == 0:
+        print("\n gamma  core/l_b  cells   dofs  delta_h/2delta_1  bending/total  wall")
+        for g, s in study.items():
+            for c, r in zip(FRACTIONS, s["rows"]):
+                print(f" {g:6.0e}  1/{1 / c:<4.0f}  {r['cells']:6d} {r['dofs']:6d}  {r['ratio']:.5f}"
+                      f"  {r['bending'] / r['work']:.4f}  {r['wall']:.2f}")
+            print(f"   rate {s['rate']:.2f}")
+    return study
+
+
+def test_reissner_formula_in_kappa_and_Y():
+    """P R/(8 sqrt(kappa Y)) is Reissner's sqrt(3(1-nu^2)) P R/(4 E h^2) with Y = E h."""
+    for gamma in (1e2, 1e6):
+        p = ShellParameters.from_gamma(gamma)
+        E = p.young / p.thickness
+        classical = math.sqrt(3 * (1 - p.poisson**2)) * p.radius / (4 * E * p.thickness**2)
+        assert reissner_single(p) == pytest.approx(classical, rel=1e-12)
+
+
+def test_pinch_is_consistent(pinch_study):
+    """Self-equilibrated load: no pin reactions; 1/2 f.w = stretching + bending (linear regime)."""
+    for s in pinch_study.values():
+        for r in s["rows"]:
+            assert r["reaction"] < 1e-8                                   # measured <= 3e-10
+            assert abs(r["stretching"] + r["bending"] - r["work"]) < 1e-4 * r["work"]   # measured 1e-6
+
+
+def test_no_locking_same_rate(pinch_study):
+    """The error of delta_h (= the error of the energy 1/2 P delta) against core l_b/32
+    falls at the same rate at gamma = 1e6 as at 1e4 and 1e2 (measured 2.0, 2.1, 2.0;
+    expected c^2 from the r^2 log r point-load singularity), and is no larger at 1e6."""
+    rates = {g: s["rate"] for g, s in pinch_study.items()}
+    for g, p in rates.items():
+        assert 1.6 < p < 2.6, rates
+    assert abs(rates[1e6] - rates[1e4]) < 0.4, rates
+    assert abs(rates[1e6] - rates[1e2]) < 0.4, rates
+    e4, e6 = pinch_study[1e4]["errs"], pinch_study[1e6]["errs"]
+    assert np.all(e6[:3] < 2.0 * e4[:3]), (e4, e6)       # measured e6/e4 = 0.82, 1.18, 0.68
+
+
+def test_pinch_matches_reissner(pinch_study):
+    """gamma = 1e6: delta_h/(2 delta_1) = 1.0055 at core l_b/32 (1.025 already at l_b/2:
+    not stiff; a locking element would give << 1).  The deviation from Reissner is the
+    thin-shell correction ~ 0.44 gamma^(-1/2) ln gamma (4.0 % at 1e4, 0.6 % at 1e6); it
+    shrinks by 6.7 from 1e4 to 1e6 (measured 7.3)."""
+    r6, r4 = pinch_study[1e6]["ratios"], pinch_study[1e4]["ratios"]
+    assert abs(r6[-1] - 1.0) < 0.015, r6
+    assert np.all(np.abs(r6 - 1.0) < 0.04), r6                           # every mesh, from l_b/2 on
+    assert abs(r4[-1] - 1.0) < 0.06, r4
+    assert abs(r6[-1] - 1.0) < abs(r4[-1] - 1.0) / 4, (r4, r6)
+    for g, r in ((1e4, r4[-1]), (1e6, r6[-1])):
+        assert r - 1.0 == pytest.approx(0.44 * math.log(g) / math.sqrt(g), rel=0.2), (g, r)
+
+
+def test_pinch_energy_is_bending_dominated(pinch_study):
+    """A genuine bending–stretching balance: bending/total -> 1/2 as gamma -> inf (plate on a
+    Winkler foundation: equipartition).  Measured at core l_b/32: 0.4415 (1e2), 0.4847 (1e4),
+    0.4973 (1e6) — unlike the smooth l = 2 load (1e-5 at 1e6)."""
+    fr = {g: s["rows"][-1]["bending"] / s["rows"][-1]["work"] for g, s in pinch_study.items()}
+    for g, v in fr.items():
+        assert 0.2 < v < 0.8, fr
+    assert abs(fr[1e6] - 0.5) < 0.01 and abs(fr[1e4] - 0.5) < 0.03, fr
+
+
+@pytest.mark.slow
+def test_no_locking_pinch_gamma_1e8():
+    """gamma = 1e8 (l_b = 0.01 R), cores l_b/2 ... l_b/64: same rate as at 1e4; within
+    0.2 % of Reissner; bending fraction 1/2 to 1e-3.  (Measured, cores to l_b/32 with the
+    finer grading of docs/theory.md: ratio 1.0008.)"""
+    fractions = np.append(FRACTIONS, 1 / 64)
+    s = _study((1e4, 1e8), fractions)
+    assert abs(s[1e8]["rate"] - s[1e4]["rate"]) < 0.4, {g: v["rate"] for g, v in s.items()}
+    assert 1.6 < s[1e8]["rate"] < 2.6
+    assert abs(s[1e8]["ratios"][-1] - 1.0) < 2e-3
+    last = s[1e8]["rows"][-1]
+    assert abs(last["bending"] / last["work"] - 0.5) < 1e-3
