@@ -6,7 +6,7 @@
 PY       := /usr/bin/python3
 VENV     := .venv
 VPY      := $(VENV)/bin/python
-# libopenblas0-pthread: without it MUMPS runs on the reference BLAS, 3.3x slower (measured)
+# libopenblas0-pthread: without it MUMPS runs on the reference BLAS, 6.8x slower (benchmarks/blas_mumps.py)
 APT_PKGS := python3-dolfinx python3-petsc4py python3-slepc4py python3-gmsh python3-meshio \
             python3-scipy python3-sympy python3-matplotlib python3-rich python3-pytest \
             python3-venv python3-pip python3-setuptools openmpi-bin libopenblas0-pthread

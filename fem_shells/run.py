@@ -62,7 +62,8 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
     sites = [d.position for d in scene.disclinations()]
     mesh = sphere_mesh(scene["shell"]["radius"], m["size"], m["degree"], refine_points=sites,
                        core_size=scene.core_size if sites else None, comm=comm)
-    return ShellModel(mesh, shell_parameters(scene), quadrature_degree=m["quadrature_degree"] or None)
+    return ShellModel(mesh, shell_parameters(scene), quadrature_degree=m["quadrature_degree"] or None,
+                      element_degree=m["degree"])
 
 
 def check_petsc_options(options: dict) -> None:

@@ -79,7 +79,7 @@ SCHEMA: dict[str, list[Field]] = {
     ],
     "mesh": [
         Field("size", NUMBER, 0.2, "length", "global element size h (at most R)", low=0.0),
-        Field("degree", int, 2, "1", "geometry and displacement degree (1 or 2)", choices=(1, 2)),
+        Field("degree", int, 2, "1", "geometry and displacement degree k: [Pk]³ × HHJ(k−1) on Pk geometry (1 or 2)", choices=(1, 2)),
         Field("core_size", NUMBER, 0.0, "length", "element size at defect cores (0: core/2)", at_least=0),
         Field("quadrature_degree", int, 0, "1", "quadrature degree of the shell forms (0: the model's default)",
               at_least=0),

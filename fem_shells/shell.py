@@ -271,18 +271,20 @@ def _nearest_vertex(mesh, direction, radius):
 class ShellModel:
     """Nonlinear Koiter shell on a sphere mesh (pressure or volume load).
 
-    ShellModel(mesh, params, omega=None, quadrature_degree=None, pins="z", extra_terms=None)
+    ShellModel(mesh, params, omega=None, quadrature_degree=None, pins="z", extra_terms=None,
+               element_degree=2)
 
     omega: conformal factor of the rest metric (dolfinx Function or Constant; None = 0);
     quadrature_degree: default DEFAULT_QUADRATURE_DEGREE; pins: "z" or "x" (two 3-2-1
     pin sets, see PIN_CHOICES); extra_terms: dict name -> callable(model) -> UFL scalar
-    form added to the Lagrangian (e.g. minus the work of a dead load).
+    form added to the Lagrangian (e.g. minus the work of a dead load); element_degree k:
+    u in [Pk]^3, sigma in HHJ(k-1), k = 1 or 2, at least the geometry degree (default 2).
 
     Attributes (all public; the buckling and continuation solvers use them):
 
     mesh, params (:class:`ShellParameters`), comm
-    space          dolfinx FunctionSpace of the state: mixed [P2]^3 x HHJ1 for
-                   bending_model "koiter", plain [P2]^3 for "none"
+    space          dolfinx FunctionSpace of the state: mixed [Pk]^3 x HHJ(k-1) for
+                   bending_model "koiter", plain [Pk]^3 for "none" (k = element_degree)
     state          dolfinx Function on ``space`` (u, sigma); starts at the rest state 0
     u, sigma       UFL split of ``state`` (sigma is None for "none")
     u_space        (W.sub(0), collapsed P2 vector space, dof map collapsed -> parent)
@@ -311,7 +313,14 @@ class ShellModel:
     """
 
     def __init__(self, mesh, params: ShellParameters, omega=None, quadrature_degree=None, pins="z",
-                 extra_terms=None):
+                 extra_terms=None, element_degree=2):
+        geometry_degree = mesh.geometry.cmap.degree
+        if element_degree not in (1, 2) or element_degree < geometry_degree:
+            # k = 3 on P2 geometry assembles, but its rest state is not stress free
+            # (U_s = 48 at γ = 1e3, h = 0.4): not supported until that is understood.
+            raise ValueError(f"element_degree must be 1 or 2 and at least the geometry degree "
+                             f"{geometry_degree}, got {element_degree}")
+        self.element_degree = int(element_degree)
         self.mesh = mesh
         self.params = params
         self.comm = mesh.comm
@@ -321,10 +330,10 @@ class ShellModel:
         self.dx = ufl.Measure("dx", domain=mesh, metadata=md)
         self.dS = ufl.Measure("dS", domain=mesh, metadata=md)
         cell = mesh.ufl_cell()
-        Pu = ufl.VectorElement("Lagrange", cell, 2, dim=3)
+        Pu = ufl.VectorElement("Lagrange", cell, self.element_degree, dim=3)
         self.has_bending = params.bending_model == "koiter" and params.bending > 0
         if self.has_bending:
-            self.space = dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement([Pu, ufl.FiniteElement("HHJ", cell, 1)]))
+            self.space = dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement([Pu, ufl.FiniteElement("HHJ", cell, self.element_degree - 1)]))
             Wu = self.space.sub(0)
             Vu, umap = Wu.collapse()
         else:

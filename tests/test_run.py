@@ -170,3 +170,13 @@ def test_petsc_options_pass_through_and_bad_ones_are_refused(tmp_path, capsys):
     assert main(["run", str(scene), "-o", str(tmp_path / "bad"), "--", "-ksp_type", "nonsense"]) == 2
     assert "-ksp_type nonsense" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_mesh_degree_sets_geometry_and_displacement_degree(tmp_path):
+    """degree = 1: flat triangles and P1 displacement, so a membrane has 3 dofs per vertex,
+    and a closed triangulated sphere has V = F/2 + 2 vertices (Euler)."""
+    out = tmp_path / "out"
+    assert main(["run", str(_scene(tmp_path, MEMBRANE)), "-o", str(out), "--set", "mesh.degree=1",
+                 "--set", "output.xdmf=false"]) == 0
+    mesh = json.loads((out / "results.json").read_text())["mesh"]
+    assert mesh["dofs"] == 3 * (mesh["cells"] // 2 + 2)
