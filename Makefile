@@ -40,6 +40,8 @@ test-all: setup
 
 benchmarks: setup
 	$(VPY) benchmarks/buckling_accuracy.py
+	$(VPY) benchmarks/blas_mumps.py
+	$(VPY) benchmarks/spectroscopy_references.py
 
 clean:
 	rm -rf $(VENV) .apt-done results meshes/*.npz
