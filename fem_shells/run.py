@@ -140,6 +140,10 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
         with _timed(timings, "buckling"):
             results["buckling"], modes = _buckling(scene, model, petsc_options)
         computed.append("buckling")
+        pc = derived["p_c_classical"]
+        for level in _level_summary(results["buckling"]["modes"]):
+            log.info("buckling: l = %d (×%d) at p = %.6g = %.4f p_c", level["l"], level["multiplicity"],
+                     level["pressure"], level["pressure"] / pc)
         if scene["output"]["xdmf"] and modes:
             io.write_xdmf(out / "modes.xdmf", model.mesh, modes, comm)
         results.flush()
@@ -147,6 +151,9 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
         with _timed(timings, "spectroscopy"):
             results["spectroscopy"] = _spectroscopy(scene, model)
         computed.append("spectroscopy")
+        if comm.rank == 0:
+            q = results["spectroscopy"]["Q"]
+            log.info("spectroscopy: largest Q_l (l > 0) = %.3g at l = %d", max(q[1:]), 1 + q[1:].index(max(q[1:])))
         results.flush()
     if scene["output"]["xdmf"]:
         with _timed(timings, "output"):
@@ -154,6 +161,11 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     results.flush()
     log.info("results in %s", out / "results.json")
     return results.data
+
+
+def _level_summary(modes: list) -> list:
+    """One entry per multiplet (first mode of each consecutive run of equal l)."""
+    return [m for i, m in enumerate(modes) if i == 0 or m["l"] != modes[i - 1]["l"]]
 
 
 def _write_shape(out: Path, model) -> None:
