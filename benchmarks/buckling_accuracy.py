@@ -10,7 +10,6 @@ docs/buckling_accuracy.png and the fitted rate to docs/buckling_rate.json.
 """
 import argparse
 import json
-import math
 import re
 import sys
 import time

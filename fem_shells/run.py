@@ -259,7 +259,6 @@ def _values_at_geometry_nodes(u, mesh):
     """u evaluated at every (local) geometry node, by interpolating into a space with those nodes."""
     import dolfinx
     import numpy as np
-    import ufl
 
     degree = mesh.geometry.cmap.degree
     V = dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", degree))

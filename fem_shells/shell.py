@@ -23,7 +23,7 @@ Each energy term is a small factory taking a :class:`Kinematics`; the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import ufl

@@ -6,7 +6,6 @@
 2. No locking: the equilibrium response to a smooth l = 2 normal dead load at
    gamma = 1e6 converges at the same rate as at gamma = 1e2 (the energy and its bending part).
 """
-import math
 
 import numpy as np
 import pytest

@@ -25,7 +25,6 @@ import time
 import numpy as np
 import pytest
 from mpi4py import MPI
-from petsc4py import PETSc
 
 import dolfinx.fem
 import dolfinx.fem.petsc

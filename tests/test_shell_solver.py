@@ -1,7 +1,5 @@
 """Newton solver: PETSc options pass through; a failure is reported and the last good state kept."""
-import math
 
-import numpy as np
 import pytest
 from petsc4py import PETSc
 

@@ -18,10 +18,8 @@ import itertools
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
 from petsc4py import PETSc
 
-from fem_shells import compat
 
 _COUNTER = itertools.count()
 
