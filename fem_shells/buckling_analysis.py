@@ -14,8 +14,9 @@ pins are identity rows of K and zero rows of B (infinite eigenvalues).
 This is exactly the linearisation of :mod:`fem_shells.theory`
 (``buckling_pressure_l``) for the sphere.
 
-Only pressure control is implemented here; under volume control the modes
-with l ≥ 2 have ∫w = 0 to first order and their pressures are the same.
+Under volume control the perturbations keep the volume, gᵀx = 0 (g = dV/dw):
+the pencil is bordered by g (``control="volume"``). Modes with l ≥ 2 have
+∫w dA = 0 to first order, so their pressures are those of pressure control.
 """
 from __future__ import annotations
 
@@ -142,6 +143,60 @@ class _RigidRemover:
         return t, om
 
 
+def _bordered_by_volume(K, B, g):
+    """The pencil on volume-preserving perturbations: [[K, g], [gᵀ, 0]], [[B, 0], [0, 0]].
+
+    g = dV/dw (pinned rows 0). The extra unknown (the multiplier, global index n,
+    owned by the last rank) has a zero row in the second matrix, so it never
+    yields a finite eigenvalue. Returns the two AIJ matrices of size n + 1.
+    """
+    comm = K.getComm()
+    size, rank = comm.getSize(), comm.getRank()
+    n = K.getSize()[0]
+    start = K.getOwnershipRange()[0]
+    gloc = g.getArray(readonly=True)
+    nz = np.flatnonzero(gloc)
+    pieces = comm.tompi4py().gather((start + nz, gloc[nz]), root=size - 1)
+    last_row = None
+    if rank == size - 1:
+        cols = np.concatenate([p[0] for p in pieces]).astype(PETSc.IntType)
+        last_row = (cols, np.concatenate([p[1] for p in pieces]))
+    return _augment(K, gloc, last_row), _augment(B, None, None)
+
+
+def _augment(M, column, last_row):
+    """M (n × n, AIJ) bordered by one row and column: ``column`` (local values of
+    the new column, or None for zero) and ``last_row`` (global columns, values)."""
+    comm = M.getComm()
+    n = M.getSize()[0]
+    owner = comm.getRank() == comm.getSize() - 1
+    ai, aj, aa = M.getValuesCSR()
+    rows = []
+    for i in range(len(ai) - 1):
+        cols, vals = aj[ai[i]:ai[i + 1]], aa[ai[i]:ai[i + 1]]
+        if column is not None and column[i] != 0.0:
+            cols, vals = np.append(cols, n), np.append(vals, column[i])
+        rows.append((cols, vals))
+    if owner:
+        cols, vals = last_row if last_row is not None else (np.zeros(0, PETSc.IntType), np.zeros(0))
+        if column is None:  # keep the diagonal entry in the pattern (value 0)
+            cols, vals = np.append(cols, n), np.append(vals, 0.0)
+        rows.append((cols, vals))
+    indptr = np.concatenate([[0], np.cumsum([len(c) for c, _ in rows])]).astype(PETSc.IntType)
+    indices = np.concatenate([c for c, _ in rows]).astype(PETSc.IntType)
+    values = np.concatenate([v for _, v in rows]).astype(PETSc.ScalarType)
+    nloc = len(rows)
+    return PETSc.Mat().createAIJ([(nloc, n + 1), (nloc, n + 1)], csr=(indptr, indices, values), comm=comm)
+
+
+def _restrict(v, K):
+    """The first n entries of a bordered vector ``v``, in K's layout (``v`` is destroyed)."""
+    x = K.createVecRight()
+    x.array[:] = v.getArray(readonly=True)[: x.getLocalSize()]
+    v.destroy()
+    return x
+
+
 def _displacement(model, vec, rigid):
     """The displacement part of a state vector, its rigid motion removed."""
     w = dolfinx.fem.Function(model.space)
@@ -221,7 +276,7 @@ def _output_function(mesh, u):
 def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | None = None,
                     multiplet_tol: float = 0.01, tol: float = 1e-10, petsc_options=None,
                     extra: int = 4, method: str = "difference", fd_strain: float = 1e-5,
-                    degeneracy_tol: float = 1e-3) -> BucklingResult:
+                    degeneracy_tol: float = 1e-3, control: str = "pressure") -> BucklingResult:
     """The lowest ``nmodes`` critical pressures (above p0) of ``model`` at its current state.
 
     The model's state must be an equilibrium at pressure p0 = model.pressure.value
@@ -230,6 +285,9 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     is classified by its normal displacement (:class:`HarmonicProjector`,
     l ≤ lmax; default from γ).  Modes with dominant l ≤ 1 are not buckling
     (translation / membrane modes at p ~ Y/R) and are dropped.
+
+    ``control = "volume"`` restricts the modes to volume-preserving perturbations
+    (gᵀx = 0, g = dV/dw; bordered pencil), as at a volume-controlled state.
 
     Accidentally degenerate levels (pressures within ``degeneracy_tol``, e.g.
     l = 8 and 11 at γ = 10⁴, 1.4e-4 apart) come out of the eigensolver as
@@ -272,8 +330,17 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     timings["assemble"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    res = generalized_eigen(K, B, nmodes + extra, target=target, tol=tol, filter=lambda lam: lam > 0,
-                            prefix="fem_shells_buckling_")
+    if control == "volume":
+        Ka, Ba = _bordered_by_volume(K, B, model.assemble_dvolume())
+        res = generalized_eigen(Ka, Ba, nmodes + extra, target=target, tol=tol, filter=lambda lam: lam > 0,
+                                prefix="fem_shells_buckling_")
+        res.vectors = [_restrict(v, K) for v in res.vectors]
+        Ka.destroy(); Ba.destroy()
+    elif control == "pressure":
+        res = generalized_eigen(K, B, nmodes + extra, target=target, tol=tol, filter=lambda lam: lam > 0,
+                                prefix="fem_shells_buckling_")
+    else:
+        raise ValueError(f"control must be 'pressure' or 'volume', got {control!r}")
     timings["eigensolve"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -210,7 +210,8 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
 def _buckling(scene: Scene, model, petsc_options):
     from fem_shells.buckling_analysis import linear_buckling
 
-    result = linear_buckling(model, scene["analysis.buckling"]["modes"])
+    result = linear_buckling(model, scene["analysis.buckling"]["modes"], control=scene["load"]["control"],
+                             petsc_options=_petsc_dict(petsc_options) or None)
     return {"modes": result.levels}, result.mode_functions
 
 

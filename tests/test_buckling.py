@@ -8,6 +8,8 @@ import pytest
 from mpi4py import MPI
 from petsc4py import PETSc
 
+import dolfinx.fem
+
 from fem_shells import theory
 from fem_shells.buckling_analysis import linear_buckling, tangent_eigenvalues
 from fem_shells.mesh import sphere_mesh
@@ -115,13 +117,33 @@ import json
 from mpi4py import MPI
 import sys; sys.path.insert(0, {str(ROOT)!r})
 from tests.test_buckling import run
+from fem_shells.buckling_analysis import linear_buckling
 par, model, res = run(1e3, 0.3, 11)
+vol = linear_buckling(model, 11, control="volume")
 if MPI.COMM_WORLD.rank == 0:
-    json.dump([m["pressure"] for m in res.levels], open({str(out)!r}, "w"))
+    json.dump([[m["pressure"] for m in r.levels] for r in (res, vol)], open({str(out)!r}, "w"))
 """)
     proc = run_mpi([script])
     assert proc.returncode == 0, proc.stderr[-3000:]
-    par_p = json.loads(out.read_text())
+    par_p, par_v = json.loads(out.read_text())
     par, model, res = run(1e3, 0.3, 11, comm=MPI.COMM_SELF)
     ser = [m["pressure"] for m in res.levels]
     assert np.allclose(par_p, ser, rtol=1e-6)
+    assert np.allclose(par_v, ser, rtol=1e-6)  # volume-bordered pencil, distributed
+
+
+def test_volume_control_keeps_the_volume_and_the_l_ge_2_levels():
+    """Bordered by g = dV/dw, the modes are volume preserving (gᵀx = 0) and, since
+    ∫w dA = 0 for l ≥ 2, the levels are those of pressure control."""
+    par, model, free = run(1e3, 0.3, 11)
+    bordered = linear_buckling(model, 11, control="volume")
+    assert [m["l"] for m in bordered.levels] == [m["l"] for m in free.levels] == [5] * 11
+    assert [m["pressure"] for m in bordered.levels] == pytest.approx([m["pressure"] for m in free.levels],
+                                                                      rel=1e-8)
+    g = model.assemble_dvolume(bcs=[])  # the modes' rigid parts were removed: use the unpinned dV/dw
+    for u in bordered.raw_modes:
+        x = dolfinx.fem.Function(model.space)
+        x.x.array[model.u_space[2]] = u.x.array
+        assert abs(x.vector.dot(g)) < 1e-8 * g.norm() * x.vector.norm()
+    with pytest.raises(ValueError, match="control"):
+        linear_buckling(model, 1, control="temperature")

@@ -180,3 +180,22 @@ def test_mesh_degree_sets_geometry_and_displacement_degree(tmp_path):
                  "--set", "output.xdmf=false"]) == 0
     mesh = json.loads((out / "results.json").read_text())["mesh"]
     assert mesh["dofs"] == 3 * (mesh["cells"] // 2 + 2)
+
+
+def test_volume_controlled_run_buckles_at_the_pressure_controlled_levels(tmp_path):
+    """Equilibrium at V/V0 = 0.99 by volume control, then buckling on volume-preserving
+    modes: the multiplier is the pressure that gives that volume, and the l ≥ 2 levels
+    are those of the pressure-controlled run at that pressure."""
+    base = "[shell]\nyoung = 1000.0\nfvk = 1000.0\n[mesh]\nsize = 0.3\n[analysis.buckling]\nmodes = 11\n"
+    vol = base + '[load]\ncontrol = "volume"\n[analysis.equilibrium]\nvolume_ratio = 0.99\nsteps = 2\n'
+    assert main(["run", str(_scene(tmp_path, vol)), "-o", str(tmp_path / "v"), "--set", "output.xdmf=false"]) == 0
+    v = json.loads((tmp_path / "v" / "results.json").read_text())
+    p = v["equilibrium"]["pressure"]
+    assert v["equilibrium"]["volume_ratio"] == pytest.approx(0.99, rel=1e-10)
+    pres = base + f"[analysis.equilibrium]\npressure = {p!r}\nsteps = 2\n"
+    assert main(["run", str(_scene(tmp_path, pres)), "-o", str(tmp_path / "p"), "--set", "output.xdmf=false"]) == 0
+    q = json.loads((tmp_path / "p" / "results.json").read_text())
+    assert q["equilibrium"]["volume_ratio"] == pytest.approx(0.99, rel=1e-8)
+    assert [m["l"] for m in v["buckling"]["modes"]] == [m["l"] for m in q["buckling"]["modes"]]
+    assert [m["pressure"] for m in v["buckling"]["modes"]] == pytest.approx(
+        [m["pressure"] for m in q["buckling"]["modes"]], rel=1e-6)
