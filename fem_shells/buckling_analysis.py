@@ -152,7 +152,6 @@ def _bordered_by_volume(K, B, g):
     """
     comm = K.getComm()
     size, rank = comm.getSize(), comm.getRank()
-    n = K.getSize()[0]
     start = K.getOwnershipRange()[0]
     gloc = g.getArray(readonly=True)
     nz = np.flatnonzero(gloc)
