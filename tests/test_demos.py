@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -22,3 +24,15 @@ def test_buckling_modes_demo(tmp_path):
     errors = [float(e) for e in re.findall(r"error ([+-][0-9.e+-]+)", out)]
     assert len(errors) == 3 and max(abs(e) for e in errors) < 0.01
     assert (tmp_path / "buckling_modes.png").stat().st_size > 10_000
+
+
+def test_shape_spectroscopy_demo(tmp_path):
+    """A sphere bumped by the icosahedron's l = 6 harmonic carries the icosahedron's W_6
+    and no other l; an added cubic l = 4 bump brings the cube's W_4 and leaves W_6."""
+    out = _run_demo("shape_spectroscopy.py", tmp_path)
+    w6 = [float(v) for v in re.search(r"W_6: icosahedron (\S+), icosahedral bump (\S+), mixed (\S+)", out).groups()]
+    w4 = [float(v) for v in re.search(r"W_4: cube (\S+), mixed (\S+)", out).groups()]
+    assert w6[1] == pytest.approx(w6[0], abs=1e-6) and w6[2] == pytest.approx(w6[0], abs=1e-6)
+    assert w4[1] == pytest.approx(w4[0], abs=1e-6)
+    q = [float(v) for v in re.search(r"Q_l: (.*)", out).group(1).split()]
+    assert q[5] > 1e-3 and max(q[:5] + q[6:]) < 1e-3 * q[5]  # Q_6 only
