@@ -46,27 +46,30 @@ class EquilibriumResult:
     steps: int = 0
     history: list = field(default_factory=list)  # one dict per Newton iteration
 
-    def as_dict(self) -> dict:
-        return {"converged": self.converged, "pressure": self.pressure, "volume": self.volume,
-                "volume_ratio": self.volume_ratio, "energy": dict(self.energy),
-                "newton_iterations": self.newton_iterations, "steps": self.steps}
-
 
 DEFAULT_LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 
 
 class LinearSolver:
     """KSP wrapper: defaults preonly + LU (MUMPS); ``petsc_options`` (dict) override
-    them, and any option already in the PETSc database under ``prefix`` applies."""
+    them, and any option already in the PETSc database under ``prefix`` applies.
+
+    Without ``prefix`` the options go under a fresh prefix and :meth:`destroy` deletes
+    them from the database again; under a caller's ``prefix`` they are left there (the
+    caller owns that prefix and may inspect them)."""
 
     def __init__(self, comm, A, petsc_options=None, prefix=None):
         self.prefix = prefix or f"fem_shells_newton{next(_COUNTER)}_"
         opts = dict(DEFAULT_LU)
         opts.update(petsc_options or {})
         db = PETSc.Options()
+        self._set_options = []   # keys under a fresh prefix written here, deleted in destroy()
         for k, v in opts.items():
-            if not db.hasName(f"{self.prefix}{k}"):
-                db[f"{self.prefix}{k}"] = v
+            name = f"{self.prefix}{k}"
+            if not db.hasName(name):
+                db[name] = v
+                if prefix is None:
+                    self._set_options.append(name)
         self.ksp = PETSc.KSP().create(comm)
         self.ksp.setOptionsPrefix(self.prefix)
         self.ksp.setOperators(A)
@@ -91,13 +94,19 @@ class LinearSolver:
 
     def destroy(self):
         self.ksp.destroy()
+        db = PETSc.Options()
+        for name in self._set_options:
+            db.delValue(name)
+        self._set_options = []
 
 
 class NewtonSolver:
     """Newton iteration for one load value, pressure or volume control.
 
     Converged when ||R|| <= atol + rtol * r_ref AND ||dw||_inf <= stol * (1 + ||w||_inf)
-    (r_ref = the norm of the load vector |p| ||dV|| plus the initial residual);
+    (r_ref = max(||R_0||, |p| ||dV||): the larger of the initial residual and the norm
+    of the load vector, p the prescribed pressure, or under volume control the
+    multiplier on entry, both fixed at the start of the solve);
     backtracking line search on ||R|| (halving up to ``max_halvings`` times).
     """
 
