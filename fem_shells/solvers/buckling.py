@@ -47,14 +47,18 @@ class EigenResult:
 
 
 def _lu_options(prefix):
-    """MUMPS LU for the shift-and-invert solves (options under ``prefix``st_)."""
+    """MUMPS LU for the shift-and-invert solves (options under ``prefix``st_).  Sets only
+    the options not already in the database; returns their names (to delete them after)."""
     db = PETSc.Options()
+    written = []
     for k, v in {"st_ksp_type": "preonly", "st_pc_type": "lu", "st_pc_factor_mat_solver_type": "mumps",
                  "st_mat_mumps_icntl_14": 80,  # workspace headroom for indefinite pivoting
                  "st_mat_mumps_icntl_24": 1,   # null pivot detection
                  }.items():
         if not db.hasName(prefix + k):
             db[prefix + k] = v
+            written.append(prefix + k)
+    return written
 
 
 def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, ncv: int | None = None,
@@ -83,25 +87,30 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     st.setType(SLEPc.ST.Type.SINVERT)
     st.setShift(target)
     prefix = prefix or f"fem_shells_eig{next(_COUNTER)}_"
-    _lu_options(prefix)
-    eps.setOptionsPrefix(prefix)
-    eps.setFromOptions()
-    eps.solve()
-    nconv = eps.getConverged()
-    vals, imag, vecs, res = [], [], [], []
-    vr = A.createVecRight()
-    vi = A.createVecRight()
-    for i in range(nconv):
-        lam = eps.getEigenpair(i, vr, vi)
-        if filter is not None and not filter(lam.real):
-            continue
-        vals.append(lam.real)
-        imag.append(lam.imag)
-        vecs.append(vr.copy())
-        res.append(eps.computeError(i, SLEPc.EPS.ErrorType.RELATIVE))
-    vr.destroy(); vi.destroy()
-    its = eps.getIterationNumber()
-    eps.destroy()
+    written = _lu_options(prefix)
+    try:
+        eps.setOptionsPrefix(prefix)
+        eps.setFromOptions()
+        eps.solve()
+        nconv = eps.getConverged()
+        vals, imag, vecs, res = [], [], [], []
+        vr = A.createVecRight()
+        vi = A.createVecRight()
+        for i in range(nconv):
+            lam = eps.getEigenpair(i, vr, vi)
+            if filter is not None and not filter(lam.real):
+                continue
+            vals.append(lam.real)
+            imag.append(lam.imag)
+            vecs.append(vr.copy())
+            res.append(eps.computeError(i, SLEPc.EPS.ErrorType.RELATIVE))
+        vr.destroy(); vi.destroy()
+        its = eps.getIterationNumber()
+    finally:
+        eps.destroy()
+        db = PETSc.Options()
+        for name in written:   # only the defaults set above, not the caller's options
+            db.delValue(name)
     vals = np.asarray(vals)
     # keep the nev nearest the target (SLEPc may return more, e.g. the "infinite"
     # eigenvalues of constrained rows when the space is exhausted)
