@@ -67,22 +67,7 @@ class BucklingResult:
         return sorted(out)
 
 
-_FORM_CACHE: dict = {}
-
-
-def _forms(model):
-    """Compiled dK/dp form and the path-tangent Function z (cached per model)."""
-    key = id(model)
-    if key in _FORM_CACHE and _FORM_CACHE[key][0] is model:
-        return _FORM_CACHE[key][1:]
-    z = dolfinx.fem.Function(model.space, name="dstate_dp")
-    dK = ufl.derivative(model.jacobian_form, model.state, z) + ufl.derivative(model.dvolume_form, model.state)
-    form = dolfinx.fem.form(dK)
-    _FORM_CACHE[key] = (model, form, z)
-    return form, z
-
-
-def _dK_dp_central_difference(model, z, K, fd_strain):
+def _dK_dp_central_difference(model, z, fd_strain):
     """-dK/dp by a central difference along the pre-buckling path (w0 + εz, p0 + ε)."""
     from mpi4py import MPI
 
@@ -141,6 +126,20 @@ class _RigidRemover:
         a = u.x.array.reshape(-1, 3)
         a -= t[None, :] + np.cross(om[None, :], self.X[: len(a)])
         return t, om
+
+
+def _require_equilibrium(model):
+    """Linear buckling linearises about an equilibrium: refuse a state that is not one."""
+    R = model.assemble_residual()
+    g = model.assemble_dvolume()
+    p0 = float(model.pressure.value)
+    p_scale = max(abs(p0), model.params.critical_pressure or model.params.young / model.params.radius)
+    residual, scale = R.norm(), g.norm() * p_scale
+    R.destroy(); g.destroy()
+    if residual > 1e-6 * scale:
+        raise ValueError(f"linear_buckling: the state is not an equilibrium (|R| = {residual:.3g}, "
+                         f"{residual / scale:.2g} of the pressure load at p = {p0:.6g}); solve the equilibrium "
+                         "first (for rest_curvature 'flat' or H0 ≠ 1/R the rest state is not one)")
 
 
 def _bordered_by_volume(K, B, g):
@@ -274,7 +273,7 @@ def _output_function(mesh, u):
 
 def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | None = None,
                     multiplet_tol: float = 0.01, tol: float = 1e-10, petsc_options=None,
-                    extra: int = 4, method: str = "difference", fd_strain: float = 1e-5,
+                    extra: int | None = None, fd_strain: float = 1e-5,
                     degeneracy_tol: float = 1e-3, control: str = "pressure") -> BucklingResult:
     """The lowest ``nmodes`` critical pressures (above p0) of ``model`` at its current state.
 
@@ -294,9 +293,16 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     (eigenvectors of l(l+1) in the harmonic coefficients) and each rotated
     mode gets its Rayleigh quotient Δp = yᵀKy / yᵀBy.
 
-    method: "difference" (default): dK/dp = [K(w0 + εz, p0 + ε) - K(w0 - εz, p0 - ε)]/(2ε),
-    reusing the compiled tangent (error O(ε²); ε set so that ε·max|z| = fd_strain·R);
-    "exact": the UFL third derivative (exact, but ffcx 0.5 takes minutes to compile it).
+    dK/dp = [K(w0 + εz, p0 + ε) - K(w0 - εz, p0 - ε)]/(2ε), a central difference
+    of the compiled tangent along the path (error O(ε²); ε·max|z| = fd_strain·R;
+    the exact UFL third derivative takes ffcx 0.5 minutes to compile).
+
+    The last level is completed to its whole multiplet when the eigensolver
+    found it: ``extra`` more eigenpairs are asked for (default 2·γ^{1/4} + 3,
+    the size of a multiplet near l_c); a level still cut short reports the
+    multiplicity it has, below 2l + 1.
+
+    Raises ValueError when the state is not an equilibrium (|R| > 1e-6 |V'| p_scale).
     """
     from fem_shells.solvers.newton import LinearSolver
 
@@ -306,11 +312,11 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     nmodes = int(nmodes)
     if nmodes <= 0:
         return BucklingResult([], [], p0)
-    if method == "exact":
-        form, z = _forms(model)
-    else:
-        form, z = None, dolfinx.fem.Function(model.space, name="dstate_dp")
-    timings["compile"] = time.perf_counter() - t0
+    _require_equilibrium(model)
+    z = dolfinx.fem.Function(model.space, name="dstate_dp")
+    g = model.params.gamma
+    if extra is None:
+        extra = 2 * int(round(g ** 0.25)) + 3 if math.isfinite(g) else 4
 
     t = time.perf_counter()
     K = model.assemble_jacobian()
@@ -320,12 +326,7 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     lin.solve(rhs, z.vector)
     z.x.scatter_forward()
     lin.destroy()
-    if method == "exact":
-        B = dolfinx.fem.petsc.assemble_matrix(form, model.bcs, diagonal=0.0)
-        B.assemble()
-        B.scale(-1.0)
-    else:
-        B = _dK_dp_central_difference(model, z, K, fd_strain)
+    B = _dK_dp_central_difference(model, z, fd_strain)
     timings["assemble"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -367,7 +368,12 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     for v in vectors:
         v.destroy()
     K.destroy(); B.destroy(); rhs.destroy()
-    order = np.argsort(ps, kind="stable")[:nmodes]
+    order = np.argsort(ps, kind="stable")
+    keep = min(nmodes, len(order))
+    while keep < len(order) and ls[order[keep]] == ls[order[keep - 1]] and \
+            abs(ps[order[keep]] - ps[order[keep - 1]]) <= multiplet_tol * abs(ps[order[keep - 1]]):
+        keep += 1  # complete the last multiplet
+    order = order[:keep]
     ps = [ps[i] for i in order]; ls = [ls[i] for i in order]; fr = [fr[i] for i in order]
     modes = [modes[i] for i in order]; rs = [kept_rs[i] for i in order]
     groups = group_multiplets(ps, ls, multiplet_tol)

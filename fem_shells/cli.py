@@ -62,13 +62,21 @@ def _check(args) -> int:
 def _spectrum(args) -> int:
     from fem_shells import spectroscopy
 
-    if args.lmax < 1:
-        raise SceneError(f"--lmax: must be at least 1, got {args.lmax}")
+    from fem_shells.scene import LMAX_LIMIT
+
+    if not 1 <= args.lmax <= LMAX_LIMIT:
+        raise SceneError(f"--lmax: must be between 1 and {LMAX_LIMIT}, got {args.lmax}")
     if args.solid:
         result = spectroscopy.solid_spectrum(args.solid, estimator=args.estimator, lmax=args.lmax)
     else:
-        result = spectroscopy.shape_spectrum_from_file(args.shape, index=args.index,
-                                                       estimator=args.estimator, lmax=args.lmax)
+        import meshio
+
+        try:
+            result = spectroscopy.shape_spectrum_from_file(args.shape, index=args.index,
+                                                           estimator=args.estimator, lmax=args.lmax)
+        except (OSError, ValueError, IndexError, KeyError, meshio.ReadError) as err:
+            raise SceneError(f"--shape {args.shape}: cannot read a shape ({type(err).__name__}: {err}); "
+                             "give an XDMF/VTU file of triangles or a results folder") from None
     print(json.dumps(result))
     return 0
 

@@ -168,3 +168,21 @@ def vtk_mesh(function_space):
     import dolfinx.plot
 
     return dolfinx.plot.create_vtk_mesh(function_space)
+
+
+def petsc_option_used(name: str) -> bool:
+    """Whether PETSc has queried option ``name`` (no leading '-') since it was set.
+
+    petsc4py 3.18 does not wrap PetscOptionsUsed; call it from libpetsc.
+    """
+    import ctypes
+
+    from petsc4py import PETSc
+
+    major, minor, _ = PETSc.Sys.getVersion()
+    lib = ctypes.CDLL(f"libpetsc_real.so.{major}.{minor}")
+    used = ctypes.c_int(0)
+    lib.PetscOptionsUsed.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.POINTER(ctypes.c_int)]
+    if lib.PetscOptionsUsed(None, name.encode(), ctypes.byref(used)):
+        raise RuntimeError(f"PetscOptionsUsed failed for {name!r}")
+    return bool(used.value)

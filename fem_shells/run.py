@@ -67,12 +67,19 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
 
 
 def check_petsc_options(options: dict) -> None:
-    """Refuse PETSc options that a KSP rejects, before any work (SceneError names them)."""
+    """Refuse, before any work, PETSc options that a KSP like the run's rejects or never reads.
+
+    The options go to the linear solvers (KSP preonly + LU/MUMPS by default); a
+    misspelt name is one that PETSc never queried (SceneError names it).
+    """
     from petsc4py import PETSc
+
+    from fem_shells import compat
+    from fem_shells.solvers.newton import DEFAULT_LU
 
     prefix = "fem_shells_check_"
     db = PETSc.Options()
-    for key, value in options.items():
+    for key, value in {**DEFAULT_LU, **options}.items():
         db[prefix + key] = value
     A = PETSc.Mat().createAIJ([2, 2], nnz=1, comm=MPI.COMM_SELF)
     A.setValue(0, 0, 1.0)
@@ -82,12 +89,11 @@ def check_petsc_options(options: dict) -> None:
     try:
         ksp.setOptionsPrefix(prefix)
         ksp.setOperators(A)
-        ksp.setType("preonly")
-        ksp.getPC().setType("lu")
         ksp.setFromOptions()
         b, x = A.createVecs()
         b.set(1.0)
         ksp.solve(b, x)
+        unused = [key for key in options if not compat.petsc_option_used(prefix + key)]
     except PETSc.Error as err:
         given = " ".join(f"-{k} {v}".strip() for k, v in options.items())
         raise SceneError(f"PETSc options after '--' ({given}): rejected by PETSc (error {err.ierr}); "
@@ -95,8 +101,11 @@ def check_petsc_options(options: dict) -> None:
     finally:
         ksp.destroy()
         A.destroy()
-        for key in options:
+        for key in {**DEFAULT_LU, **options}:
             db.delValue(prefix + key)
+    if unused:
+        raise SceneError(f"PETSc options after '--': {' '.join('-' + k for k in unused)} not recognised by "
+                         "the linear solver (KSP/PC/MUMPS options only); check the spelling")
 
 
 def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
@@ -104,6 +113,8 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     _refuse_unsupported(scene)
     check_petsc_options(_petsc_dict(petsc_options))
     out = Path(output)
+    if out.exists() and not out.is_dir():
+        raise SceneError(f"-o {out}: exists and is not a folder; give a folder for the results")
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
     comm.barrier()
@@ -208,7 +219,13 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
 
 
 def _buckling(scene: Scene, model, petsc_options):
+    """Linear buckling about the current equilibrium; without [analysis.equilibrium] that is
+    the p = 0 equilibrium (the rest state itself only for a stress-free rest curvature)."""
     from fem_shells.buckling_analysis import linear_buckling
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    if not scene.asks("equilibrium"):
+        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=_petsc_dict(petsc_options))
 
     result = linear_buckling(model, scene["analysis.buckling"]["modes"], control=scene["load"]["control"],
                              petsc_options=_petsc_dict(petsc_options) or None)

@@ -59,6 +59,7 @@ class Field:
 
 
 NUMBER = (float,)
+LMAX_LIMIT = 40  # 3j tables and harmonic evaluations grow as l^3 and l^2: beyond 40 is not spectroscopy
 SCHEMA: dict[str, list[Field]] = {
     "shell": [
         Field("radius", NUMBER, 1.0, "length", "R, radius of the reference sphere", low=0.0),
@@ -106,7 +107,8 @@ SCHEMA: dict[str, list[Field]] = {
         Field("modes", int, 10, "1", "number of critical pressures and modes", low=0),
     ],
     "analysis.spectroscopy": [
-        Field("lmax", int, 12, "1", "largest l of Q_l and W_l", low=0),
+        Field("lmax", int, 12, "1", f"largest l of Q_l and W_l (1 to {LMAX_LIMIT})", low=0,
+              high=LMAX_LIMIT + 1),
         Field("estimator", str, "surface", "-", "'surface' (∫|φ|Y*dΩ) or 'vertex' (the paper's D)",
               choices=("surface", "vertex")),
     ],
@@ -279,9 +281,11 @@ def load_scene(path: str | Path | None, overrides=()) -> Scene:
         if not path.is_file():
             raise SceneError(f"scene file {str(path)!r}: not found")
         try:
-            raw = tomllib.loads(path.read_text())
+            raw = tomllib.loads(path.read_text(encoding="utf-8"))
         except tomllib.TOMLDecodeError as err:
             raise SceneError(f"scene file {str(path)!r}: invalid TOML: {err}") from None
+        except UnicodeDecodeError:
+            raise SceneError(f"scene file {str(path)!r}: not UTF-8 text (TOML files are UTF-8)") from None
         sections = _flatten_sections(raw)
     return resolve(apply_overrides(sections, overrides))
 

@@ -88,18 +88,18 @@ def test_minimum_at_gamma_1e4(radius):
 
 
 def test_convergence_rate():
-    """Error of the lowest level vs h: fitted rate at least the benchmark's (docs/buckling_rate.json)."""
-    gamma, sizes = 1e3, [0.4, 0.3, 0.2]
+    """Error of the lowest level vs h on the coarse half of the benchmark's meshes: the fitted
+    rate is the benchmark's (docs/buckling_rate.json, fitted on h = 0.4 … 0.1) within 0.4."""
+    reference = json.loads((ROOT / "docs" / "buckling_rate.json").read_text())
+    gamma, sizes = reference["gamma"], [0.4, 0.3, 0.2]
     errs = []
     for h in sizes:
         par, model, res = run(gamma, h, 11)
         lv = res.levels[0]
         errs.append(abs(lv["pressure"] / theory_p(par, lv["l"]) - 1))
     rate = np.polyfit(np.log(sizes), np.log(errs), 1)[0]
-    ref = ROOT / "docs" / "buckling_rate.json"
-    expected = json.loads(ref.read_text())["rate"] if ref.exists() else 2.0
-    assert errs[-1] < errs[0]
-    assert rate > expected - 0.5, (rate, errs)
+    assert errs == sorted(errs, reverse=True)
+    assert abs(rate - reference["rate"]) < 0.4, (rate, errs)
 
 
 def test_tangent_eigenvalues_positive_at_rest():
@@ -147,3 +147,37 @@ def test_volume_control_keeps_the_volume_and_the_l_ge_2_levels():
         assert abs(x.vector.dot(g)) < 1e-8 * g.norm() * x.vector.norm()
     with pytest.raises(ValueError, match="control"):
         linear_buckling(model, 1, control="temperature")
+
+
+def test_buckling_refuses_a_state_that_is_not_an_equilibrium():
+    """Flat rest curvature: the rest sphere is not an equilibrium (bending pulls it in)."""
+    mesh = sphere_mesh(1.0, 0.4, 2)
+    model = ShellModel(mesh, ShellParameters.from_gamma(1e3, rest_curvature="flat"))
+    with pytest.raises(ValueError, match="not an equilibrium"):
+        linear_buckling(model, 11)
+
+
+@pytest.mark.parametrize("rest, p_ratio", [("sphere", 0.5), ("flat", 0.0)])
+def test_levels_about_prestressed_states_match_theory(rest, p_ratio):
+    """About the uniform equilibrium at p0 (p0 = p_c/2 for the stress-free sphere; p0 = 0 for
+    flat rest curvature, whose p = 0 state is a shrunk, prestressed sphere) the l = 5 level
+    is the theory's p_l linearised about that state, within 1%."""
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    par = ShellParameters.from_gamma(1e3, rest_curvature=rest)
+    model = ShellModel(sphere_mesh(1.0, 0.3, 2), par)
+    p0 = p_ratio * par.critical_pressure
+    solve_equilibrium(model, pressure=p0, steps=2)
+    res = linear_buckling(model, 11)
+    p5 = theory.buckling_pressure_l(5, par.young, par.poisson, par.bending, 1.0, rest_curvature=rest,
+                                    pressure=p0)
+    assert [m["l"] for m in res.levels] == [5] * 11
+    assert [m["pressure"] for m in res.levels] == pytest.approx([p5] * 11, rel=0.01)
+    if rest == "sphere":  # the prestress matters: the level moved away from its p0 = 0 value
+        assert abs(p5 / theory_p(par, 5) - 1) > 0.01
+
+
+def test_last_multiplet_is_completed():
+    """Asking for 7 modes of the l = 5 level returns all 11."""
+    par, model, res = run(1e3, 0.3, 7)
+    assert [m["l"] for m in res.levels] == [5] * 11 and res.levels[-1]["multiplicity"] == 11

@@ -8,6 +8,7 @@ import json
 import pytest
 
 from fem_shells.cli import main
+from fem_shells.run import build_model as _original_build_model
 from fem_shells.scene import load_scene
 
 MEMBRANE = """
@@ -30,14 +31,30 @@ def _scene(tmp_path, text):
 
 def test_membrane_run_builds_no_bending_no_eigensolver(tmp_path, monkeypatch):
     import fem_shells.run as pipeline
+    import fem_shells.solvers.buckling as eigen
 
     def forbidden(*args, **kwargs):
         raise AssertionError("called although the scene did not ask for it")
 
-    monkeypatch.setattr(pipeline, "_buckling", forbidden)
+    class NoSLEPc:  # any eigensolver the run creates fails the test
+        def __getattr__(self, name):
+            raise AssertionError(f"SLEPc.{name} used although the scene did not ask for buckling")
+
+    built = []
+
+    def recording_build_model(*args, **kwargs):
+        built.append(_original_build_model(*args, **kwargs))
+        return built[-1]
+
+    monkeypatch.setattr(pipeline, "build_model", recording_build_model)
+    monkeypatch.setattr(eigen, "SLEPc", NoSLEPc())
     monkeypatch.setattr(pipeline, "_spectroscopy", forbidden)
     out = tmp_path / "out"
     assert main(["run", str(_scene(tmp_path, MEMBRANE)), "-o", str(out)]) == 0
+    model = built[0]
+    assert "HHJ" not in str(model.space.ufl_element()) and model.sigma is None
+    assert set(model.energy) == {"stretching", "pressure_work"}
+    assert not any("bending" in key for key in model.compiled)
     results = json.loads((out / "results.json").read_text())
     assert results["computed"] == ["mesh", "energy.stretching", "energy.pressure_work", "equilibrium"]
     assert "buckling" not in results and "spectroscopy" not in results
@@ -137,22 +154,31 @@ modes = 11
 
 
 @pytest.mark.mpi
-def test_run_on_two_ranks_matches_serial(tmp_path):
-    """`mpirun -n 2 fem-shells run` writes the serial equilibrium and spectrum."""
+@pytest.mark.parametrize("text", [
+    MEMBRANE + "[analysis.spectroscopy]\nlmax = 4\n",
+    "[shell]\nyoung = 1000.0\nfvk = 1000.0\n[mesh]\nsize = 0.3\n[analysis.equilibrium]\n"
+    "pressure_ratio = 0.5\nsteps = 2\n[analysis.buckling]\nmodes = 11\n[analysis.spectroscopy]\nlmax = 8\n",
+], ids=["membrane", "koiter-buckling"])
+def test_run_on_two_ranks_matches_serial(text, tmp_path):
+    """`mpirun -n 2 fem-shells run` writes the serial equilibrium, buckling levels and spectrum."""
     from conftest import mpirun
 
-    scene = _scene(tmp_path, MEMBRANE + "[analysis.spectroscopy]\nlmax = 4\n")
+    scene = _scene(tmp_path, text)
     assert main(["run", str(scene), "-o", str(tmp_path / "serial")]) == 0
     proc = mpirun(["-m", "fem_shells.cli", "run", str(scene), "-o", str(tmp_path / "parallel")])
     assert proc.returncode == 0, proc.stderr[-3000:]
     serial, parallel = (json.loads((tmp_path / d / "results.json").read_text()) for d in ("serial", "parallel"))
     for key in ("pressure", "volume", "volume_ratio"):
         assert parallel["equilibrium"][key] == pytest.approx(serial["equilibrium"][key], rel=1e-10)
-    for key in ("stretching", "total"):
+    for key in ("stretching", "bending", "total"):
         assert parallel["equilibrium"]["energy"][key] == pytest.approx(serial["equilibrium"]["energy"][key],
-                                                                       rel=1e-10)
+                                                                       rel=1e-10, abs=1e-14)
     assert parallel["spectroscopy"]["Q"] == pytest.approx(serial["spectroscopy"]["Q"], rel=1e-6, abs=1e-12)
     assert parallel["mesh"] == serial["mesh"]
+    if "buckling" in serial:
+        assert [m["l"] for m in parallel["buckling"]["modes"]] == [m["l"] for m in serial["buckling"]["modes"]]
+        assert [m["pressure"] for m in parallel["buckling"]["modes"]] == pytest.approx(
+            [m["pressure"] for m in serial["buckling"]["modes"]], rel=1e-8)
 
 
 def test_petsc_options_pass_through_and_bad_ones_are_refused(tmp_path, capsys):
@@ -169,6 +195,10 @@ def test_petsc_options_pass_through_and_bad_ones_are_refused(tmp_path, capsys):
                  "-pc_type", "none", "-ksp_max_it", "1"]) == 3
     assert main(["run", str(scene), "-o", str(tmp_path / "bad"), "--", "-ksp_type", "nonsense"]) == 2
     assert "-ksp_type nonsense" in capsys.readouterr().err
+    assert main(["run", str(scene), "-o", str(tmp_path / "bad"), "--", "-ksp_tipe", "gmres",
+                 "-mat_mumps_icntl_14", "40"]) == 2
+    err = capsys.readouterr().err
+    assert "-ksp_tipe" in err and "mumps" not in err  # the misspelt name, and only it
     assert not (tmp_path / "bad").exists()
 
 

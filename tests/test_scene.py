@@ -128,3 +128,28 @@ def test_platonic_layouts_satisfy_euler():
 
 def test_docs_scenes_md_is_in_step_with_schema():
     assert (ROOT / "docs" / "scenes.md").read_text().strip() == schema_markdown().strip()
+
+
+def test_non_utf8_scene_is_refused(tmp_path, capsys):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(b"\xff\xfe[shell]\n")
+    assert main(["check", str(path)]) == 2
+    assert "UTF-8" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["spectrum", "--shape", "/nonexistent/shape.xdmf"], "--shape"),
+    (["spectrum", "--solid", "cube", "--lmax", "100000"], "--lmax"),
+    (["spectrum", "--solid", "cube", "--lmax", "0"], "--lmax"),
+    (["spectrum", "--solid", "prism"], "--solid"),
+])
+def test_bad_spectrum_arguments_exit_2(argv, field, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert field in err and "Traceback" not in err
+
+
+def test_output_that_is_a_file_is_refused(tmp_path, capsys):
+    path = _write(tmp_path, "[shell]\nbending = 1.0\n")
+    assert main(["run", str(path), "-o", str(path)]) == 2
+    assert "-o" in capsys.readouterr().err
