@@ -182,7 +182,7 @@ def _cell_hessian(kin: Kinematics, phi, normal):
     return P * ufl.dot(normal, ufl.grad(ufl.grad(phi))) * P
 
 
-def hessian_pairing(kin: Kinematics, sigma, dx, dS, deformed=True):
+def hessian_pairing(kin: Kinematics, sigma, dx, dS, deformed=True, weight=None):
     """<Hess_n(phi), sigma>: distributional Hessian of phi contracted with the normal.
 
     Cell part: int_T sigma : P (n . grad grad phi) P dA.
@@ -191,6 +191,7 @@ def hessian_pairing(kin: Kinematics, sigma, dx, dS, deformed=True):
     derivative of phi along it, and {n} the normalised average of the two
     sides' unit normals.  deformed=True: phi = x_ref + u, n = nu (deformed);
     False: phi = x_ref, n = N (the reference surface's discrete curvature).
+    weight: optional scalar field multiplying the integrand (its average on the edges).
     """
     if deformed:
         phi, normal = kin.phi, kin.nu
@@ -198,29 +199,15 @@ def hessian_pairing(kin: Kinematics, sigma, dx, dS, deformed=True):
     else:
         phi, normal = kin.x_ref, kin.N
         Fs = lambda r: ufl.grad(kin.x_ref)(r)  # noqa: E731
-    cell = ufl.inner(sigma, _cell_hessian(kin, phi, normal())) * dx
+    cell = ufl.inner(sigma, _cell_hessian(kin, phi, normal()))
     mu = ufl.FacetNormal(kin.mesh)
     avg = _normalize(normal("+") + normal("-"))
     edge = 0
     for r in ("+", "-"):
         edge += ufl.dot(avg, Fs(r) * mu(r)) * ufl.dot(mu(r), sigma(r) * mu(r))
-    return cell - edge * dS
-
-
-def hessian_pairing_weighted(kin, sigma, weight, dx, dS, deformed=False):
-    """Like :func:`hessian_pairing` with the integrand multiplied by a scalar weight field."""
-    if deformed:
-        phi, normal, Fs = kin.phi, kin.nu, kin.F
-    else:
-        phi, normal = kin.x_ref, kin.N
-        Fs = lambda r: ufl.grad(kin.x_ref)(r)  # noqa: E731
-    cell = weight * ufl.inner(sigma, _cell_hessian(kin, phi, normal())) * dx
-    mu = ufl.FacetNormal(kin.mesh)
-    avg = _normalize(normal("+") + normal("-"))
-    edge = 0
-    for r in ("+", "-"):
-        edge += ufl.dot(avg, Fs(r) * mu(r)) * ufl.dot(mu(r), sigma(r) * mu(r))
-    return cell - ufl.avg(weight) * edge * dS
+    if weight is None:
+        return cell * dx - edge * dS
+    return weight * cell * dx - ufl.avg(weight) * edge * dS
 
 
 def bending_compliance(kin: Kinematics, sigma, kappa, poisson, omega, dx):
@@ -238,7 +225,8 @@ def koiter_hhj_lagrangian(kin: Kinematics, sigma, kappa, poisson, omega, curvatu
     """
     L = hessian_pairing(kin, sigma, dx, dS, deformed=True)
     if not (isinstance(curvature_factor, (int, float)) and curvature_factor == 0.0):
-        L -= curvature_factor * hessian_pairing_weighted(kin, sigma, ufl.exp(2 * omega), dx, dS)
+        L -= curvature_factor * hessian_pairing(kin, sigma, dx, dS, deformed=False,
+                                                weight=ufl.exp(2 * omega))
     return L - bending_compliance(kin, sigma, kappa, poisson, omega, dx)
 
 
