@@ -40,11 +40,22 @@ def test_area_and_volume_converge_at_geometric_rate(degree, rate, radius):
     assert _fitted_rate(sizes, vol_err) == pytest.approx(rate, abs=0.25)
 
 
-def test_every_cell_is_outward_oriented():
-    mesh = sphere_mesh(1.0, 0.3, 1)
+@pytest.mark.parametrize("degree", [1, 2])
+def test_every_cell_is_outward_oriented(degree):
+    mesh = sphere_mesh(1.0, 0.3, degree)
     x = mesh.geometry.x
-    cells = mesh.geometry.dofmap.array.reshape(-1, 3)
+    nodes = 3 * degree
+    cells = mesh.geometry.dofmap.array.reshape(-1, nodes)
     x0, x1, x2 = (x[cells[:, i]] for i in range(3))
+    # the first three geometry nodes of a cell are its vertices: as many as the
+    # topology has, and for P2 nodes 3, 4, 5 sit on the edges opposite vertices 0, 1, 2
+    num_vertices = mesh.topology.index_map(0).size_local + mesh.topology.index_map(0).num_ghosts
+    assert np.unique(cells[:, :3]).size == num_vertices
+    if degree == 2:
+        assert np.unique(cells).size == x.shape[0] > num_vertices
+        for i, (a, b) in enumerate([(x1, x2), (x0, x2), (x0, x1)]):
+            off = np.linalg.norm(x[cells[:, 3 + i]] - 0.5 * (a + b), axis=1)
+            assert np.all(off < 0.2 * np.linalg.norm(b - a, axis=1))
     assert np.all(np.einsum("ij,ij->i", np.cross(x1 - x0, x2 - x0), x0 + x1 + x2) > 0)
 
 
