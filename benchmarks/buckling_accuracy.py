@@ -99,7 +99,8 @@ def main(argv=None):
     lines += ["", "Quadrature 2 under-integrates the P2 × HHJ1 forms: its smaller errors at h ≤ 0.3 are a "
               "cancellation (under-integration softens the shell, the discretisation stiffens it), not "
               "accuracy one can count on elsewhere; the model's default is 4 (docs/theory.md, Quadrature). "
-              "P1 geometry caps the accuracy of P2 elements (the flat facets); P1 × HHJ0 on P1 geometry "
+              "On P1 geometry the P2 elements see flat facets: far larger errors on coarse meshes, and a "
+              "pre-asymptotic fall that is not a rate to rely on. P1 × HHJ0 on P1 geometry "
               "converges at about h²: 1.3% at 9264 dofs, where P2 × HHJ1 on P2 geometry has 0.12%."]
     section = "\n".join(lines) + "\n"
     md = ROOT / "docs" / "benchmarks.md"
