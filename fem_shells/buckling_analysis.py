@@ -205,10 +205,6 @@ def _displacement(model, vec, rigid):
     return u
 
 
-def _dominant_l(c, lmax):
-    return int(np.argmax([np.sum(c[l * l:(l + 1) ** 2] ** 2) for l in range(lmax + 1)]))
-
-
 def _degenerate_clusters(values, rel_tol):
     """Index lists of values chained within rel_tol of each other (sorted order)."""
     order = np.argsort(values)
@@ -224,8 +220,9 @@ def _degenerate_clusters(values, rel_tol):
     return [c for c in clusters if len(c) > 1]
 
 
-def _rotate_to_pure_l(cluster, vectors, dps, coeffs, K, B, proj, model, rigid):
-    """Rotate the vectors of one degenerate cluster to definite l, in place.
+def _rotate_to_pure_l(cluster, vectors, dps, displacements, powers, K, B, proj, model, rigid):
+    """Rotate the vectors of one degenerate cluster to definite l, in place (with their
+    pressures, displacements and harmonic powers).
 
     With C the rows of harmonic coefficients of the cluster's modes, the
     generalised eigenvectors y of (C Λ Cᵀ) y = μ (C Cᵀ) y, Λ = diag l(l+1),
@@ -234,7 +231,7 @@ def _rotate_to_pure_l(cluster, vectors, dps, coeffs, K, B, proj, model, rigid):
     """
     import scipy.linalg
 
-    C = np.array([coeffs[i] for i in cluster])
+    C = np.array([powers[i][1] for i in cluster])
     lam = np.concatenate([[l * (l + 1)] * (2 * l + 1) for l in range(proj.lmax + 1)])
     _, Y = scipy.linalg.eigh((C * lam) @ C.T, C @ C.T)
     X = [vectors[i] for i in cluster]
@@ -257,7 +254,8 @@ def _rotate_to_pure_l(cluster, vectors, dps, coeffs, K, B, proj, model, rigid):
         vectors[i].destroy()
         vectors[i] = v
         dps[i] = dp
-        coeffs[i] = proj.power(_displacement(model, v, rigid))[1]
+        displacements[i] = _displacement(model, v, rigid)
+        powers[i] = proj.power(displacements[i])
 
 
 def _output_function(mesh, u):
@@ -352,14 +350,15 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     vectors = list(res.vectors)
     dps = [float(lam) for lam in res.values]
     rs = [float(r) for r in res.residuals]
-    coeffs = [proj.power(_displacement(model, v, rigid))[1] for v in vectors]
+    displacements = [_displacement(model, v, rigid) for v in vectors]
+    powers = [proj.power(u) for u in displacements]  # (fraction per l, coefficients, norm²)
     for cluster in _degenerate_clusters(dps, degeneracy_tol):
-        if len({_dominant_l(coeffs[i], proj.lmax) for i in cluster}) > 1:
-            _rotate_to_pure_l(cluster, vectors, dps, coeffs, K, B, proj, model, rigid)
+        if len({int(np.argmax(powers[i][0])) for i in cluster}) > 1:
+            _rotate_to_pure_l(cluster, vectors, dps, displacements, powers, K, B, proj, model, rigid)
     modes, ls, fr, ps, kept_rs = [], [], [], [], []
-    for v, dp, r in zip(vectors, dps, rs):
-        u = _displacement(model, v, rigid)
-        l, f = proj.classify(u)
+    for u, (fractions, _, _), dp, r in zip(displacements, powers, dps, rs):
+        l = int(np.argmax(fractions))
+        f = float(fractions[l])
         if l <= 1:
             continue
         nrm = math.sqrt(model.comm.allreduce(float(np.sum(u.x.array[:u.function_space.dofmap.index_map.size_local * 3] ** 2))))

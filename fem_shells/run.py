@@ -109,9 +109,13 @@ def check_petsc_options(options: dict) -> None:
 
 
 def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
-    """Run ``scene`` into folder ``output``; return the results dict."""
+    """Run ``scene`` into folder ``output``; return the results dict.
+
+    ``petsc_options``: the command-line words after ``--`` (``["-ksp_type", "preonly"]``).
+    """
     _refuse_unsupported(scene)
-    check_petsc_options(_petsc_dict(petsc_options))
+    petsc_options = _petsc_dict(petsc_options)
+    check_petsc_options(petsc_options)
     out = Path(output)
     if out.exists() and not out.is_dir():
         raise SceneError(f"-o {out}: exists and is not a folder; give a folder for the results")
@@ -124,7 +128,7 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     timings: dict = {}
     computed: list = []
     results = io.Results(out / "results.json", comm,
-                         parameters={**{k: v for k, v in scene["shell"].items()}, **derived},
+                         parameters={**scene["shell"], **derived},
                          timings=timings, computed=computed)
     log.info("γ = %.4g, h/R = %.4g, p_c = %.6g", derived["fvk"], derived["aspect_ratio"], derived["p_c_classical"])
 
@@ -198,6 +202,7 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
     else:
         target["volume_ratio"] = eq["volume_ratio"]
     solver = scene["solver"]
+
     def progress(record):
         if record.get("converged"):
             bar.update(task, advance=1, description=f"equilibrium, load {record['load']:.5g}")
@@ -205,7 +210,7 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
     with Progress(disable=model.comm.rank != 0, transient=True) as bar:
         task = bar.add_task("equilibrium", total=eq["steps"])
         try:
-            res = solve_equilibrium(model, steps=eq["steps"], petsc_options=_petsc_dict(petsc_options),
+            res = solve_equilibrium(model, steps=eq["steps"], petsc_options=petsc_options,
                                     rtol=solver["rtol"], atol=solver["atol"], max_it=solver["max_iterations"],
                                     progress=progress, **target)
         except SolverError as err:
@@ -225,10 +230,10 @@ def _buckling(scene: Scene, model, petsc_options):
     from fem_shells.solvers.newton import solve_equilibrium
 
     if not scene.asks("equilibrium"):
-        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=_petsc_dict(petsc_options))
+        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
 
     result = linear_buckling(model, scene["analysis.buckling"]["modes"], control=scene["load"]["control"],
-                             petsc_options=_petsc_dict(petsc_options) or None)
+                             petsc_options=petsc_options)
     return {"modes": result.levels}, result.mode_functions
 
 
