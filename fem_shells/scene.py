@@ -90,7 +90,7 @@ SCHEMA: dict[str, list[Field]] = {
               choices=("pressure", "volume")),
     ],
     "solver": [
-        Field("rtol", NUMBER, 1e-10, "1", "Newton: residual norm relative to the first step's", low=0.0),
+        Field("rtol", NUMBER, 1e-10, "1", "Newton: residual tolerance relative to max(‖R₀‖, |p|·‖dV/dw‖) of each load step", low=0.0),
         Field("atol", NUMBER, 1e-12, "energy/length", "Newton: absolute residual norm", low=0.0),
         Field("max_iterations", int, 30, "1", "Newton iterations per load step", low=0),
     ],
