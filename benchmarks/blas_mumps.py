@@ -22,8 +22,8 @@ REFERENCE = "/usr/lib/x86_64-linux-gnu/blas:/usr/lib/x86_64-linux-gnu/lapack"
 CHILD = r"""
 import json, time
 from fem_shells.mesh import sphere_mesh
-from fem_shells.shell import ShellModel, ShellParameters
-from fem_shells.solvers.newton import LinearSolver
+from fem_shells.physics.shell import ShellModel, ShellParameters
+from fem_shells.solvers.linear import LinearSolver
 model = ShellModel(sphere_mesh(1.0, 0.15, 2), ShellParameters.from_gamma(1e3))
 A = model.assemble_jacobian()
 b = model.assemble_dvolume()

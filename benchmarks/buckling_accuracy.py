@@ -21,10 +21,10 @@ from mpi4py import MPI
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fem_shells import theory  # noqa: E402
-from fem_shells.buckling_analysis import linear_buckling  # noqa: E402
+from fem_shells.physics import theory  # noqa: E402
+from fem_shells.analyses.buckling import linear_buckling  # noqa: E402
 from fem_shells.mesh import sphere_mesh  # noqa: E402
-from fem_shells.shell import ShellModel, ShellParameters  # noqa: E402
+from fem_shells.physics.shell import ShellModel, ShellParameters  # noqa: E402
 
 
 def one(gamma, size, gdeg, edeg, q):

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fem_shells import platonic as pl
-from fem_shells import spectroscopy as sp
+from fem_shells.shapes import platonic as pl
+from fem_shells.shapes import spectroscopy as sp
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "spectroscopy_references.md"
 LS = (4, 6, 8, 10)
@@ -60,7 +60,7 @@ def main():
              "Do not edit: regenerate with `PYTHONPATH=. /usr/bin/python3 benchmarks/spectroscopy_references.py`.",
              "Solids have unit circumradius; lmax = 12; W is `undef.` where Q_l < "
              f"{sp.NOISE_FLOOR:g} (the noise floor).", ""]
-    spec = {(n, e): sp.solid_spectrum(n, e) for n in ORDER for e in sp.ESTIMATORS}
+    spec = {(n, e): pl.solid_spectrum(n, e) for n in ORDER for e in sp.ESTIMATORS}
 
     lines += ["## W_l next to the paper's Table I", "",
               "| solid | estimator | " + " | ".join(f"W_{l}" for l in LS) + " | agrees with Table I |",

@@ -3,7 +3,7 @@
 # This demo computes the linear buckling levels of a perfect sphere under
 # a follower pressure, classifies each mode by the spherical harmonic
 # content of its normal displacement, compares the critical pressures with
-# the mode-by-mode theory of `fem_shells.theory` and renders one mode of
+# the mode-by-mode theory of `fem_shells.physics.theory` and renders one mode of
 # each of the first levels, coloured by its normal displacement.
 #
 # Run it serially (`.venv/bin/python demos/buckling_modes.py`); `--small`
@@ -21,10 +21,10 @@ from mpi4py import MPI
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fem_shells import theory  # noqa: E402
-from fem_shells.buckling_analysis import linear_buckling  # noqa: E402
+from fem_shells.physics import theory  # noqa: E402
+from fem_shells.analyses.buckling import linear_buckling  # noqa: E402
 from fem_shells.mesh import sphere_mesh  # noqa: E402
-from fem_shells.shell import ShellModel, ShellParameters  # noqa: E402
+from fem_shells.physics.shell import ShellModel, ShellParameters  # noqa: E402
 
 small = "--small" in sys.argv or os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
 # -
@@ -62,11 +62,11 @@ if MPI.COMM_WORLD.rank == 0:
 
 # ## Rendering
 # One mode per level, rendered off screen with pyvista
-# (`fem_shells.plots.render_modes`): the reference sphere displaced by
+# (`fem_shells.io.plots.render_modes`): the reference sphere displaced by
 # 0.15 R × mode / max|mode|, coloured by the normal displacement u·N.
 
 # +
-from fem_shells.plots import render_modes  # noqa: E402
+from fem_shells.io.plots import render_modes  # noqa: E402
 
 shown = {}
 for m, u in zip(result.levels, result.mode_functions):

@@ -25,7 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fem_shells import platonic, spectroscopy  # noqa: E402
+from fem_shells.shapes import platonic, spectroscopy  # noqa: E402
 
 small = "--small" in sys.argv or os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
 # -
@@ -37,7 +37,7 @@ small = "--small" in sys.argv or os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
 
 # +
 solids = ("icosahedron", "dodecahedron", "cube", "octahedron", "tetrahedron")
-reference = {name: spectroscopy.solid_spectrum(name, lmax=10) for name in solids}
+reference = {name: platonic.solid_spectrum(name, lmax=10) for name in solids}
 
 
 def show(w):

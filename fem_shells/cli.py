@@ -60,14 +60,13 @@ def _check(args) -> int:
 
 
 def _spectrum(args) -> int:
-    from fem_shells import spectroscopy
-
     from fem_shells.scene import LMAX_LIMIT
+    from fem_shells.shapes import platonic, spectroscopy
 
     if not 1 <= args.lmax <= LMAX_LIMIT:
         raise SceneError(f"--lmax: must be between 1 and {LMAX_LIMIT}, got {args.lmax}")
     if args.solid:
-        result = spectroscopy.solid_spectrum(args.solid, estimator=args.estimator, lmax=args.lmax)
+        result = platonic.solid_spectrum(args.solid, estimator=args.estimator, lmax=args.lmax)
     else:
         import meshio
 

@@ -44,7 +44,7 @@ def _refuse_unsupported(scene: Scene) -> None:
 
 
 def shell_parameters(scene: Scene):
-    from fem_shells.shell import ShellParameters
+    from fem_shells.physics.shell import ShellParameters
 
     s = scene["shell"]
     return ShellParameters(radius=s["radius"], young=s["young"], poisson=s["poisson"], bending=scene.bending,
@@ -54,9 +54,9 @@ def shell_parameters(scene: Scene):
 
 
 def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
-    """Mesh and :class:`~fem_shells.shell.ShellModel` for ``scene``."""
+    """Mesh and :class:`~fem_shells.physics.shell.ShellModel` for ``scene``."""
     from fem_shells.mesh import sphere_mesh
-    from fem_shells.shell import ShellModel
+    from fem_shells.physics.shell import ShellModel
 
     m = scene["mesh"]
     sites = [d.position for d in scene.disclinations()]
@@ -75,7 +75,7 @@ def check_petsc_options(options: dict) -> None:
     from petsc4py import PETSc
 
     from fem_shells import compat
-    from fem_shells.solvers.newton import DEFAULT_LU
+    from fem_shells.solvers.linear import DEFAULT_LU
 
     prefix = "fem_shells_check_"
     db = PETSc.Options()
@@ -193,7 +193,8 @@ def _write_shape(out: Path, model) -> None:
 def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
     from rich.progress import Progress
 
-    from fem_shells.solvers.newton import SolverError, solve_equilibrium
+    from fem_shells.solvers.errors import SolverError
+    from fem_shells.solvers.newton import solve_equilibrium
 
     eq, control = scene["analysis.equilibrium"], scene["load"]["control"]
     target = {}
@@ -226,7 +227,7 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
 def _buckling(scene: Scene, model, petsc_options):
     """Linear buckling about the current equilibrium; without [analysis.equilibrium] that is
     the p = 0 equilibrium (the rest state itself only for a stress-free rest curvature)."""
-    from fem_shells.buckling_analysis import linear_buckling
+    from fem_shells.analyses.buckling import linear_buckling
     from fem_shells.solvers.newton import solve_equilibrium
 
     if not scene.asks("equilibrium"):
@@ -238,7 +239,7 @@ def _buckling(scene: Scene, model, petsc_options):
 
 
 def _spectroscopy(scene: Scene, model) -> dict:
-    from fem_shells.spectroscopy import spectrum_of_mesh
+    from fem_shells.shapes.spectroscopy import spectrum_of_mesh
 
     sp = scene["analysis.spectroscopy"]
     points, cells, displacement = model_shape_arrays(model)

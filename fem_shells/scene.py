@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fem_shells import defects as _defects
+from fem_shells.physics import defects as _defects
 
 
 class SceneError(ValueError):

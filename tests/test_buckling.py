@@ -1,4 +1,4 @@
-"""Linear buckling of the stress-free sphere against the mode-by-mode theory (fem_shells.theory)."""
+"""Linear buckling of the stress-free sphere against the mode-by-mode theory (fem_shells.physics.theory)."""
 import json
 import math
 from pathlib import Path
@@ -10,10 +10,10 @@ from petsc4py import PETSc
 
 import dolfinx.fem
 
-from fem_shells import theory
-from fem_shells.buckling_analysis import linear_buckling, tangent_eigenvalues
+from fem_shells.physics import theory
+from fem_shells.analyses.buckling import linear_buckling, tangent_eigenvalues
 from fem_shells.mesh import sphere_mesh
-from fem_shells.shell import ShellModel, ShellParameters
+from fem_shells.physics.shell import ShellModel, ShellParameters
 from fem_shells.solvers.buckling import generalized_eigen
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -117,7 +117,7 @@ import json
 from mpi4py import MPI
 import sys; sys.path.insert(0, {str(ROOT)!r})
 from tests.test_buckling import run
-from fem_shells.buckling_analysis import linear_buckling
+from fem_shells.analyses.buckling import linear_buckling
 par, model, res = run(1e3, 0.3, 11)
 vol = linear_buckling(model, 11, control="volume")
 if MPI.COMM_WORLD.rank == 0:

@@ -110,7 +110,7 @@ def test_spectroscopy_of_the_final_state(tmp_path):
     assert max(spectrum["Q"][1:]) < 1e-4
     assert all(w is None for w in spectrum["W"][1:])
     import numpy as np
-    from fem_shells.spectroscopy import _read_shape, shape_spectrum_from_file
+    from fem_shells.shapes.spectroscopy import _read_shape, shape_spectrum_from_file
 
     again = shape_spectrum_from_file(out, lmax=6)
     assert again["Q"] == pytest.approx(spectrum["Q"], rel=1e-9, abs=1e-15)
@@ -130,7 +130,7 @@ def test_buckling_run_writes_levels_and_modes(tmp_path):
     """[analysis.buckling] at the rest state of a γ = 10³ sphere: the lowest level is the
     l = 5 multiplet (11 modes) at the pressure of the mode-by-mode theory, and the modes
     go to modes.xdmf."""
-    from fem_shells import theory
+    from fem_shells.physics import theory
 
     text = """
 [shell]

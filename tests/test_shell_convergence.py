@@ -14,7 +14,8 @@ import ufl
 from petsc4py import PETSc
 
 from fem_shells.mesh import sphere_mesh
-from fem_shells.shell import ShellModel, ShellParameters
+from fem_shells.analyses.equilibrium import solve_moments
+from fem_shells.physics.shell import ShellModel, ShellParameters
 from fem_shells.solvers.newton import solve_equilibrium
 
 AXES = np.array([1.1, 0.95, 1.0])
@@ -27,7 +28,7 @@ def fitted_rate(h, err):
 def ellipsoid_energies(h, rest="sphere"):
     model = ShellModel(sphere_mesh(size=h), ShellParameters.from_gamma(1e3, rest_curvature=rest))
     model.set_displacement(lambda x: (AXES[:, None] - 1) * x)
-    model.solve_moments()
+    solve_moments(model)
     e = model.energies()
     return e["stretching"], e["bending"]
 

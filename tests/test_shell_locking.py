@@ -31,8 +31,8 @@ import dolfinx.fem.petsc
 
 from fem_shells import compat
 from fem_shells.mesh import sphere_mesh
-from fem_shells.shell import ShellModel, ShellParameters, _nearest_vertex
-from fem_shells.solvers.newton import LinearSolver
+from fem_shells.physics.shell import ShellModel, ShellParameters, _nearest_vertex
+from fem_shells.solvers.linear import LinearSolver
 
 AXIS = np.array([0.0, 0.0, 1.0])
 FRACTIONS = np.array([1 / 2, 1 / 4, 1 / 8, 1 / 16, 1 / 32])   # core size / l_b; the last is the reference

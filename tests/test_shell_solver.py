@@ -4,8 +4,9 @@ import pytest
 from petsc4py import PETSc
 
 from fem_shells.mesh import sphere_mesh
-from fem_shells.shell import ShellModel, ShellParameters
-from fem_shells.solvers.newton import SolverError, solve_equilibrium
+from fem_shells.physics.shell import ShellModel, ShellParameters
+from fem_shells.solvers.errors import SolverError
+from fem_shells.solvers.newton import solve_equilibrium
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,8 @@ import pytest
 from scipy.optimize import brentq
 
 from fem_shells.mesh import sphere_mesh
-from fem_shells.shell import ShellModel, ShellParameters
+from fem_shells.analyses.equilibrium import solve_moments
+from fem_shells.physics.shell import ShellModel, ShellParameters
 from fem_shells.solvers.newton import solve_equilibrium
 
 NU = 1.0 / 3.0
@@ -89,7 +90,7 @@ def test_bending_energy_scaled_sphere(mesh, rest, c):
     model = ShellModel(mesh, params)
     for lam in (0.9, 1.2):
         model.set_displacement(lambda x: (lam - 1) * x)
-        model.solve_moments()
+        solve_moments(model)
         e = model.energies()
         exact = 4 * math.pi * params.bending * (1 + NU) * (lam - c) ** 2
         assert abs(e["bending"] - exact) < 2e-4 * exact, (lam, e["bending"], exact)
@@ -114,7 +115,7 @@ def test_rest_state_and_rigid_motion_have_zero_energy_and_residual(mesh):
     Q = Q @ np.array([[1, 0, 0], [0, math.cos(0.4), -math.sin(0.4)], [0, math.sin(0.4), math.cos(0.4)]])
     t = np.array([0.3, -0.2, 0.5])
     model.set_displacement(lambda x: (Q @ x) - x + t[:, None])
-    model.solve_moments()
+    solve_moments(model)
     e = model.energies()
     assert abs(e["stretching"]) < 1e-20 and abs(e["bending"]) < 1e-20, e
     assert abs(model.volume() - model.reference_volume) < 1e-12
@@ -128,7 +129,7 @@ def test_bending_energy_scaled_sphere_other_rest_curvature(mesh):
     params = ShellParameters.from_gamma(1e3, rest_mean_curvature=1.5)
     model = ShellModel(mesh, params)
     model.set_displacement(lambda x: 0.1 * x)
-    model.solve_moments()
+    solve_moments(model)
     exact = 4 * math.pi * params.bending * (1 + NU) * (1.1 - 1.5) ** 2
     assert abs(model.energies()["bending"] - exact) < 2e-4 * exact
 
@@ -145,7 +146,7 @@ def test_constant_conformal_factor_rest_state():
     params = ShellParameters.from_gamma(1e3, rest_mean_curvature=math.exp(-w0))
     model = ShellModel(mesh, params, omega=omega)
     model.set_displacement(lambda x: (math.exp(w0) - 1) * x)
-    model.solve_moments()
+    solve_moments(model)
     e = model.energies()
     assert abs(e["stretching"]) < 1e-24 and abs(e["bending"]) < 1e-24, e
     b = model.assemble_residual(bcs=[])
@@ -169,7 +170,7 @@ def test_conformal_factor_as_function():
     om.x.array[:] = w0
     model = ShellModel(mesh, ShellParameters.from_gamma(1e3, rest_mean_curvature=math.exp(-w0)), omega=om)
     model.set_displacement(lambda x: (math.exp(w0) - 1) * x)
-    model.solve_moments()
+    solve_moments(model)
     e = model.energies()
     assert abs(e["stretching"]) < 1e-24 and abs(e["bending"]) < 1e-24, e
     om.interpolate(lambda x: 0.05 * x[2])

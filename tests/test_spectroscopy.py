@@ -1,4 +1,4 @@
-"""Shape spectroscopy: a_lm, Q_l, W_l (fem_shells.spectroscopy, fem_shells.platonic)."""
+"""Shape spectroscopy: a_lm, Q_l, W_l (fem_shells.shapes.spectroscopy, fem_shells.shapes.platonic)."""
 
 import math
 
@@ -8,8 +8,8 @@ import scipy.special
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
-from fem_shells import platonic as pl
-from fem_shells import spectroscopy as sp
+from fem_shells.shapes import platonic as pl
+from fem_shells.shapes import spectroscopy as sp
 
 RNG_SEED = 20240607
 
@@ -265,7 +265,7 @@ def test_icosahedral_w6_and_cubic_w4_are_extremal():
     cubic a_4 maximises |W_4|."""
     rng = np.random.default_rng(RNG_SEED)
     for name, l in (("icosahedron", 6), ("cube", 4)):
-        w = sp.solid_spectrum(name)["W"][l]
+        w = pl.solid_spectrum(name)["W"][l]
         trials = [abs(sp.wl_value(l, real_shape_vector(rng, l))) for _ in range(3000)]
         assert max(trials) < abs(w)
         assert extreme_w(l, 1, rng) == pytest.approx(abs(w), abs=1e-9)
@@ -280,7 +280,7 @@ def lowest_nonzero_w(s):
 def test_dual_solids_have_opposite_lowest_w(a, b, l):
     """Same symmetry group, so the same |W_l|; the sign of the lowest non-zero
     W_l of the surface tells a solid from its dual."""
-    (la, wa), (lb, wb) = (lowest_nonzero_w(sp.solid_spectrum(n, "surface")) for n in (a, b))
+    (la, wa), (lb, wb) = (lowest_nonzero_w(pl.solid_spectrum(n, "surface")) for n in (a, b))
     assert la == lb == l
     assert wa * wb < 0
     assert abs(wa) == pytest.approx(abs(wb), abs=1e-12)
@@ -288,7 +288,7 @@ def test_dual_solids_have_opposite_lowest_w(a, b, l):
 
 def test_tetrahedron_even_l_vertex_invariants_equal_cube():
     """Cube vertices = tetrahedron ∪ its inversion, and Y_lm(-Ω) = Y_lm(Ω) for even l."""
-    t, c = (sp.solid_spectrum(n, "vertex") for n in ("tetrahedron", "cube"))
+    t, c = (pl.solid_spectrum(n, "vertex") for n in ("tetrahedron", "cube"))
     for l in range(2, 13, 2):
         assert t["Q"][l] == pytest.approx(c["Q"][l], abs=1e-13)   # a_l and a_00 both halve
         assert (t["W"][l] is None) == (c["W"][l] is None)

@@ -1,4 +1,4 @@
-"""The closed forms of fem_shells.theory against a direct expansion of the nonlinear energy.
+"""The closed forms of fem_shells.physics.theory against a direct expansion of the nonlinear energy.
 
 No FEM: the exact nonlinear Koiter energy of design.md §2.4–2.6 is written
 for an axisymmetric field on the sphere with sympy, differentiated twice
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from fem_shells import theory
+from fem_shells.physics import theory
 
 sp = pytest.importorskip("sympy")
 

@@ -8,7 +8,7 @@ import sys
 from mpi4py import MPI
 
 from fem_shells.mesh import sphere_mesh
-from fem_shells.shell import ShellModel, ShellParameters
+from fem_shells.physics.shell import ShellModel, ShellParameters
 from fem_shells.solvers.newton import solve_equilibrium
 
 size = float(sys.argv[1]) if len(sys.argv) > 1 else 0.4

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from fem_shells import spectroscopy as sp
+from fem_shells.shapes import spectroscopy as sp
 
 SOLIDS = ("tetrahedron", "cube", "octahedron", "dodecahedron", "icosahedron")
 TAU = (1 + np.sqrt(5)) / 2
@@ -114,6 +114,11 @@ def solid_alm(name: str, estimator: str = "surface", lmax: int = 12,
         return sp.alm_surface(None, sub, pts, lmax=lmax, quadrature=order,
                               weights="solid_angle")
     raise ValueError(f"estimator must be one of {sp.ESTIMATORS}, got {estimator!r}")
+
+
+def solid_spectrum(name: str, estimator: str = "surface", lmax: int = 12) -> dict:
+    """Q_l and W_l of the ideal solid ``name`` (``estimator``: its surface r(Ω) or its vertices)."""
+    return sp.spectrum(solid_alm(name, estimator, lmax))
 
 
 def icosphere(level: int, p2: bool = False) -> tuple[np.ndarray, np.ndarray]:

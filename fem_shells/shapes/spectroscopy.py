@@ -367,12 +367,6 @@ def spectrum_of_mesh(points, cells, displacement=None, estimator: str = "surface
     return spectrum(alm, noise_floor)
 
 
-def solid_spectrum(name: str, estimator: str = "surface", lmax: int = 12) -> dict:
-    """Spectrum of an ideal Platonic solid (see fem_shells.platonic)."""
-    from fem_shells import platonic
-    return spectrum(platonic.solid_alm(name, estimator, lmax))
-
-
 def _read_shape(path: Path, index: int):
     """(points, cells, displacement or None) of state ``index`` of an XDMF/VTU file."""
     import meshio

@@ -294,7 +294,7 @@ class ShellModel:
 
     Methods: volume(), energies() -> dict of floats (with "total" = stretching
     + bending), displacement() -> collapsed P2 vector Function (a copy),
-    set_displacement(f), solve_moments() (sigma for the current u),
+    set_displacement(f), u_bcs() (BCs fixing every displacement dof),
     assemble_residual(b=None), assemble_jacobian(A=None), assemble_dvolume(b=None)
     -> PETSc objects with the pins applied (rows zeroed / identity on the diagonal),
     reference_volume (V0 of the undeformed mesh).
@@ -475,21 +475,3 @@ class ShellModel:
         Wu, Vu, umap = self.u_space
         zero = dolfinx.fem.Function(Vu)
         return [dolfinx.fem.dirichletbc(zero, [umap.astype(np.int32), np.arange(len(umap), dtype=np.int32)], Wu)]
-
-    def solve_moments(self, petsc_options=None):
-        """Solve the (linear) sigma equations at the current u: afterwards
-        energies()["bending"] is the bending energy of the current shape."""
-        if not self.has_bending:
-            return
-        from fem_shells.solvers.newton import LinearSolver
-
-        bcs = self.u_bcs()
-        A = self.assemble_jacobian(bcs=bcs)
-        b = self.assemble_residual(bcs=bcs)
-        solver = LinearSolver(self.comm, A, petsc_options=petsc_options, prefix="fem_shells_moments_")
-        dx = b.duplicate()
-        solver.solve(b, dx)
-        self.state.vector.axpy(-1.0, dx)
-        self.state.x.scatter_forward()
-        solver.destroy()
-        A.destroy(); b.destroy(); dx.destroy()

@@ -1,4 +1,4 @@
-"""Linear buckling and tangent eigenvalues of a :class:`fem_shells.shell.ShellModel`.
+"""Linear buckling and tangent eigenvalues of a :class:`fem_shells.physics.shell.ShellModel`.
 
 Linear buckling at an equilibrium (state w0, pressure p0) of the pressure-
 controlled model R(w; p) = 0 (design.md §2.7):
@@ -11,7 +11,7 @@ the critical pressures p0 + Δp (Δp > 0).  K and dK/dp are the full mixed
 (u, σ) HHJ matrices: K is a saddle point, B is indefinite with, in
 general, u–σ blocks (the change of the curvature operator along z).  The
 pins are identity rows of K and zero rows of B (infinite eigenvalues).
-This is exactly the linearisation of :mod:`fem_shells.theory`
+This is exactly the linearisation of :mod:`fem_shells.physics.theory`
 (``buckling_pressure_l``) for the sphere.
 
 Under volume control the perturbations keep the volume, gᵀx = 0 (g = dV/dw):
@@ -32,7 +32,7 @@ import dolfinx
 import dolfinx.fem
 import dolfinx.fem.petsc
 
-from fem_shells.modes import HarmonicProjector, group_multiplets
+from fem_shells.analyses.modes import HarmonicProjector, group_multiplets
 from fem_shells.solvers.buckling import generalized_eigen, lowest_tangent_eigenvalues
 
 __all__ = ["BucklingResult", "linear_buckling", "tangent_eigenvalues"]
@@ -302,7 +302,7 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
 
     Raises ValueError when the state is not an equilibrium (|R| > 1e-6 |V'| p_scale).
     """
-    from fem_shells.solvers.newton import LinearSolver
+    from fem_shells.solvers.linear import LinearSolver
 
     t0 = time.perf_counter()
     timings = {}

@@ -1,0 +1,1 @@
+"""Analyses: a physics model + a solver -> results (equilibrium, buckling, modes)."""

@@ -1,0 +1,1 @@
+"""Physics: UFL form factories of the shell, defect layouts, closed-form theory (no solvers)."""

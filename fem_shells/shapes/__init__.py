@@ -1,0 +1,1 @@
+"""Shapes without FEM: shape spectroscopy (Q_l, W_l) and the Platonic solids."""

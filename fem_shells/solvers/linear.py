@@ -1,0 +1,63 @@
+"""Linear solves on PETSc: KSP preonly + LU (MUMPS) by default, options from the command line."""
+from __future__ import annotations
+
+import itertools
+
+from petsc4py import PETSc
+
+from fem_shells.solvers.errors import SolverError
+
+_COUNTER = itertools.count()
+
+
+DEFAULT_LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+
+
+class LinearSolver:
+    """KSP wrapper: defaults preonly + LU (MUMPS); ``petsc_options`` (dict) override
+    them, and any option already in the PETSc database under ``prefix`` applies.
+
+    Without ``prefix`` the options go under a fresh prefix and :meth:`destroy` deletes
+    them from the database again; under a caller's ``prefix`` they are left there (the
+    caller owns that prefix and may inspect them)."""
+
+    def __init__(self, comm, A, petsc_options=None, prefix=None):
+        self.prefix = prefix or f"fem_shells_newton{next(_COUNTER)}_"
+        opts = dict(DEFAULT_LU)
+        opts.update(petsc_options or {})
+        db = PETSc.Options()
+        self._set_options = []   # keys under a fresh prefix written here, deleted in destroy()
+        for k, v in opts.items():
+            name = f"{self.prefix}{k}"
+            if not db.hasName(name):
+                db[name] = v
+                if prefix is None:
+                    self._set_options.append(name)
+        self.ksp = PETSc.KSP().create(comm)
+        self.ksp.setOptionsPrefix(self.prefix)
+        self.ksp.setOperators(A)
+        self.ksp.setFromOptions()
+        pc = self.ksp.getPC()
+        if pc.getType() == "lu" and pc.getFactorSolverType() == "mumps":
+            # saddle-point (HHJ) systems are indefinite: allow delayed pivoting / null pivots
+            pc.setFactorSetUpSolverType()
+            F = pc.getFactorMatrix()
+            F.setMumpsIcntl(24, 1)   # null pivot detection
+            F.setMumpsCntl(3, 0.0)
+
+    def set_operator(self, A):
+        self.ksp.setOperators(A)
+
+    def solve(self, b, x):
+        self.ksp.solve(b, x)
+        reason = self.ksp.getConvergedReason()
+        if reason < 0:
+            raise SolverError(f"linear solve failed (KSP reason {reason})")
+        return x
+
+    def destroy(self):
+        self.ksp.destroy()
+        db = PETSc.Options()
+        for name in self._set_options:
+            db.delValue(name)
+        self._set_options = []
