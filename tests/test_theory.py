@@ -1,6 +1,6 @@
 """The closed forms of fem_shells.physics.theory against a direct expansion of the nonlinear energy.
 
-No FEM: the exact nonlinear Koiter energy of design.md §2.4–2.6 is written
+No FEM: the exact nonlinear Koiter energy of docs/theory.md is written
 for an axisymmetric field on the sphere with sympy, differentiated twice
 symbolically, and integrated with Gauss quadrature in θ; the result must
 equal the hand-reduced harmonic forms of ``harmonic_energy_matrix``.

@@ -1,7 +1,7 @@
 """Linear buckling and tangent eigenvalues of a :class:`fem_shells.physics.shell.ShellModel`.
 
 Linear buckling at an equilibrium (state w0, pressure p0) of the pressure-
-controlled model R(w; p) = 0 (design.md §2.7):
+controlled model R(w; p) = 0 (docs/theory.md, "Linear buckling"):
 
     K = ∂R/∂w (w0, p0),   z = dw0/dp:  K z = -∂R/∂p = -V'(w0),
     dK/dp = K'(w0)[z] + ∂K/∂p = (d/dw K)[z] + V''(w0)         (UFL derivatives)

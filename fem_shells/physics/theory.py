@@ -1,7 +1,7 @@
 r"""Closed forms of the continuum shell theory that the code discretises.
 
 Everything here is for a sphere of reference radius R with the energy of
-design.md §2.4–2.6 (ω = 0):
+docs/theory.md (ω = 0):
 
     W_s = Y/(2(1-ν²)) [(1-ν) tr ε² + ν (tr ε)²],   ε = ½(C - P)
     W_b = (κ/2) [(1-ν)|b - b̄|² + ν (tr(b - b̄))²],  b_ij = ∂_i∂_j φ · n

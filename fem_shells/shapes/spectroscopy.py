@@ -1,7 +1,7 @@
 """Shape spectroscopy: a_lm, Q_l and W_l of a closed star-shaped surface.
 
 Pure numpy/scipy (no dolfinx), so it is cheap to import and to call at every
-point of a path. Definitions (design.md §2.9, the paper's Eq. for Q_l, W_l):
+point of a path. Definitions (the paper's Q_l and W_l; docs/spectroscopy.md):
 
     a_lm = ∫ r(Ω) Y*_lm(Ω) dΩ                      (``surface`` estimator)
     a_lm = Σ_i R_i Y*_lm(Ω_i)                      (``vertex`` estimator)
@@ -251,7 +251,7 @@ def alm_surface(reference: np.ndarray | None, cells: np.ndarray, deformed: np.nd
     ∫ r(Ω) Y*(Ω) dΩ of the deformed surface whatever its parametrisation
     (a function of the shape alone; ``reference`` may be None).
     ``weights="reference"``: w_q = reference area element |∂ξX × ∂ηX| w̃_q,
-    a_lm = ∫_{S_ref} |φ| Y*(φ̂) dA_ref (design.md §2.9 literally); equal to
+    a_lm = ∫_{S_ref} |φ| Y*(φ̂) dA_ref (reference-area weights); equal to
     the above only for radial displacements of a unit reference sphere, it
     also counts tangential sliding of the nodes (docs/spectroscopy.md).
     c = centroid of the deformed surface, ∫ φ dA / ∫ dA (if ``centre``)."""
