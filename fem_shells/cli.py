@@ -56,7 +56,21 @@ def _check(args) -> int:
     print("# derived")
     for key, value in scene.derived().items():
         print(f"# {key} = {value:.6g}")
+    _print_sites(scene)
     return 0
+
+
+def _print_sites(scene) -> None:
+    """The layout's disclinations: unit position, charge q, angle deficit s (radians)."""
+    sites = scene.disclinations()
+    if not sites:
+        return
+    total = sum(d.angle_deficit for d in sites)
+    print(f"# defects: {len(sites)} sites, total deficit = {total:.9g} (4π = {4 * 3.141592653589793:.9g})")
+    for i, d in enumerate(sites):
+        x, y, z = d.position
+        print(f"# site {i}: position = [{x:+.6f}, {y:+.6f}, {z:+.6f}], charge = {d.charge:.6g}, "
+              f"deficit = {d.angle_deficit:.6g}")
 
 
 def _spectrum(args) -> int:

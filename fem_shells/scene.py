@@ -76,7 +76,12 @@ SCHEMA: dict[str, list[Field]] = {
     "defects": [
         Field("layout", str, "none", "-", "disclination layout", choices=_defects.LAYOUTS),
         Field("core", NUMBER, 0.1, "length", "a, defect core size (lattice spacing)", low=0.0),
-        Field("sites", list, [], "-", "custom layout: list of {position = [x, y, z], charge = q}"),
+        Field("sites", list, [], "-", "custom layout: list of {position = [x, y, z], charge = q} or "
+              "{position = [x, y, z], deficit = s} (s = qπ/3 in radians, Σs = 4π)"),
+        Field("counts", list, [], "1", "euler layout: [n3, n4, n5] with 3·n3 + 2·n4 + n5 = 12 (charges 3, 2, 1), "
+              "at the minimum of the sphere's elastic defect energy (docs/defect_layouts.md)"),
+        Field("orientation", list, [0.0, 0.0, 0.0], "degree", "ZYZ Euler angles [α, β, γ]: every layout is "
+              "turned by x ↦ Rz(α) Ry(β) Rz(γ) x"),
     ],
     "mesh": [
         Field("size", NUMBER, 0.2, "length", "global element size h (at most R)", low=0.0),
@@ -154,8 +159,9 @@ class Scene:
         }
 
     def disclinations(self) -> list:
+        """The layout's :class:`~fem_shells.physics.defects.Disclination` list (position, charge, angle_deficit)."""
         d = self.data["defects"]
-        return _defects.layout_disclinations(d["layout"], d["sites"])
+        return _defects.layout_disclinations(d["layout"], d["sites"], d["counts"], d["orientation"])
 
     @property
     def core_size(self) -> float:
@@ -238,32 +244,38 @@ def _check_consistency(scene: Scene, given: dict) -> None:
             raise SceneError("analysis.equilibrium.pressure and pressure_ratio: give one of them")
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def _check_defects(scene: Scene, given: dict) -> None:
     d = scene["defects"]
     if d["layout"] != "custom" and d["sites"]:
         raise SceneError("defects.sites: only used with defects.layout = 'custom'")
+    if d["layout"] != "euler" and d["counts"]:
+        raise SceneError("defects.counts: only used with defects.layout = 'euler'")
+    angles = d["orientation"]
+    if len(angles) != 3 or not all(_is_number(a) for a in angles):
+        raise SceneError(f"defects.orientation: expected three ZYZ Euler angles in degrees [α, β, γ], got {angles!r}")
+    if d["layout"] == "euler":
+        if not d["counts"]:
+            raise SceneError("defects.counts: layout 'euler' needs counts = [n3, n4, n5] with 3·n3 + 2·n4 + n5 = 12")
+        try:
+            _defects.check_euler_counts(d["counts"])
+        except ValueError as err:
+            raise SceneError(f"defects.counts: {err}") from None
     if d["layout"] == "custom":
         if not d["sites"]:
             raise SceneError("defects.sites: layout 'custom' needs sites = [{position = [x, y, z], charge = q}, ...]")
         for i, site in enumerate(d["sites"]):
-            where = f"defects.sites[{i}]"
-            if not isinstance(site, dict) or set(site) != {"position", "charge"}:
-                raise SceneError(f"{where}: expected {{position = [x, y, z], charge = q}}, got {site!r}")
-            pos = site["position"]
-            if (not isinstance(pos, list) or len(pos) != 3
-                    or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in pos)):
-                raise SceneError(f"{where}.position: expected three numbers [x, y, z], got {pos!r}")
-            if math.hypot(*pos) == 0:
-                raise SceneError(f"{where}.position: must not be the origin (it is projected onto the sphere)")
-            q = site["charge"]
-            if isinstance(q, bool) or not isinstance(q, (int, float)) or q == 0:
-                raise SceneError(f"{where}.charge: expected a non-zero number q = 6 − z, got {q!r}")
+            _check_site(f"defects.sites[{i}]", site)
     found = scene.disclinations()
     if found:
-        total = sum(x.charge for x in found)
-        if abs(total - _defects.EULER_TOTAL_CHARGE) > 1e-9:
-            raise SceneError(f"defects.sites: charges sum to {total:g}; Euler's formula on a closed shell "
-                             f"needs Σq = 12 (Σ angle deficits = 4π)")
+        total = sum(x.angle_deficit for x in found)
+        if abs(total - _defects.TOTAL_DEFICIT) > 1e-9:
+            raise SceneError(f"defects.sites: angle deficits sum to {total / math.pi:.6g}π (Σq = "
+                             f"{sum(x.charge for x in found):.6g}); Gauss–Bonnet on a closed shell needs "
+                             f"Σs = 4π (Euler: Σq = 12)")
         R, a = scene["shell"]["radius"], d["core"]
         gap = _defects.min_geodesic_distance(found, R)
         if gap < 2 * a:
@@ -271,6 +283,25 @@ def _check_defects(scene: Scene, given: dict) -> None:
                              f"(2a = {2 * a:.4g}); move them apart or use a smaller core")
         if scene.core_size > scene["mesh"]["size"]:
             raise SceneError(f"mesh.core_size: {scene.core_size:g} exceeds mesh.size {scene['mesh']['size']:g}")
+
+
+def _check_site(where: str, site) -> None:
+    """One custom site: a position and exactly one of charge q < 6 or deficit s < 2π (non-zero)."""
+    if not isinstance(site, dict) or "position" not in site or not set(site) <= {"position", "charge", "deficit"}:
+        raise SceneError(f"{where}: expected {{position = [x, y, z], charge = q}} or "
+                         f"{{position = [x, y, z], deficit = s}}, got {site!r}")
+    if ("charge" in site) == ("deficit" in site):
+        raise SceneError(f"{where}: give charge (q) or deficit (s = qπ/3), exactly one of them, got {site!r}")
+    pos = site["position"]
+    if not isinstance(pos, list) or len(pos) != 3 or not all(_is_number(c) for c in pos):
+        raise SceneError(f"{where}.position: expected three numbers [x, y, z], got {pos!r}")
+    if math.hypot(*pos) == 0:
+        raise SceneError(f"{where}.position: must not be the origin (it is projected onto the sphere)")
+    key, limit, text = (("charge", 6, "6 (coordination z = 6 − q > 0)") if "charge" in site
+                        else ("deficit", 2 * math.pi, "2π (cone angle 2π − s > 0)"))
+    value = site[key]
+    if not _is_number(value) or value == 0 or value >= limit:
+        raise SceneError(f"{where}.{key}: expected a non-zero number below {text}, got {value!r}")
 
 
 def load_scene(path: str | Path | None, overrides=()) -> Scene:
