@@ -1,4 +1,5 @@
 """Scene validation: every bad input is refused before work, naming the field (exit 2)."""
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -35,8 +36,31 @@ BAD = {
     "charges not 12": ("[defects]\nlayout = \"custom\"\nsites = [{position = [0, 0, 1], charge = 5}, "
                        "{position = [0, 0, -1], charge = 5}]\n", "Σq = 12"),
     "defects too close": ("[defects]\nlayout = \"custom\"\ncore = 0.1\nsites = ["
-                          "{position = [0, 0, 1], charge = 6}, {position = [0, 0.1, 1], charge = 6}]\n",
+                          "{position = [0, 0, 1], charge = 3}, {position = [0, 0.1, 1], charge = 3}, "
+                          "{position = [1, 0, 0], charge = 3}, {position = [-1, 0, 0], charge = 3}]\n",
                           "defects.core"),
+    "charge of 6": ("[defects]\nlayout = \"custom\"\nsites = [{position = [0, 0, 1], charge = 6}, "
+                    "{position = [0, 0, -1], charge = 6}]\n", "defects.sites[0].charge"),
+    "deficits not 4π": ("[defects]\nlayout = \"custom\"\nsites = [{position = [0, 0, 1], deficit = 3.0}, "
+                        "{position = [0, 0, -1], deficit = 3.0}, {position = [1, 0, 0], deficit = 3.0}, "
+                        "{position = [-1, 0, 0], deficit = 3.0}]\n", "Σs = 4π"),
+    "deficit of 2π": ("[defects]\nlayout = \"custom\"\nsites = [{position = [0, 0, 1], deficit = 6.3}, "
+                      "{position = [0, 0, -1], deficit = 6.2663706}]\n", "defects.sites[0].deficit"),
+    "charge and deficit": ("[defects]\nlayout = \"custom\"\nsites = [{position = [0, 0, 1], charge = 6, "
+                           "deficit = 6.2832}]\n", "defects.sites[0]"),
+    "site with unknown key": ("[defects]\nlayout = \"custom\"\nsites = [{position = [0, 0, 1], q = 12}]\n",
+                              "defects.sites[0]"),
+    "euler counts not 12": ("[defects]\nlayout = \"euler\"\ncounts = [1, 1, 1]\n", "defects.counts"),
+    "euler counts not integers": ("[defects]\nlayout = \"euler\"\ncounts = [0, 0, 12.0]\n", "defects.counts"),
+    "euler counts negative": ("[defects]\nlayout = \"euler\"\ncounts = [4, 1, -2]\n", "defects.counts"),
+    "euler without counts": ("[defects]\nlayout = \"euler\"\n", "defects.counts"),
+    "counts without euler": ("[defects]\nlayout = \"octahedral\"\ncounts = [0, 6, 0]\n", "defects.counts"),
+    "orientation of two angles": ("[defects]\nlayout = \"octahedral\"\norientation = [10, 20]\n",
+                                  "defects.orientation"),
+    "orientation not numbers": ("[defects]\nlayout = \"octahedral\"\norientation = [10, \"x\", 0]\n",
+                                "defects.orientation"),
+    "orientation not a list": ("[defects]\nlayout = \"octahedral\"\norientation = 90\n",
+                               "defects.orientation"),
     "site without charge": ("[defects]\nlayout = \"custom\"\nsites = [{position = [0, 0, 1]}]\n",
                             "defects.sites[0]"),
     "site at origin": ("[defects]\nlayout = \"custom\"\nsites = [{position = [0, 0, 0], charge = 12}]\n",
@@ -119,7 +143,8 @@ def test_shipped_scenes_validate_and_round_trip(path, tmp_path):
 
 
 def test_platonic_layouts_satisfy_euler():
-    for layout, count in (("icosahedral", 12), ("octahedral", 6), ("tetrahedral", 4)):
+    for layout, count in (("icosahedral", 12), ("octahedral", 6), ("tetrahedral", 4),
+                          ("cube_cones", 8), ("dodecahedron_cones", 20)):
         scene = load_scene(None, [f"defects.layout={layout}"])
         found = scene.disclinations()
         assert len(found) == count
@@ -153,3 +178,24 @@ def test_output_that_is_a_file_is_refused(tmp_path, capsys):
     path = _write(tmp_path, "[shell]\nbending = 1.0\n")
     assert main(["run", str(path), "-o", str(path)]) == 2
     assert "-o" in capsys.readouterr().err
+
+
+def test_check_prints_the_sites(tmp_path, capsys):
+    """A custom cube cone set (8 deficits of π/2) validates, and check lists each site."""
+    corners = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+    sites = ", ".join(f"{{position = [{x}, {y}, {z}], deficit = {math.pi / 2!r}}}" for x, y, z in corners)
+    path = _write(tmp_path, f'[defects]\nlayout = "custom"\ncore = 0.05\nsites = [{sites}]\n')
+    assert main(["check", str(path)]) == 0
+    out = capsys.readouterr().out
+    lines = [line for line in out.splitlines() if line.startswith("# site ")]
+    assert len(lines) == 8 and all("charge = 1.5," in line and "deficit = 1.5708" in line for line in lines)
+    assert f"+{1 / math.sqrt(3):.6f}" in lines[-1]
+
+
+def test_euler_scene_layout(tmp_path):
+    scene = load_scene(None, ["defects.layout=euler", "defects.counts=[4, 0, 0]", "defects.orientation=[0, 90, 0]"])
+    found = scene.disclinations()
+    assert [d.charge for d in found] == [3.0] * 4
+    assert found[0].position == pytest.approx((1.0, 0.0, 0.0), abs=1e-12)   # +z turned by Ry(90°)
+    again = load_scene(_write(tmp_path, to_toml(scene), "again.toml"))
+    assert again.data == scene.data

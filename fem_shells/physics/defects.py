@@ -92,8 +92,9 @@ def _dual_vertices(vertices: np.ndarray) -> np.ndarray:
 
     Hull triangles are merged by their plane, so a pentagon counts once."""
     hull = ConvexHull(vertices)
-    normals = np.round(hull.equations[:, :3], 9)
-    return _unit(np.unique(normals, axis=0))
+    normals = hull.equations[:, :3]
+    _, face = np.unique(np.round(normals, 9), axis=0, return_inverse=True)
+    return _unit(np.array([normals[face.ravel() == k].mean(axis=0) for k in range(face.max() + 1)]))
 
 
 # layout name -> (unit vertices, charge of each)
