@@ -154,7 +154,7 @@ def test_orientation_is_zyz_and_keeps_the_energy():
     r = d.rotation_zyz([30, 40, 50])
     assert np.allclose(r.T @ r, np.eye(3), atol=1e-15) and np.linalg.det(r) == pytest.approx(1)
     angles = [33.0, 71.0, -12.0]
-    for name, kw in (("tetrahedral", {}), ("euler", {"counts": (1, 2, 5)}), ("cube_cones", {})):
+    for name, kw in (("tetrahedral", {}), ("euler", {"counts": (3, 1, 1)}), ("cube_cones", {})):
         x0, q0 = _layout(name, **kw)
         x1, q1 = _layout(name, orientation=angles, **kw)
         assert np.allclose(x1, x0 @ d.rotation_zyz(angles).T, atol=1e-14)
@@ -217,6 +217,14 @@ def _ring(n, z, phase=0.0):
     (np.vstack([_ring(2, 0.4), [[0, 0, -1]]]), [1, 1, 2], "C_2", "C_2v"),
     (np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0.2]]), [1, 2, 3], "C_1", "C_1"),
     (np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]]), [1, 2, 2], "C_1", "C_s"),
+    (np.array([[1, 0.2, 0.3], [0.1, 1, -0.4], [0.3, -0.5, 1]] * 2) * np.repeat([[1], [-1]], 3, axis=0),
+     [1, 2, 3, 1, 2, 3], "C_1", "C_i"),                                                    # three ± pairs
+    (np.vstack([_ring(4, 0.5)[[0, 2]], _ring(4, -0.5)[[1, 3]],
+                _ring(4, 0.3, 0.35)[[0, 2]], _ring(4, -0.3, 0.35)[[1, 3]]]), [1] * 8, "C_2", "S_4"),
+    (np.vstack([_ring(2, 0.5), _ring(2, -0.5), _ring(2, 0.3, 0.35), _ring(2, -0.3, 0.35)]), [1] * 8,
+     "C_2", "C_2h"),
+    (np.unique([(v[0] * a, v[1] * b, v[2] * c) for v in ((0, 1, 2), (1, 2, 0), (2, 0, 1))
+                for a in (1, -1) for b in (1, -1) for c in (1, -1)], axis=0), [1] * 12, "T", "T_h"),  # pyritohedron
 ])
 def test_point_group_of_simple_sets(points, labels, rotation, full):
     group = d.point_group(points, labels)

@@ -237,6 +237,8 @@ def minimal_energy_layout(counts, starts: int = MULTI_STARTS, seed: int = LAYOUT
     x = _canonical_frame(results[best][1])
     energy, grad = _energy_and_gradient(x.ravel(), s)
     hits = int(np.sum(energies <= energies[best] + 1e-9 * abs(energies[best])))
+    x.setflags(write=False)
+    charges.setflags(write=False)                     # the result is cached and shared
     return MinimalLayout((n3, n4, n5), x, charges, float(energy), hits, starts, float(np.linalg.norm(grad)))
 
 
@@ -280,14 +282,19 @@ def symmetry_operations(positions, labels, tol: float = 1e-5) -> list[np.ndarray
 
 
 def _axis_and_order(m: np.ndarray) -> tuple[np.ndarray, int]:
-    """Axis (unit) and order n of a proper rotation by 2π/n·k."""
+    """Axis (unit, the eigenvector of eigenvalue 1) and order n (smallest n with mⁿ = I) of a rotation."""
     w, v = np.linalg.eig(m)
-    axis = np.real(v[:, np.argmin(np.abs(w - 1))])
-    angle = np.arccos(np.clip((np.trace(m) - 1) / 2, -1, 1))
-    n = 1
-    while not np.allclose(np.linalg.matrix_power(m, n), np.eye(3), atol=1e-6):
-        n += 1
-    return _unit(axis), n if angle > 1e-6 else 1
+    axis = _unit(np.real(v[:, np.argmin(np.abs(w - 1))]))
+    power, n = m, 1
+    while not np.allclose(power, np.eye(3), atol=1e-6) and n <= 120:
+        power, n = power @ m, n + 1
+    return axis, n
+
+
+def _mirror_normal(m: np.ndarray) -> np.ndarray:
+    """Unit normal of a reflection m = I − 2 n nᵀ: the largest column of (I − m)/2 = n nᵀ."""
+    p = (np.eye(3) - m) / 2
+    return _unit(p[:, np.argmax(np.linalg.norm(p, axis=0))])
 
 
 def point_group(positions, labels, tol: float = 1e-5) -> dict:
@@ -313,12 +320,12 @@ def point_group(positions, labels, tol: float = 1e-5) -> dict:
     full = rotation
     if improper:
         if rotation.startswith("C_"):
-            normals = [np.real(np.linalg.eig(m)[1][:, np.argmin(np.abs(np.linalg.eig(m)[0] + 1))]) for m in mirrors]
+            normals = [_mirror_normal(m) for m in mirrors]
             if order == 1:
                 full = "C_i" if inversion else "C_s"
             elif not mirrors:
                 full = f"S_{2 * order}"
-            elif any(abs(abs(_unit(nv) @ main) - 1) < 1e-6 for nv in normals):
+            elif any(abs(abs(nv @ main) - 1) < 1e-6 for nv in normals):
                 full = f"C_{order}h"
             else:
                 full = f"C_{order}v"
