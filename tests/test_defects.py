@@ -91,6 +91,18 @@ def test_green_functions_have_zero_mean_and_the_2d_singularity():
     assert d.laplace_green(np.cos(beta)) == pytest.approx(2 * np.log(beta) - np.log(4) + 1, abs=1e-7)
 
 
+def test_green_is_symmetric_and_rotation_invariant():
+    """Γ(x, y) = Γ(y, x) and Γ(Rx, Ry) = Γ(x, y): the pair-energy matrix is symmetric and E is the same
+    after any rotation R."""
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(9, 3))
+    x /= np.linalg.norm(x, axis=1)[:, None]
+    chi = d.biharmonic_green(x @ x.T)
+    assert np.allclose(chi, chi.T, rtol=0, atol=1e-15)
+    r = d.rotation_zyz([12.0, 95.0, -40.0])
+    assert np.allclose(d.biharmonic_green((x @ r.T) @ (x @ r.T).T), chi, atol=1e-13)
+
+
 def test_energy_gradient_matches_finite_differences():
     rng = np.random.default_rng(3)
     x = rng.normal(size=(7, 3)).ravel()
