@@ -256,7 +256,8 @@ def _check_defects(scene: Scene, given: dict) -> None:
         raise SceneError("defects.counts: only used with defects.layout = 'euler'")
     angles = d["orientation"]
     if len(angles) != 3 or not all(_is_number(a) for a in angles):
-        raise SceneError(f"defects.orientation: expected three ZYZ Euler angles in degrees [α, β, γ], got {angles!r}")
+        raise SceneError(f"defects.orientation: expected three ZYZ Euler angles in degrees [α, β, γ], "
+                         f"got {angles!r}")
     if d["layout"] == "euler":
         if not d["counts"]:
             raise SceneError("defects.counts: layout 'euler' needs counts = [n3, n4, n5] with 3·n3 + 2·n4 + n5 = 12")
