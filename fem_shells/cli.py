@@ -68,7 +68,7 @@ def _print_sites(scene) -> None:
     total = sum(d.angle_deficit for d in sites)
     print(f"# defects: {len(sites)} sites, total deficit = {total:.9g} (4π = {4 * 3.141592653589793:.9g})")
     for i, d in enumerate(sites):
-        x, y, z = d.position
+        x, y, z = (round(c, 6) + 0.0 for c in d.position)      # + 0.0: no "-0.000000"
         print(f"# site {i}: position = [{x:+.6f}, {y:+.6f}, {z:+.6f}], charge = {d.charge:.6g}, "
               f"deficit = {d.angle_deficit:.6g}")
 
