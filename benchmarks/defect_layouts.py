@@ -33,6 +33,24 @@ def min_separation_degrees(x):
     return float(np.degrees(np.arccos(np.clip(cos.max(), -1, 1))))
 
 
+def tangent_hessian_spectrum(x, s, h=1e-5):
+    """Eigenvalues of the Hessian of E/(Y R²) in the 2N tangent directions (central differences of the
+    analytic gradient); three are the rigid rotations (zero), the others must be > 0 at a minimum."""
+    basis = []
+    for p in x:
+        e1 = np.cross(p, [1.0, 0, 0] if abs(p[0]) < 0.9 else [0, 1.0, 0])
+        e1 /= np.linalg.norm(e1)
+        basis += [e1, np.cross(p, e1)]
+    n = len(x)
+    directions = np.zeros((2 * n, 3 * n))
+    for k, e in enumerate(basis):
+        directions[k, 3 * (k // 2):3 * (k // 2) + 3] = e
+    columns = [(d._energy_and_gradient(x.ravel() + h * v, s)[1] - d._energy_and_gradient(x.ravel() - h * v, s)[1])
+               / (2 * h) for v in directions]
+    hessian = directions @ np.array(columns).T
+    return np.sort(np.linalg.eigvalsh((hessian + hessian.T) / 2))
+
+
 def group_text(g):
     return f"{g['group']} ({g['rotation_group']}, {g['rotations']})"
 
@@ -48,6 +66,9 @@ def class_rows():
         check_group = d.point_group(check.positions, check.charges)
         loose = d.point_group(found.positions, found.charges, tol=1e-3)
         s = found.charges * np.pi / 3
+        spectrum = tangent_hessian_spectrum(np.array(found.positions), s)
+        rigid = np.argsort(np.abs(spectrum))[:3]          # the three rotations
+        rest = np.delete(spectrum, rigid)
         self_energy = float(s @ s) / (8 * np.pi)
         distinct = sum(n > 0 for n in counts)
         paper = next(k for k, v in PAPER_CLASSES.items() if counts in v) if any(
@@ -57,8 +78,10 @@ def class_rows():
                          check_hits=check.hits, same_group=check_group["group"] == group["group"],
                          stable_group=loose["group"] == group["group"], group=group,
                          separation=min_separation_degrees(found.positions), gradient=found.gradient_norm,
-                         distinct=distinct, paper=paper, seconds=seconds))
-        print(f"{counts}: E = {found.energy:.10f} {group_text(group)} hits {found.hits}/{found.starts}, "
+                         distinct=distinct, paper=paper, seconds=seconds,
+                         rotation_modes=float(np.abs(spectrum[rigid]).max()), stiffness=float(rest.min())))
+        print(f"{counts}: E = {found.energy:.10f} {group_text(group)} λ_min {rest.min():.2e} "
+              f"hits {found.hits}/{found.starts}, "
               f"check ΔE = {check.energy - found.energy:+.2e} ({check.hits}/{CHECK_STARTS}), {seconds:.1f} s")
     return rows
 
@@ -112,17 +135,20 @@ def markdown(rows, cones) -> str:
            "of the same charges and angle; *group* is the Schoenflies name of the full group (with",
            "reflections), then the rotation subgroup and its order. It is the same at tolerance 1e-3 as at",
            "1e-5 (column *robust*).", "",
-           "E is in units of Y R²; E_self = Σ s²/8π is the part that does not depend on positions.", "",
+           "E is in units of Y R²; E_self = Σ s²/8π is the part that does not depend on positions.",
+           "λ_min is the lowest eigenvalue of the Hessian of E/(Y R²) in the 2N tangent directions (central",
+           "differences of the analytic gradient) once the three rigid rotations (|λ_rot|, zero up to",
+           "round-off) are set aside: positive means a true local minimum, not a saddle.", "",
            "| {n3, n4, n5} | sites | E / YR² | E_self | E − E_self | group (rotations, order) | min. separation | "
-           f"starts hitting E | ΔE, best of {CHECK_STARTS} | same group | robust | ‖∇E‖ | paper's family |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           f"starts hitting E | ΔE, best of {CHECK_STARTS} | same group | robust | ‖∇E‖ | λ_min | |λ_rot| | paper's family |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         n3, n4, n5 = r["counts"]
         out.append(f"| {{{n3}, {n4}, {n5}}} | {r['n']} | {r['energy']:.8f} | {r['self_energy']:.6f} | "
                    f"{r['energy'] - r['self_energy']:+.8f} | {group_text(r['group'])} | {r['separation']:.2f}° | "
                    f"{r['hits']}/{r['starts']} | {r['check_delta']:+.1e} ({r['check_hits']}/{CHECK_STARTS}) | "
                    f"{'yes' if r['same_group'] else 'NO'} | {'yes' if r['stable_group'] else 'NO'} | "
-                   f"{r['gradient']:.0e} | {r['paper']} |")
+                   f"{r['gradient']:.0e} | {r['stiffness']:.2e} | {r['rotation_modes']:.0e} | {r['paper']} |")
     out += ["", f"The 19 classes are enumerated from 3n3 + 2n4 + n5 = 12; the paper's appendix table lists the same 19, "
             f"grouped by the number of distinct defect types (1: 3, 2: 9, 3: 7 classes): "
             f"{'the same sets and grouping' if agree else 'DIFFERENT from ours'}.", "",
