@@ -42,7 +42,8 @@ from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
 from scipy.special import spence
 
-TOTAL_DEFICIT = 4 * np.pi             # Gauss–Bonnet: Σs on a closed genus-0 shell (Euler: Σq = 12)
+EULER_TOTAL_CHARGE = 12.0         # Euler: Σq on a closed genus-0 shell
+TOTAL_DEFICIT = 4 * np.pi         # Gauss–Bonnet: Σs = (π/3) Σq
 EULER_CHARGES = (3.0, 2.0, 1.0)   # the charges of the n3, n4, n5 disclinations
 MULTI_STARTS = 48                 # random starts of the "euler" minimisation
 LAYOUT_SEED = 2000                # numpy seed of those starts (fixed: layouts are reproducible)
