@@ -97,14 +97,18 @@ def _dual_vertices(vertices: np.ndarray) -> np.ndarray:
     return _unit(np.array([normals[face.ravel() == k].mean(axis=0) for k in range(face.max() + 1)]))
 
 
-# layout name -> (unit vertices, charge of each)
-SOLID_LAYOUTS = {
+# layout name -> (unit vertices, charge of each): lattice disclinations at a solid's vertices,
+PLATONIC_LAYOUTS = {
     "icosahedral": (_icosahedron_vertices, 1.0),
     "octahedral": (_octahedron_vertices, 2.0),
     "tetrahedral": (_tetrahedron_vertices, 3.0),
+}
+# and the duals' cone sets (non-integer charges)
+CONE_LAYOUTS = {
     "dodecahedron_cones": (lambda: _dual_vertices(_icosahedron_vertices()), 0.6),  # s = π/5
     "cube_cones": (lambda: _dual_vertices(_octahedron_vertices()), 1.5),           # s = π/2
 }
+SOLID_LAYOUTS = PLATONIC_LAYOUTS | CONE_LAYOUTS
 LAYOUTS = ("none",) + tuple(SOLID_LAYOUTS) + ("euler", "custom")
 
 
