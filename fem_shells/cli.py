@@ -2,6 +2,7 @@
 
     fem-shells check SCENE [--set k=v ...]
     fem-shells run SCENE [-o DIR] [--set k=v ...] [-- PETSc options]
+    fem-shells sweep SCENE --vary k=v1,v2 [--vary ...] [-o DIR] [-j N] [-- PETSc options]
     fem-shells spectrum (--solid NAME | --shape FILE) [--estimator E] [--lmax L]
     fem-shells schema            (print docs/scenes.md)
 
@@ -31,6 +32,18 @@ def _parser() -> argparse.ArgumentParser:
                        help="override a key by its dotted name, e.g. shell.young=2.0")
         if name == "run":
             p.add_argument("-o", "--output", default=None, help="results folder (default results/<scene name>)")
+    sw = sub.add_parser("sweep", help="run a scene at every point of a product of values (docs/sweeps.md)")
+    sw.add_argument("scene", help="scene TOML file")
+    sw.add_argument("--vary", action="append", default=[], metavar="KEY=VALUES", required=True,
+                    help="values of a key: 10,100 or linspace(a,b,n) or logspace(a,b,n) (10^a..10^b)")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="as for run")
+    sw.add_argument("-o", "--output", default=None, help="sweep folder (default results/<scene name>-sweep)")
+    sw.add_argument("-j", "--jobs", type=int, default=1, help="local worker processes (not under mpirun)")
+    sw.add_argument("--ranks-per-point", type=int, default=1, metavar="K",
+                    help="under mpirun: MPI ranks that run each point together")
+    sw.add_argument("--retry-failed", action="store_true", help="rerun points recorded as failed")
+    sw.add_argument("--plot", default=None, metavar="X,Y[,LABEL]",
+                    help="axes (varied keys or fvk, aspect_ratio, lattice_ratio, ...) of phase_diagram.png")
     sp = sub.add_parser("spectrum", help="Q_l and W_l of an ideal solid or of a computed shape")
     what = sp.add_mutually_exclusive_group(required=True)
     what.add_argument("--solid", choices=("icosahedron", "dodecahedron", "cube", "octahedron", "tetrahedron"))
@@ -95,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "spectrum":
             return _spectrum(args)
+        if args.command == "sweep":
+            return _sweep(args, petsc_options)
         from fem_shells.run import SolverFailure, run_scene
 
         scene = load_scene(args.scene, args.set)
@@ -107,6 +122,22 @@ def main(argv: list[str] | None = None) -> int:
     except (SceneError, FileNotFoundError) as err:
         print(f"fem-shells: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+def _sweep(args, petsc_options) -> int:
+    from mpi4py import MPI
+
+    from fem_shells.sweep import expand, run_sweep
+
+    points = expand(args.scene, args.set, args.vary)
+    axes = args.plot.split(",") if args.plot else None
+    if axes is not None and not 1 <= len(axes) <= 3:
+        raise SceneError(f"--plot {args.plot!r}: expected X,Y or X,Y,LABEL")
+    out = args.output or _default_output(args.scene) + "-sweep"
+    records = run_sweep(points, out, petsc_options, jobs=args.jobs, ranks_per_point=args.ranks_per_point,
+                        retry_failed=args.retry_failed, plot_axes=axes)
+    failed = MPI.COMM_WORLD.bcast(records is not None and any(r["status"] != "ok" for r in records), root=0)
+    return EXIT_SOLVER_FAILED if failed else 0
 
 
 def _default_output(scene_path: str) -> str:

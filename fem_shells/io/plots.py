@@ -54,3 +54,60 @@ def render_modes(panels, filename: str | Path, amplitude: float = 0.15, title: s
     plotter.screenshot(str(filename))
     plotter.close()
     return filename
+
+
+PHASE_COLOURS = {"spherical": "tab:blue", "polyhedral": "tab:green", "buckled": "tab:red"}
+AXIS_NAMES = {"fvk": "γ = YR²/κ", "aspect_ratio": "h/R", "lattice_ratio": "R/a", "p_over_pc": "p/p_c",
+              "volume_ratio": "V/V₀", "buckling_p_over_pc": "lowest buckling p/p_c"}
+
+
+def _record_value(record: dict, key: str):
+    return record.get("values", {}).get(key, record.get(key))
+
+
+def phase_diagram(records, x: str, y: str | None, filename: str | Path, label: str | None = None,
+                  title: str = "") -> Path:
+    """Scatter of sweep points, x and y any varied key or outcome (``fvk``, ``aspect_ratio``,
+    ``lattice_ratio``, ...), colour = class; failed or unclassified points grey crosses.
+
+    ``label``: an outcome printed beside each point (e.g. ``buckling_l``). Log axes where
+    all values are positive and span a factor of 20 or more.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.2), constrained_layout=True)
+    xs = [_record_value(r, x) for r in records]
+    ys = [_record_value(r, y) if y else 0.0 for r in records]
+    for cls, colour in PHASE_COLOURS.items():
+        pts = [(a, b) for a, b, r in zip(xs, ys, records) if r.get("class") == cls and a is not None and b is not None]
+        if pts:
+            ax.scatter(*zip(*pts), s=90, c=colour, label=cls, edgecolors="k", zorder=3)
+    other = [(a, b) for a, b, r in zip(xs, ys, records)
+             if r.get("class") not in PHASE_COLOURS and a is not None and b is not None]
+    if other:
+        ax.scatter(*zip(*other), s=70, c="0.6", marker="X", label="failed / not classified", zorder=3)
+    if label:
+        for a, b, r in zip(xs, ys, records):
+            if a is not None and b is not None and r.get(label) is not None:
+                value = r[label]
+                ax.annotate(f"{value:.3g}" if isinstance(value, float) else str(value), (a, b),
+                            textcoords="offset points", xytext=(7, 7), fontsize=8)
+    for axis, values, setter in ((x, xs, ax.set_xscale), (y, ys, ax.set_yscale)):
+        numbers = [v for v in values if isinstance(v, (int, float))]
+        if axis and numbers and min(numbers) > 0 and max(numbers) >= 20 * min(numbers):
+            setter("log")
+    ax.set_xlabel(AXIS_NAMES.get(x, x))
+    if y:
+        ax.set_ylabel(AXIS_NAMES.get(y, y))
+    else:
+        ax.set_yticks([])
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(title + (f" (labels: {AXIS_NAMES.get(label, label)})" if label else ""), fontsize=9)
+    filename = Path(filename)
+    filename.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(filename, dpi=120)
+    plt.close(fig)
+    return filename
