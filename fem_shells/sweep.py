@@ -282,9 +282,10 @@ class CsvWriter:
         if self.path.exists() and self.path.stat().st_size:
             first = self.path.read_text().splitlines()[0] + "\n"
             if first != header:
-                raise SceneError(f"-o {self.path.parent}: sweep.csv there has columns {first.strip()!r}, "
+                raise SceneError(f"-o {self.path.parent}: its sweep.csv has the columns {first.strip()!r}, "
                                  "from a sweep over other keys; give another -o")
         else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
             self._append(header)
 
     def ids(self) -> set:
@@ -345,19 +346,25 @@ def run_sweep(points: list[Point], out, petsc_options=(), jobs: int = 1, ranks_p
 
     todo, writer = None, None
     if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        writer = CsvWriter(out / "sweep.csv", keys)
-        io.write_json_atomic(out / "sweep.json", {"keys": keys, "points": [p.id for p in points]}, MPI.COMM_SELF)
-        done = [p for p in points if is_done(p, out, retry_failed)]
-        listed = writer.ids()
-        for p in done:  # a record whose line was lost (the sweep died between the two) is listed again
-            if p.id not in listed:
-                writer.append(_read_json(out / "points" / p.id / "point.json"))
-        done_ids = {p.id for p in done}
-        todo = [p.id for p in points if p.id not in done_ids]
-        say(f"sweep: {len(points)} points, {len(done)} done before, {len(todo)} to run "
-            f"({_engine(comm, jobs, ranks_per_point)}) → {out}")
+        try:
+            writer = CsvWriter(out / "sweep.csv", keys)
+        except SceneError as err:
+            todo = err
+        else:
+            io.write_json_atomic(out / "sweep.json", {"keys": keys, "points": [p.id for p in points]},
+                                 MPI.COMM_SELF)
+            done = [p for p in points if is_done(p, out, retry_failed)]
+            listed = writer.ids()
+            for p in done:  # a record whose line was lost (the sweep died between the two) is listed again
+                if p.id not in listed:
+                    writer.append(_read_json(out / "points" / p.id / "point.json"))
+            done_ids = {p.id for p in done}
+            todo = [p.id for p in points if p.id not in done_ids]
+            say(f"sweep: {len(points)} points, {len(done)} done before, {len(todo)} to run "
+                f"({_engine(comm, jobs, ranks_per_point)}) → {out}")
     todo = comm.bcast(todo, root=0)
+    if isinstance(todo, SceneError):  # refused on rank 0: every rank exits 2
+        raise todo
     by_id = {p.id: p for p in points}
     todo = [by_id[i] for i in todo]
 

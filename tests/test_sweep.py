@@ -179,3 +179,10 @@ def test_mpirun_groups_give_the_serial_results(serial, scene, tmp_path, run_mpi)
     _same_results(serial, out)
     assert {row["worker"] for row in _rows(out).values()} == {"rank 0", "rank 1"}
     assert "2 groups of 1 MPI rank" in proc.stdout
+
+
+def test_rerun_over_other_keys_into_the_same_folder_is_refused(serial, scene, capsys):
+    table = (serial / "sweep.csv").read_bytes()
+    assert main(["sweep", str(scene), "--vary", "shell.young=1,2", "-o", str(serial)]) == 2
+    assert "sweep over other keys" in capsys.readouterr().err
+    assert (serial / "sweep.csv").read_bytes() == table
