@@ -7,8 +7,8 @@ p/p_c ∈ {0, 0.5, 0.9} (9 scene runs: Newton to p, then the lowest buckling
 multiplet from there) locally with ``-j`` workers or under ``mpirun -n``, times it,
 and writes docs/sweep_sphere.png (colour = class, label = l of the lowest buckling
 level) and the table docs/sweep_sphere.md. Every point is a uniformly squeezed
-sphere, so every point must come out ``spherical``; the buckling l must follow
-l(l+1) ≈ √γ (l = 2-3, 3-4, 5 for γ = 100, 316, 1000).
+sphere, so every point must come out ``spherical``; at p = 0 the lowest level's l
+must follow l(l+1) ≈ √γ (l = 2-3, 3-4, 4-5 for γ = 100, 316, 1000).
 """
 import argparse
 import csv

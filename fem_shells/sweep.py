@@ -122,7 +122,7 @@ def point_id(values: dict) -> str:
     """A folder name from the resolved values, keys sorted: ``defects.core=0.05,shell.fvk=100.0``.
 
     Numbers are written with ``repr`` of the resolved float (100 and 100.0 give the same id); a
-    name longer than 100 characters or with characters outside ``[A-Za-z0-9._=+-]`` is cut and
+    name longer than 100 characters or with characters outside ``[A-Za-z0-9._=+,-]`` is cut and
     followed by a hash of the values, so that ids stay unique."""
     text = ",".join(f"{k}={v!r}" if not isinstance(v, str) else f"{k}={v}" for k, v in sorted(values.items()))
     safe = re.sub(r"[^A-Za-z0-9._=+,-]", "_", text)

@@ -14,8 +14,7 @@ r̄ = a_00/√(4π) and ⟨(r − r̄)²⟩ = Σ_{l≥1} Σ_m |a_lm|²/(4π), so
 (l = 1 is a translation to first order and is left out, as centring on the
 centroid removes it). This is ⟨(R_i − R̄)²⟩/R̄² over vertices with the
 vertices replaced by equal solid angles, so that mesh refinement at the
-defect cores does not weight them (:func:`vertex_asphericity` gives the
-vertex form).
+defect cores does not weight them.
 """
 from __future__ import annotations
 
@@ -58,13 +57,6 @@ def asphericity(q) -> float:
     q = np.asarray(q, dtype=float)
     ls = np.arange(len(q))
     return float(np.sum(((2 * ls + 1) * q**2)[2:]))
-
-
-def vertex_asphericity(points) -> float:
-    """⟨(R_i − R̄)²⟩/R̄² over points, R_i the distance to their mean (Lidmar, Mirny, Nelson)."""
-    x = np.asarray(points, dtype=float)
-    r = np.linalg.norm(x - x.mean(axis=0), axis=1)
-    return float(np.mean((r - r.mean()) ** 2) / r.mean() ** 2)
 
 
 def _amplitudes(q, lmax: int) -> np.ndarray:
