@@ -395,7 +395,8 @@ def _engine(comm, jobs, k) -> str:
     if jobs > 1:
         return f"{jobs} local workers"
     if comm.size > 1:
-        return f"{comm.size // k} groups of {k} MPI rank{'s' * (k > 1)}"
+        n = comm.size // k
+        return f"{n} group{'s' * (n > 1)} of {k} MPI rank{'s' * (k > 1)}"
     return "serial"
 
 

@@ -186,3 +186,13 @@ def test_rerun_over_other_keys_into_the_same_folder_is_refused(serial, scene, ca
     assert main(["sweep", str(scene), "--vary", "shell.young=1,2", "-o", str(serial)]) == 2
     assert "sweep over other keys" in capsys.readouterr().err
     assert (serial / "sweep.csv").read_bytes() == table
+
+
+@pytest.mark.mpi
+def test_one_group_of_two_ranks_gives_the_serial_results(serial, scene, tmp_path, run_mpi):
+    out = tmp_path / "sweep"
+    proc = run_mpi(["-m", "fem_shells.cli", "sweep", str(scene), *PRESSURES, "-o", str(out),
+                    "--ranks-per-point", "2"])
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    _same_results(serial, out)
+    assert {row["worker"] for row in _rows(out).values()} == {"ranks 0-1"}
