@@ -1,6 +1,6 @@
 """Sweeps: one whole scene run per point of a Cartesian product of overrides.
 
-    fem-shells sweep SCENE --vary shell.fvk=logspace(2,4,5) --vary defects.core=0.05,0.1 \
+    fem-shells sweep SCENE --vary 'shell.fvk=logspace(2,4,5)' --vary defects.core=0.05,0.1 \
         [-o DIR] [-j N] [--ranks-per-point K] [--set k=v ...] [-- PETSc options]
 
 Grammar of ``--vary KEY=VALUES`` (KEY a dotted scene key, as for ``--set``)::
