@@ -153,6 +153,15 @@ def test_failing_point_is_recorded_and_the_sweep_goes_on(tmp_path, scene):
     record = json.loads((out / "points" / "solver.max_iterations=1" / "point.json").read_text())
     assert record["status"] == "failed" and "Newton failed" in record["reason"]
     assert json.loads((out / "points" / "solver.max_iterations=1" / "results.json").read_text())["failure"]
+    # a rerun skips the failed point too; --retry-failed runs it (only it) again
+    vary = ["--vary", "solver.max_iterations=1,30", "-o", str(out)]
+    table = (out / "sweep.csv").read_text()
+    ok_record = (out / "points" / "solver.max_iterations=30" / "point.json").stat().st_mtime_ns
+    assert main(["sweep", str(scene), *vary]) == 3 and (out / "sweep.csv").read_text() == table
+    assert main(["sweep", str(scene), *vary, "--retry-failed"]) == 3
+    added = (out / "sweep.csv").read_text()[len(table):].splitlines()
+    assert len(added) == 1 and added[0].startswith('solver.max_iterations=1,failed')
+    assert (out / "points" / "solver.max_iterations=30" / "point.json").stat().st_mtime_ns == ok_record
 
 
 def _same_results(a, b):
