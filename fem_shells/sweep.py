@@ -257,8 +257,8 @@ def _pool_task(point: Point, out: str, petsc_options) -> dict:
 
 def is_done(point: Point, out: Path, retry_failed: bool = False) -> bool:
     """A point is done when its ``point.json`` and ``results.json`` are there and its
-    ``scene.toml`` is this point's scene (a changed base scene reruns it); a failed or
-    refused point counts as done unless ``retry_failed``."""
+    ``scene.toml`` is this point's scene (a changed base scene reruns it); a failed point
+    counts as done unless ``retry_failed`` (a refused one computed nothing: no results.json)."""
     folder = Path(out) / "points" / point.id
     record = _read_json(folder / "point.json")
     if not record or _read_json(folder / "results.json") is None:
