@@ -42,6 +42,7 @@ benchmarks: setup
 	$(VPY) benchmarks/buckling_accuracy.py
 	$(VPY) benchmarks/blas_mumps.py
 	$(VPY) benchmarks/spectroscopy_references.py
+	$(VPY) benchmarks/sweep_sphere.py
 
 clean:
 	rm -rf $(VENV) .apt-done results meshes/*.npz

@@ -39,15 +39,16 @@ def main():
         cmd, engine = ["mpirun", "-n", str(args.mpi), *cli], f"mpirun -n {args.mpi}, groups of 1 rank"
     else:
         env, cmd, engine = os.environ, [*cli, "-j", str(args.j)], f"-j {args.j} local workers"
-    start = time.perf_counter()
+    start, load = time.perf_counter(), os.getloadavg()[0]
     subprocess.run(cmd, check=True, env=env, cwd=ROOT)
-    wall = time.perf_counter() - start
+    wall, load = time.perf_counter() - start, (load + os.getloadavg()[0]) / 2
     with open(out / "sweep.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     shutil.copy(out / "phase_diagram.png", ROOT / "docs" / "sweep_sphere.png")
     lines = ["# Sweep: the stress-free sphere over γ and p/p_c", "",
              "Written by `benchmarks/sweep_sphere.py` (see docs/sweeps.md). "
-             f"{len(rows)} points, {engine}, {os.cpu_count()} cores (shared): {wall:.0f} s wall.", "",
+             f"{len(rows)} points, {engine}, {os.cpu_count()} cores: {wall:.0f} s wall "
+             f"(load average {load:.0f} while it ran: other jobs shared the cores).", "",
              "| γ | p/p_c | V/V₀ | class | asphericity | lowest buckling l | its p/p_c | point time (s) |",
              "|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (float(r["fvk"]), float(r["p_over_pc"] or 0))):

@@ -71,7 +71,7 @@ def phase_diagram(records, x: str, y: str | None, filename: str | Path, label: s
     ``lattice_ratio``, ...), colour = class; failed or unclassified points grey crosses.
 
     ``label``: an outcome printed beside each point (e.g. ``buckling_l``). Log axes where
-    all values are positive and span a factor of 20 or more.
+    all values are positive and span a decade or more.
     """
     import matplotlib
 
@@ -97,7 +97,7 @@ def phase_diagram(records, x: str, y: str | None, filename: str | Path, label: s
                             textcoords="offset points", xytext=(7, 7), fontsize=8)
     for axis, values, setter in ((x, xs, ax.set_xscale), (y, ys, ax.set_yscale)):
         numbers = [v for v in values if isinstance(v, (int, float))]
-        if axis and numbers and min(numbers) > 0 and max(numbers) >= 20 * min(numbers):
+        if axis and numbers and min(numbers) > 0 and max(numbers) >= 10 * min(numbers):
             setter("log")
     ax.set_xlabel(AXIS_NAMES.get(x, x))
     if y:
