@@ -186,3 +186,17 @@ def petsc_option_used(name: str) -> bool:
     if lib.PetscOptionsUsed(None, name.encode(), ctypes.byref(used)):
         raise RuntimeError(f"PetscOptionsUsed failed for {name!r}")
     return bool(used.value)
+
+
+def wait_for_concurrent_jit(seconds: int) -> None:
+    """Let this process wait up to ``seconds`` for a form that another process is compiling.
+
+    dolfinx 0.5 / ffcx 0.5 lock a form by creating its ``.c`` file in the JIT cache; any
+    other process that needs the same form waits for it ``timeout`` seconds (default 10)
+    and then raises TimeoutError, which concurrent sweep points hit on a busy machine.
+    Newer dolfinx names the table DOLFINX_DEFAULT_JIT_OPTIONS.
+    """
+    import dolfinx.jit
+
+    value, doc = dolfinx.jit.DOLFINX_DEFAULT_JIT_PARAMETERS["timeout"]
+    dolfinx.jit.DOLFINX_DEFAULT_JIT_PARAMETERS["timeout"] = (max(value, seconds), doc)

@@ -220,3 +220,14 @@ def test_refused_points_are_recorded_and_run_again(tmp_path, scene, capsys):
     assert all("defects.layout" in r["reason"] and r["lattice_ratio"] for r in rows.values())
     assert main(args) == 3
     assert "2 to run" in capsys.readouterr().out
+
+
+def test_a_sweep_waits_for_forms_other_processes_compile():
+    """dolfinx 0.5 waits 10 s for a form another process compiles; sweeps wait JIT_WAIT."""
+    import dolfinx.jit
+
+    from fem_shells import compat
+    from fem_shells.sweep import JIT_WAIT
+
+    compat.wait_for_concurrent_jit(JIT_WAIT)
+    assert dolfinx.jit.get_parameters()["timeout"] == JIT_WAIT
