@@ -246,7 +246,10 @@ def _classification(folder: Path) -> dict:
 
     if not (folder / "shape.xdmf").exists():
         return {"class": "", "reason": "no shape.xdmf (output.xdmf = false): not classified"}
-    spectrum = shape_spectrum_from_file(folder, lmax=classify.LMAX, estimator="surface")
+    try:
+        spectrum = shape_spectrum_from_file(folder, lmax=classify.LMAX, estimator="surface")
+    except (OSError, ValueError, KeyError, IndexError) as err:
+        return {"class": "", "reason": f"shape.xdmf unreadable ({type(err).__name__}: {err}): not classified"}
     return classify.classify(spectrum["Q"], spectrum["W"])
 
 
