@@ -246,9 +246,11 @@ def _classification(folder: Path) -> dict:
 
     if not (folder / "shape.xdmf").exists():
         return {"class": "", "reason": "no shape.xdmf (output.xdmf = false): not classified"}
+    import meshio
+
     try:
         spectrum = shape_spectrum_from_file(folder, lmax=classify.LMAX, estimator="surface")
-    except (OSError, ValueError, KeyError, IndexError) as err:
+    except (OSError, ValueError, KeyError, IndexError, meshio.ReadError) as err:
         return {"class": "", "reason": f"shape.xdmf unreadable ({type(err).__name__}: {err}): not classified"}
     return classify.classify(spectrum["Q"], spectrum["W"])
 
