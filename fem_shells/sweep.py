@@ -184,9 +184,20 @@ def _read_json(path: Path):
 
 @contextmanager
 def _console_to(path: Path | None):
-    """The run's console output (rich log, progress) into ``path`` (or nowhere)."""
+    """The run's console output into ``path`` (or nowhere): rich's log and progress, and the
+    root logger's stream handlers (ffcx's import binds one to stderr; the JIT's compiler lines)."""
+    import logging
+
     with open(path if path is not None else os.devnull, "w") as f, redirect_stdout(f), redirect_stderr(f):
-        yield
+        handlers = [h for h in logging.getLogger().handlers
+                    if type(h) is logging.StreamHandler]  # not FileHandler: a file stays a file
+        before = [h.setStream(f) for h in handlers]
+        try:
+            yield
+        finally:
+            for h, stream in zip(handlers, before):
+                if stream is not None:
+                    h.setStream(stream)
 
 
 def run_point(point: Point, out: Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_SELF,
