@@ -197,6 +197,7 @@ def test_rerun_over_other_keys_into_the_same_folder_is_refused(serial, scene, ca
     assert (serial / "sweep.csv").read_bytes() == table
 
 
+@pytest.mark.slow  # ~45 s: the same engine as groups of one, with each point on two ranks
 @pytest.mark.mpi
 def test_one_group_of_two_ranks_gives_the_serial_results(serial, scene, tmp_path, run_mpi):
     out = tmp_path / "sweep"
