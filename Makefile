@@ -43,6 +43,7 @@ benchmarks: setup
 	$(VPY) benchmarks/blas_mumps.py
 	$(VPY) benchmarks/spectroscopy_references.py
 	$(VPY) benchmarks/defect_layouts.py
+	$(VPY) benchmarks/sweep_sphere.py
 
 clean:
 	rm -rf $(VENV) .apt-done results meshes/*.npz
