@@ -7,9 +7,11 @@ PY       := /usr/bin/python3
 VENV     := .venv
 VPY      := $(VENV)/bin/python
 # libopenblas0-pthread: without it MUMPS runs on the reference BLAS, 6.8x slower (benchmarks/blas_mumps.py)
+# evolver-nox: Surface Evolver, only for benchmarks/evolver (its tests skip without it)
 APT_PKGS := python3-dolfinx python3-petsc4py python3-slepc4py python3-gmsh python3-meshio \
             python3-scipy python3-sympy python3-matplotlib python3-rich python3-pytest \
-            python3-venv python3-pip python3-setuptools openmpi-bin libopenblas0-pthread
+            python3-venv python3-pip python3-setuptools openmpi-bin libopenblas0-pthread \
+            evolver-nox
 STAMP    := $(VENV)/.installed
 
 .PHONY: setup demo test test-all benchmarks clean
@@ -42,6 +44,7 @@ benchmarks: setup
 	$(VPY) benchmarks/buckling_accuracy.py
 	$(VPY) benchmarks/blas_mumps.py
 	$(VPY) benchmarks/spectroscopy_references.py
+	$(VPY) benchmarks/evolver/evolver_benchmark.py --P 4 8 --dv 0.01 --vmin 0.75
 
 clean:
 	rm -rf $(VENV) .apt-done results meshes/*.npz

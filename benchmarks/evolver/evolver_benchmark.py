@@ -1,0 +1,365 @@
+"""The paper's (P, 0) shells in Surface Evolver: lattice, calibration, deflation cycle.
+
+    .venv/bin/python benchmarks/evolver/evolver_benchmark.py            # P = 8, ΔV = 0.01 V0
+    .venv/bin/python benchmarks/evolver/evolver_benchmark.py --P 4 8 --dv 0.005
+
+Writes docs/evolver.md, docs/evolver_pv.png and docs/evolver_results.json
+(everything in them is computed by this run; Evolver: Debian ``evolver-nox``).
+Needs ``evolver`` on PATH (``apt-get install -y evolver-nox``).
+
+Parameters: the paper's units κ_E = 1 (Evolver's bending modulus), V0 = 1,
+R0 = (3/4π)^{1/3}, H0 = 1/R0, ν = 1/3 and Y = γ_paper κ_E/R0² with
+γ_paper = 188 (its p_c = 4 sqrt(κ_E Y)/R0² ≈ 230). In our convention
+(docs/theory.md) κ = κ_E/2, so γ = Y R0²/κ = 2 γ_paper.
+
+The FEM side of the issue's comparison (defected shells on a continuation
+path) is not here: neither defects nor continuation exist on this branch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT))
+
+import calibration as cal  # noqa: E402
+import evolver_model as em  # noqa: E402
+import icosadeltahedron as ico  # noqa: E402
+from fem_shells.physics import theory  # noqa: E402
+from fem_shells.shapes import platonic as pl  # noqa: E402
+from fem_shells.shapes import spectroscopy as sp  # noqa: E402
+
+DOCS = ROOT / "docs"
+GAMMA_PAPER = 188.0
+KAPPA_E = 1.0
+NU = 1 / 3
+LMAX = 12
+
+
+def volume_path(dv: float, vmin: float) -> list[float]:
+    """Targets V/V0: 1 − dv, …, vmin, …, 1 (the paper's cycle, V0 = 1)."""
+    n = int(round((1 - vmin) / dv))
+    down = [round(1 - k * dv, 10) for k in range(1, n + 1)]
+    return down + down[::-1][1:] + [1.0]
+
+
+def jumps(states: list[dict]) -> dict:
+    """Upper jump: the loading step (V decreasing) with the largest pressure drop;
+    lower jump: the unloading step (V increasing) with the largest pressure rise.
+    Each: (V, p) before and after the step."""
+    v = np.array([s["volume"] for s in states])
+    p = np.array([s["pressure"] for s in states])
+    turn = int(np.argmin(v))
+    out = {}
+    dn = p[1:turn + 1] - p[:turn]              # loading: normally > 0 (p grows as V falls)
+    i = int(np.argmin(dn))
+    out["upper"] = {"V_before": v[i], "p_before": p[i], "V_after": v[i + 1], "p_after": p[i + 1],
+                    "drop": -dn[i]} if dn[i] < 0 else None
+    up = p[turn + 1:] - p[turn:-1]             # unloading: normally < 0
+    j = int(np.argmax(up))
+    out["lower"] = {"V_before": v[turn + j], "p_before": p[turn + j], "V_after": v[turn + j + 1],
+                    "p_after": p[turn + j + 1], "rise": up[j]} if up[j] > 0 else None
+    return out
+
+
+def spectrum_of_points(x: np.ndarray) -> dict:
+    return sp.spectrum(sp.alm_vertex(x, LMAX))
+
+
+def run_cycle(p: int, rest: str, dv: float, vmin: float, young: float, workdir: Path) -> dict:
+    x, tri = em.shell_geometry(p)
+    text = em.datafile(x, tri, young=young, kappa_e=KAPPA_E, h_zero=1 / em.R0, poisson=NU,
+                       stretching="linear_elastic", rest=rest)
+    targets = volume_path(dv, vmin)
+    print(f"  P = {p}, rest = {rest}: {len(x)} vertices, {len(targets) + 1} states ...", flush=True)
+    _, out, wall = em.run(text, em.deflation_commands(targets), workdir, name=f"P{p}_{rest}")
+    states = em.parse_states(out, len(x))
+    for s in states:
+        s["spectrum"] = spectrum_of_points(s.pop("points"))
+    print(f"    {wall:.1f} s", flush=True)
+    return {"P": p, "rest": rest, "vertices": len(x), "dofs": 3 * len(x), "dv": dv, "vmin": vmin,
+            "wall_s": wall, "states": states, "jumps": jumps(states)}
+
+
+def lattice_rows(ps) -> list[dict]:
+    rows = []
+    for p in ps:
+        t0 = time.perf_counter()
+        x, tri = ico.caspar_klug(p)
+        wall = time.perf_counter() - t0
+        z = np.bincount(ico.coordination(tri, len(x)))
+        L = ico.edge_lengths(x, tri)
+        rows.append({"P": p, "T": p * p, "V": len(x), "E": len(ico.edges(tri)), "F": len(tri),
+                     "n5": int(z[5]) if len(z) > 5 else 0, "n6": int(z[6]) if len(z) > 6 else 0,
+                     "other": int(len(x) - (z[5] if len(z) > 5 else 0) - (z[6] if len(z) > 6 else 0)),
+                     "ratio": float(L.max() / L.min()),
+                     "volume_over_sphere": ico.enclosed_volume(x, tri) / (4 * math.pi / 3),
+                     "wall_s": wall})
+    return rows
+
+
+def evolver_version() -> str:
+    try:
+        r = subprocess.run([em.evolver_executable(), "-V"], capture_output=True, text=True,
+                           timeout=30, stdin=subprocess.DEVNULL)
+        line = next((ln for ln in (r.stdout + r.stderr).splitlines() if "Version" in ln), "")
+        return line.strip() or "unknown"
+    except Exception as exc:  # noqa: BLE001 - reported in the doc
+        return f"unknown ({exc})"
+
+
+def fmt_jump(j, key):
+    if j is None:
+        return "none", "", ""
+    return f"{j['p_before']:.1f}", f"{j['V_before']:.3f} → {j['V_after']:.3f}", f"{j['p_after']:.1f}"
+
+
+def plot(runs, path: Path, pc_paper: float, pc_ours: float):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    for r in runs:
+        v = [s["volume"] for s in r["states"]]
+        p = [s["pressure"] for s in r["states"]]
+        turn = int(np.argmin(v))
+        ls = "-" if r["rest"] == "flat" else "--"
+        lab = f"(P,0) = ({r['P']},0), rest {r['rest']}"
+        line, = ax.plot(v[:turn + 1], p[:turn + 1], ls, marker=".", label=lab + ", loading")
+        ax.plot(v[turn:], p[turn:], ls, marker="x", color=line.get_color(), alpha=0.6,
+                label=lab + ", unloading")
+    ax.axhline(pc_paper, color="k", lw=0.6, ls=":")
+    ax.text(0.805, pc_paper + 3, r"$4\sqrt{\kappa_E Y}/R_0^2$ (paper's $p_c$)", fontsize=7)
+    ax.axhline(pc_ours, color="k", lw=0.6, ls="-.")
+    ax.text(0.805, pc_ours + 3, r"$4\sqrt{\kappa Y}/R_0^2$, $\kappa=\kappa_E/2$", fontsize=7)
+    ax.set_xlabel("V / V0")
+    ax.set_ylabel("p (compressive), units κ_E = 1, V0 = 1")
+    ax.set_title(f"Surface Evolver deflation cycle, γ_paper = {GAMMA_PAPER:g}")
+    ax.invert_xaxis()
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--P", type=int, nargs="+", default=[8])
+    ap.add_argument("--rest", nargs="+", default=["flat", "sphere"], choices=["flat", "sphere"])
+    ap.add_argument("--dv", type=float, default=0.01)
+    ap.add_argument("--vmin", type=float, default=0.8)
+    ap.add_argument("--calibration-P", type=int, nargs="+", default=[8, 16, 32])
+    ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "evolver")
+    args = ap.parse_args(argv)
+    if em.evolver_executable() is None:
+        sys.exit("evolver not found: apt-get install -y evolver-nox")
+    t_start = time.perf_counter()
+    young = GAMMA_PAPER * KAPPA_E / em.R0**2
+    kappa = KAPPA_E / 2
+    pc_paper = theory.classical_buckling_pressure(young, KAPPA_E, em.R0)
+    pc_ours = theory.classical_buckling_pressure(young, kappa, em.R0)
+    levels = theory.buckling_levels(young, NU, kappa, em.R0, "sphere", nlevels=3)
+
+    print("lattice ...", flush=True)
+    lat = lattice_rows([1, 2, 3, 4, 8, 16, 32])
+    print("calibration ...", flush=True)
+    stretch_cal = [cal.stretching_ratio(p, s, workdir=args.workdir / "calib")
+                   for s in ("linear_elastic", "springs") for p in args.calibration_P]
+    bend_ls = (0, 2, 3, 4, 6, 8)
+    bend_cal = [cal.bending_ratio(p, l, workdir=args.workdir / "calib")
+                for p in args.calibration_P for l in bend_ls]
+    lnet = ico.triangular_network_moduli(1.0)
+
+    print("spectra ...", flush=True)
+    ico_vertex = pl.solid_spectrum("icosahedron", "vertex", LMAX)
+    ico_surface = pl.solid_spectrum("icosahedron", "surface", LMAX)
+    lat_spec = {}
+    for p in sorted(set(args.P) | {4, 8, 16}):
+        x, tri = em.shell_geometry(p)
+        lat_spec[p] = {"vertex": spectrum_of_points(x),
+                       "surface": sp.spectrum(sp.alm_surface(None, tri, x, lmax=LMAX))}
+
+    print("deflation cycles ...", flush=True)
+    runs = [run_cycle(p, rest, args.dv, args.vmin, young, args.workdir)
+            for p in args.P for rest in args.rest]
+    total = time.perf_counter() - t_start
+
+    DOCS.mkdir(exist_ok=True)
+    (DOCS / "evolver_results.json").write_text(json.dumps(
+        {"lattice": lat, "stretching_calibration": stretch_cal, "bending_calibration": bend_cal,
+         "runs": runs, "theory_levels": levels, "young": young, "kappa_e": KAPPA_E},
+        indent=1, default=float))
+    plot(runs, DOCS / "evolver_pv.png", pc_paper, pc_ours)
+
+    md = []
+    w = md.append
+    w("# Side by side with Surface Evolver: the paper's (P, 0) shells\n")
+    w(f"Generated by `benchmarks/evolver/evolver_benchmark.py {' '.join(argv or sys.argv[1:])}` "
+      f"on {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, "
+      f"{platform.node()} ({platform.processor() or platform.machine()}, "
+      f"shared 2-core machine), {evolver_version()}, Python {platform.python_version()}, "
+      f"numpy {np.__version__}; total {total:.0f} s. Raw data: `docs/evolver_results.json`.\n")
+    w("## Model\n")
+    w("`benchmarks/evolver/evolver_model.py` writes the Evolver datafile from our "
+      "numpy lattice (`icosadeltahedron.py`): vertices, edges, facets (oriented outwards), one "
+      "body with the volume constraint, and two energies:\n")
+    w("* stretching `linear_elastic` (the paper's appendix B: Green strain C = (DᵀD − I)/2 per "
+      "facet, density Y/(2(1+ν)) (tr C² + ν/(1−ν)(tr C)²), modulus Y, ν = 1/3) — exactly our W_s "
+      "on flat triangles. Springs (`hooke2_energy`, k = √3 Y/2) are the alternative (`stretching="
+      "\"springs\"`), calibrated below but not used in the cycles.")
+    w("* bending `star_perp_sq_mean_curvature` with `h_zero` = H0 = 1/R0: Σ_v (h_v − H0)² A_v/3, "
+      "h_v → (c1+c2)/2. It gives the same energy as the paper's `sq_mean_curvature` to 1e-16 "
+      "(checked in `tests/test_evolver_lattice.py`) and, unlike it, has a Hessian.")
+    w("* rest state `flat` (the paper's crystal; used for its cycle): every facet's reference "
+      "triangle is equilateral with the lattice's mean edge length, so the twelve 5-fold vertices "
+      "are disclinations carrying their stress. `sphere`: each facet's reference is its initial "
+      "shape — a stress-free sphere (our `stress-free sphere` scene, the Hutchinson case).")
+    w("* No surface tension (`tension 0` on every facet; Evolver's default is 1). Pressure: Evolver's `body[1].pressure` is the Lagrange multiplier dE/dV (inside minus "
+      "outside); the compressive p reported here is its negative (test: p = −dE/dV by a central "
+      "difference of relaxed energies).\n")
+    w("Relaxation at each volume (`evolver_model.deflation_commands`): 5 gradient steps, then "
+      "Newton steps with line search (`hessian_seek`, full 3N Hessian, `hessian_normal off`) until "
+      "the energy changes by ≤ 1e-13 relative; then while `eigenprobe` finds an eigenvalue below "
+      "−1e-6 (a saddle: the branch has lost stability) `saddle` steps down the lowest mode and "
+      "Newton re-converges. The paper used gradient descent; this finds the same minima faster "
+      "and certifies each one (no negative eigenvalue left).\n")
+
+    w("## Lattice: Caspar–Klug (P, 0), T = P²\n")
+    w(f"Central projection of the P-fold subdivided icosahedron. Edge-length ratio bound "
+      f"(R/r)² = {ico.gnomonic_length_bound():.4f} (circum-/inradius of the icosahedron; "
+      f"`icosadeltahedron.gnomonic_length_bound`).\n")
+    w("| P | T | vertices (10T+2) | edges (30T) | faces (20T) | 5-fold | 6-fold | other | "
+      "max/min edge | V/(4π/3) | build [s] |")
+    w("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in lat:
+        w(f"| {r['P']} | {r['T']} | {r['V']} | {r['E']} | {r['F']} | {r['n5']} | {r['n6']} | "
+          f"{r['other']} | {r['ratio']:.4f} | {r['volume_over_sphere']:.5f} | {r['wall_s']:.3f} |")
+    w("")
+
+    w("## Calibration of Evolver's moduli\n")
+    w("`benchmarks/evolver/calibration.py`; Evolver evaluates the energy of given polyhedra "
+      "(`recalc`, no evolution).\n")
+    w("**Stretching.** Uniform scaling λ = 1.01 of the stress-free (P,0) sphere of radius R0, "
+      "Y = 1: `linear_elastic` against Y/(1−ν)((λ²−1)/2)² A (exact for Green strain), springs "
+      "against the linear-strain continuum Y/(1−ν)(λ−1)² A with Y = 2k/√3.\n")
+    w("| stretching | P | Evolver energy | continuum | ratio |")
+    w("|---|---|---|---|---|")
+    for r in stretch_cal:
+        w(f"| {r['stretching']} | {r['P']} | {r['energy']:.10e} | {r['continuum']:.10e} | "
+          f"{r['ratio']:.12f} |")
+    w(f"\nTriangular spring network, energy (k/2)(ℓ−ℓ0)² per bond, from its bond sums "
+      f"(`icosadeltahedron.triangular_network_moduli`, dilation and pure shear): "
+      f"ν = {lnet['poisson']:.15f}, Y/k = {lnet['young']:.15f} (2/√3 = {2 / math.sqrt(3):.15f}). "
+      f"So `linear_elastic`'s modulus is Y exactly and springs give Y = 2k/√3, ν = 1/3 "
+      f"(ratio 1.003 above: the lattice's non-uniform bonds).\n")
+    w("**Bending.** Bumps r = R0(1 + εY_l0), ε = 1e-3, κ_E = 1: the second difference "
+      "E2 = [E(ε)+E(−ε)−2E(0)]/2 of Evolver's energy against the continuum κ_E ε²(L−2)²/4 = "
+      "κ_E ∫(H−H0)² dA (L = l(l+1); l = 0 is the scaled sphere, 4πκ_E(λ−1)²).\n")
+    w("| P | vertices | " + " | ".join(f"l = {l}" for l in bend_ls) + " |")
+    w("|---|---|" + "---|" * len(bend_ls))
+    for p in args.calibration_P:
+        rr = [r for r in bend_cal if r["P"] == p]
+        w(f"| {p} | {rr[0]['vertices']} | " + " | ".join(f"{r['ratio']:.5f}" for r in rr) + " |")
+    if len(args.calibration_P) >= 2:
+        p1, p2 = args.calibration_P[-2], args.calibration_P[-1]
+        rates = []
+        for l in bend_ls:
+            e1 = abs(1 - next(r["ratio"] for r in bend_cal if r["P"] == p1 and r["l"] == l))
+            e2 = abs(1 - next(r["ratio"] for r in bend_cal if r["P"] == p2 and r["l"] == l))
+            rates.append(math.log(e1 / e2) / math.log(p2 / p1))
+        w("| rate (P = %d → %d) | | " % (p1, p2) + " | ".join(f"{r:.2f}" for r in rates) + " |")
+    w("\nThe ratio → 1 at rate ≈ 2 in P for every l: **Evolver's bending energy is κ_E ∫(H − H0)² "
+      "dA**, H = (c1+c2)/2. Ours (docs/theory.md) has the mean-curvature part (κ/2)(2ΔH)² = 2κΔH², "
+      "so **κ_E = 2κ**: the paper's κ = 1 in Evolver is our κ = 1/2 — so its shells have "
+      f"γ = Y R0²/κ = {2 * GAMMA_PAPER:g} in our convention and a classical pressure "
+      f"4√(κY)/R0² = {pc_ours:.1f}, not the {pc_paper:.1f} it quotes (which uses κ_E as the plate "
+      "rigidity). Evolver has no Koiter ν-term (−κ(1−ν) det Δb, the Gaussian-curvature part); "
+      "for a near-isometric bump of degree l it adds (1−ν)/(L−2) to our bending energy: "
+      + ", ".join(f"l = {l}: {cal.koiter_over_evolver(l, NU):.4f}" for l in (2, 3, 4, 5, 6, 8))
+      + " (Koiter/Evolver at κ_E = 2κ).\n")
+
+    w("## Deflation cycle (the paper's protocol)\n")
+    w(f"κ_E = {KAPPA_E:g}, Y = γ_paper κ_E/R0² = {young:.3f} (γ_paper = {GAMMA_PAPER:g}; ours "
+      f"γ = {2 * GAMMA_PAPER:g}), ν = 1/3, R0 = {em.R0:.6f}, H0 = 1/R0 = {1 / em.R0:.6f}, "
+      f"h/R0 = √(12(1−ν²)κ/Y)/R0 = {math.sqrt(12 * (1 - NU**2) * kappa / young) / em.R0:.4f} "
+      f"(ours; {math.sqrt(12 * (1 - NU**2) * KAPPA_E / young) / em.R0:.4f} with κ_E). The lattice "
+      f"is scaled to enclose V0 = 1; volume steps ΔV = {args.dv:g} V0 from 1 to {args.vmin:g} and "
+      "back, each relaxed as above. Jump pressures: the loading step with the largest pressure drop "
+      "(upper, p before it) and the unloading step with the largest rise (lower); their accuracy "
+      "is limited by ΔV.\n")
+    w("| (P,0) | rest | vertices | dofs (3N) | states | wall [s] | s/state | upper jump p_b^u | at V/V0 | "
+      "p after | lower jump p_b^l | at V/V0 | p after | saddle escapes |")
+    w("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in runs:
+        ju = fmt_jump(r["jumps"]["upper"], "upper")
+        jl = fmt_jump(r["jumps"]["lower"], "lower")
+        nsad = sum(s["saddle_steps"] for s in r["states"])
+        w(f"| ({r['P']},0) | {r['rest']} | {r['vertices']} | {r['dofs']} | {len(r['states'])} | "
+          f"{r['wall_s']:.1f} | {r['wall_s'] / len(r['states']):.2f} | {ju[0]} | {ju[1]} | {ju[2]} | "
+          f"{jl[0]} | {jl[1]} | {jl[2]} | {nsad} |")
+    w(f"\nReferences (computed, `fem_shells.physics.theory`): paper's p_c = 4√(κ_E Y)/R0² = "
+      f"{pc_paper:.1f}; with κ = κ_E/2: {pc_ours:.1f}; the exact linearised levels of our Koiter "
+      f"shell (stress-free sphere, κ = κ_E/2, ν = 1/3): "
+      + ", ".join(f"p_{l} = {pl_:.1f}" for pl_, l, _ in levels)
+      + ". The paper reports p_b^u ≈ 210 and p_b^l ≈ 50 for its (8,0) icosahedral shell.\n")
+    w("![p–V](evolver_pv.png)\n")
+    w("Every state is a certified local minimum at the end of its relaxation (no Hessian "
+      "eigenvalue below −1e-6 left; 'saddle escapes' counts the `saddle` steps the cycle needed, "
+      "i.e. where the branch it followed lost stability).\n")
+
+    w("## Shape spectroscopy of the lattice and of the cycle\n")
+    w("Vertex estimator (the paper's D = Σ R_i δ(Ω − Ω_i)) and the surface estimator on the flat "
+      "facets, `fem_shells.shapes.spectroscopy`; ideal icosahedron from `fem_shells.shapes.platonic`. "
+      "l = 6 and l = 10 each carry one icosahedral invariant, so |W_6|, |W_10| of any icosahedral "
+      "point set equal the icosahedron's (the sign tells the icosahedron from the dodecahedron); "
+      "all Q_l with l ∉ {0, 6, 10, 12, …} vanish.\n")
+    w("| shape | estimator | Q_2 | Q_4 | Q_6 | Q_8 | Q_10 | Q_12 | W_6 | W_10 | W_12 |")
+    w("|---|---|---|---|---|---|---|---|---|---|---|")
+
+    def row(name, est, s):
+        q, wl = s["Q"], s["W"]
+        fw = lambda v: "undef." if v is None else f"{v:+.5f}"  # noqa: E731
+        w(f"| {name} | {est} | " + " | ".join(f"{q[l]:.2e}" for l in (2, 4, 6, 8, 10, 12))
+          + f" | {fw(wl[6])} | {fw(wl[10])} | {fw(wl[12])} |")
+    row("icosahedron (ideal)", "vertex", ico_vertex)
+    row("icosahedron (ideal)", "surface", ico_surface)
+    for p, s in lat_spec.items():
+        row(f"({p},0) lattice, undeformed", "vertex", s["vertex"])
+        row(f"({p},0) lattice, undeformed", "surface", s["surface"])
+    for r in runs:
+        v = [s["volume"] for s in r["states"]]
+        k = int(np.argmin(v))
+        row(f"({r['P']},0) rest {r['rest']}, relaxed at V0", "vertex", r["states"][0]["spectrum"])
+        ju = r["jumps"]["upper"]
+        if ju is not None:
+            i = next(i for i, s in enumerate(r["states"][:k + 1]) if s["volume"] == ju["V_before"])
+            row(f"({r['P']},0) rest {r['rest']}, V/V0 = {ju['V_before']:.3f} (before the jump)",
+                "vertex", r["states"][i]["spectrum"])
+        row(f"({r['P']},0) rest {r['rest']}, V/V0 = {v[k]:.3f}", "vertex", r["states"][k]["spectrum"])
+    w("")
+    w("## What is not here\n")
+    w("The FEM half of issue 11 point 6 (our shell with the same twelve disclinations at matched "
+      "γ and core, traced through the same cycle by continuation, overlaid on these curves) needs "
+      "the defected rest metric and the continuation driver, which this branch does not have; "
+      "no FEM numbers are shown rather than numbers of a different problem. Comparable today: "
+      "the calibration (κ_E = 2κ, Y and ν exact), the linearised levels of the stress-free sphere "
+      "against the `sphere`-rest cycle, and the spectra.\n")
+    (DOCS / "evolver.md").write_text("\n".join(md))
+    print(f"wrote {DOCS / 'evolver.md'} ({total:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
