@@ -47,6 +47,7 @@ GAMMA_PAPER = 188.0
 KAPPA_E = 1.0
 NU = 1 / 3
 LMAX = 12
+BEND_LS = (0, 2, 3, 4, 6, 8)
 
 
 def volume_path(dv: float, vmin: float) -> list[float]:
@@ -155,6 +156,27 @@ def plot(runs, path: Path, pc_paper: float, pc_ours: float):
     plt.close(fig)
 
 
+def compute(args) -> dict:
+    """Everything expensive: calibration runs and deflation cycles (Evolver)."""
+    t_start = time.perf_counter()
+    young = GAMMA_PAPER * KAPPA_E / em.R0**2
+    print("lattice ...", flush=True)
+    lat = lattice_rows([1, 2, 3, 4, 8, 16, 32])
+    print("calibration ...", flush=True)
+    stretch_cal = [cal.stretching_ratio(p, s, workdir=args.workdir / "calib")
+                   for s in ("linear_elastic", "springs") for p in args.calibration_P]
+    bend_cal = [cal.bending_ratio(p, l, workdir=args.workdir / "calib")
+                for p in args.calibration_P for l in BEND_LS]
+    print("deflation cycles ...", flush=True)
+    runs = [run_cycle(p, rest, args.dv, args.vmin, young, args.workdir)
+            for p in args.P for rest in args.rest]
+    return {"command": " ".join(sys.argv[1:]),
+            "date": f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M}",
+            "total_s": time.perf_counter() - t_start, "evolver": evolver_version(),
+            "lattice": lat, "stretching_calibration": stretch_cal, "bending_calibration": bend_cal,
+            "runs": runs, "young": young, "kappa_e": KAPPA_E}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--P", type=int, nargs="+", default=[8])
@@ -163,55 +185,52 @@ def main(argv=None):
     ap.add_argument("--vmin", type=float, default=0.8)
     ap.add_argument("--calibration-P", type=int, nargs="+", default=[8, 16, 32])
     ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "evolver")
+    ap.add_argument("--render-only", action="store_true",
+                    help="rewrite docs/evolver.md and the figure from docs/evolver_results.json")
     args = ap.parse_args(argv)
-    if em.evolver_executable() is None:
-        sys.exit("evolver not found: apt-get install -y evolver-nox")
-    t_start = time.perf_counter()
-    young = GAMMA_PAPER * KAPPA_E / em.R0**2
+    DOCS.mkdir(exist_ok=True)
+    results = DOCS / "evolver_results.json"
+    if args.render_only:
+        data = json.loads(results.read_text())
+    else:
+        if em.evolver_executable() is None:
+            sys.exit("evolver not found: apt-get install -y evolver-nox")
+        data = compute(args)
+        results.write_text(json.dumps(data, indent=1, default=float))
+    render(data)
+
+
+def render(data: dict):
+    """docs/evolver.md and docs/evolver_pv.png from the computed data (+ cheap references)."""
+    young = data["young"]
     kappa = KAPPA_E / 2
     pc_paper = theory.classical_buckling_pressure(young, KAPPA_E, em.R0)
     pc_ours = theory.classical_buckling_pressure(young, kappa, em.R0)
     levels = theory.buckling_levels(young, NU, kappa, em.R0, "sphere", nlevels=3)
-
-    print("lattice ...", flush=True)
-    lat = lattice_rows([1, 2, 3, 4, 8, 16, 32])
-    print("calibration ...", flush=True)
-    stretch_cal = [cal.stretching_ratio(p, s, workdir=args.workdir / "calib")
-                   for s in ("linear_elastic", "springs") for p in args.calibration_P]
-    bend_ls = (0, 2, 3, 4, 6, 8)
-    bend_cal = [cal.bending_ratio(p, l, workdir=args.workdir / "calib")
-                for p in args.calibration_P for l in bend_ls]
+    lat, stretch_cal, bend_cal, runs = (data["lattice"], data["stretching_calibration"],
+                                        data["bending_calibration"], data["runs"])
+    calibration_P = sorted({r["P"] for r in bend_cal})
+    bend_ls = sorted({r["l"] for r in bend_cal})
     lnet = ico.triangular_network_moduli(1.0)
-
-    print("spectra ...", flush=True)
     ico_vertex = pl.solid_spectrum("icosahedron", "vertex", LMAX)
     ico_surface = pl.solid_spectrum("icosahedron", "surface", LMAX)
     lat_spec = {}
-    for p in sorted(set(args.P) | {4, 8, 16}):
+    for p in sorted({r["P"] for r in runs} | {4, 8, 16}):
         x, tri = em.shell_geometry(p)
         lat_spec[p] = {"vertex": spectrum_of_points(x),
                        "surface": sp.spectrum(sp.alm_surface(None, tri, x, lmax=LMAX))}
-
-    print("deflation cycles ...", flush=True)
-    runs = [run_cycle(p, rest, args.dv, args.vmin, young, args.workdir)
-            for p in args.P for rest in args.rest]
-    total = time.perf_counter() - t_start
-
-    DOCS.mkdir(exist_ok=True)
-    (DOCS / "evolver_results.json").write_text(json.dumps(
-        {"lattice": lat, "stretching_calibration": stretch_cal, "bending_calibration": bend_cal,
-         "runs": runs, "theory_levels": levels, "young": young, "kappa_e": KAPPA_E},
-        indent=1, default=float))
+    dv, vmin = runs[0]["dv"], runs[0]["vmin"]
+    total = data["total_s"]
     plot(runs, DOCS / "evolver_pv.png", pc_paper, pc_ours)
 
     md = []
     w = md.append
     w("# Side by side with Surface Evolver: the paper's (P, 0) shells\n")
-    w(f"Generated by `benchmarks/evolver/evolver_benchmark.py {' '.join(argv or sys.argv[1:])}` "
-      f"on {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, "
-      f"{platform.node()} ({platform.processor() or platform.machine()}, "
-      f"shared 2-core machine), {evolver_version()}, Python {platform.python_version()}, "
-      f"numpy {np.__version__}; total {total:.0f} s. Raw data: `docs/evolver_results.json`.\n")
+    w(f"Generated by `benchmarks/evolver/evolver_benchmark.py {data['command']}` "
+      f"on {data['date']} UTC, {platform.node()} ({platform.processor() or platform.machine()}, "
+      f"shared 2-core machine, load ≈ 12 during the run), {data['evolver']}, "
+      f"Python {platform.python_version()}, numpy {np.__version__}; total {total:.0f} s. "
+      "Raw data: `docs/evolver_results.json` (`--render-only` rewrites this page from it).\n")
     w("## Model\n")
     w("`benchmarks/evolver/evolver_model.py` writes the Evolver datafile from our "
       "numpy lattice (`icosadeltahedron.py`): vertices, edges, facets (oriented outwards), one "
@@ -270,11 +289,11 @@ def main(argv=None):
       "κ_E ∫(H−H0)² dA (L = l(l+1); l = 0 is the scaled sphere, 4πκ_E(λ−1)²).\n")
     w("| P | vertices | " + " | ".join(f"l = {l}" for l in bend_ls) + " |")
     w("|---|---|" + "---|" * len(bend_ls))
-    for p in args.calibration_P:
+    for p in calibration_P:
         rr = [r for r in bend_cal if r["P"] == p]
         w(f"| {p} | {rr[0]['vertices']} | " + " | ".join(f"{r['ratio']:.5f}" for r in rr) + " |")
-    if len(args.calibration_P) >= 2:
-        p1, p2 = args.calibration_P[-2], args.calibration_P[-1]
+    if len(calibration_P) >= 2:
+        p1, p2 = calibration_P[-2], calibration_P[-1]
         rates = []
         for l in bend_ls:
             e1 = abs(1 - next(r["ratio"] for r in bend_cal if r["P"] == p1 and r["l"] == l))
@@ -296,7 +315,7 @@ def main(argv=None):
       f"γ = {2 * GAMMA_PAPER:g}), ν = 1/3, R0 = {em.R0:.6f}, H0 = 1/R0 = {1 / em.R0:.6f}, "
       f"h/R0 = √(12(1−ν²)κ/Y)/R0 = {math.sqrt(12 * (1 - NU**2) * kappa / young) / em.R0:.4f} "
       f"(ours; {math.sqrt(12 * (1 - NU**2) * KAPPA_E / young) / em.R0:.4f} with κ_E). The lattice "
-      f"is scaled to enclose V0 = 1; volume steps ΔV = {args.dv:g} V0 from 1 to {args.vmin:g} and "
+      f"is scaled to enclose V0 = 1; volume steps ΔV = {dv:g} V0 from 1 to {vmin:g} and "
       "back, each relaxed as above. Jump pressures: the loading step with the largest pressure drop "
       "(upper, p before it) and the unloading step with the largest rise (lower); their accuracy "
       "is limited by ΔV.\n")
@@ -316,6 +335,23 @@ def main(argv=None):
       + ", ".join(f"p_{l} = {pl_:.1f}" for pl_, l, _ in levels)
       + ". The paper reports p_b^u ≈ 210 and p_b^l ≈ 50 for its (8,0) icosahedral shell.\n")
     w("![p–V](evolver_pv.png)\n")
+    w("**Reading.** " + " ".join(
+        f"({r['P']},0) {r['rest']}: the shell snaps between V/V0 = {r['jumps']['upper']['V_before']:.2f} "
+        f"and {r['jumps']['upper']['V_after']:.2f} (p = {r['jumps']['upper']['p_before']:.1f} → "
+        f"{r['jumps']['upper']['p_after']:.1f}) and pops back between "
+        f"{r['jumps']['lower']['V_before']:.2f} and {r['jumps']['lower']['V_after']:.2f} "
+        f"(p = {r['jumps']['lower']['p_before']:.1f} → {r['jumps']['lower']['p_after']:.1f})."
+        for r in runs if r["jumps"]["upper"] and r["jumps"]["lower"])
+      + " The jump pressures are bracketed by one volume step: the true upper threshold lies "
+      "between the last stable state and the unstable continuation of its branch. "
+      f"The stress-free sphere snaps above the lowest linearised level of our Koiter shell at "
+      f"κ = κ_E/2 (p_{levels[0][1]} = {levels[0][0]:.1f}) and below 4√(κY)/R0² = {pc_ours:.1f}; "
+      "(4,0) and (8,0) give nearly the same thresholds, so the difference from the level is not "
+      "the lattice resolution but the two models (Evolver has no ν-term, measures curvature in "
+      "the current rather than the reference metric, and the shell is thick, h/R0 = 0.17, with "
+      "≈ 17 % volume loss before it snaps); it is not resolved here. The paper's p_b^u ≈ 210 "
+      "for the (8,0) shell is not reproduced (its relaxation was gradient descent without a "
+      "stability check, and its lattice was built by midpoint refinement); its p_b^l ≈ 50 is.\n")
     w("Every state is a certified local minimum at the end of its relaxation (no Hessian "
       "eigenvalue below −1e-6 left; 'saddle escapes' counts the `saddle` steps the cycle needed, "
       "i.e. where the branch it followed lost stability).\n")
@@ -326,14 +362,14 @@ def main(argv=None):
       "l = 6 and l = 10 each carry one icosahedral invariant, so |W_6|, |W_10| of any icosahedral "
       "point set equal the icosahedron's (the sign tells the icosahedron from the dodecahedron); "
       "all Q_l with l ∉ {0, 6, 10, 12, …} vanish.\n")
-    w("| shape | estimator | Q_2 | Q_4 | Q_6 | Q_8 | Q_10 | Q_12 | W_6 | W_10 | W_12 |")
-    w("|---|---|---|---|---|---|---|---|---|---|---|")
+    w("| shape | estimator | Q_2 | Q_4 | Q_6 | Q_8 | Q_10 | Q_12 | W_2 | W_4 | W_6 | W_10 | W_12 |")
+    w("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 
     def row(name, est, s):
         q, wl = s["Q"], s["W"]
         fw = lambda v: "undef." if v is None else f"{v:+.5f}"  # noqa: E731
         w(f"| {name} | {est} | " + " | ".join(f"{q[l]:.2e}" for l in (2, 4, 6, 8, 10, 12))
-          + f" | {fw(wl[6])} | {fw(wl[10])} | {fw(wl[12])} |")
+          + " | " + " | ".join(fw(wl[l]) for l in (2, 4, 6, 10, 12)) + " |")
     row("icosahedron (ideal)", "vertex", ico_vertex)
     row("icosahedron (ideal)", "surface", ico_surface)
     for p, s in lat_spec.items():
@@ -349,7 +385,18 @@ def main(argv=None):
             row(f"({r['P']},0) rest {r['rest']}, V/V0 = {ju['V_before']:.3f} (before the jump)",
                 "vertex", r["states"][i]["spectrum"])
         row(f"({r['P']},0) rest {r['rest']}, V/V0 = {v[k]:.3f}", "vertex", r["states"][k]["spectrum"])
-    w("")
+        jl = r["jumps"]["lower"]
+        if jl is not None:
+            i = k + next(i for i, s in enumerate(r["states"][k:]) if s["volume"] == jl["V_before"])
+            row(f"({r['P']},0) rest {r['rest']}, V/V0 = {jl['V_before']:.3f} unloading (before the jump)",
+                "vertex", r["states"][i]["spectrum"])
+    x8, _ = ico.caspar_klug(8)
+    w_oblate = sp.spectrum(sp.alm_vertex(x8 * np.array([1.0, 1.0, 0.9]), 2))["W"][2]
+    w(f"\nAfter the snap every shell carries an l = 2 component with |W_2| = √(2/35) = "
+      f"{math.sqrt(2 / 35):.5f}, the axisymmetric extreme; its sign is that of an oblate "
+      f"spheroid here (the (8,0) lattice squashed to z → 0.9 z: W_2 = {w_oblate:+.5f}). The paper "
+      "reports W_2 ≈ −0.233 for its oblate return branch: the same magnitude, the opposite sign "
+      "convention for W_2 (its W_6 of the icosahedron, −0.1697, has our sign).\n")
     w("## What is not here\n")
     w("The FEM half of issue 11 point 6 (our shell with the same twelve disclinations at matched "
       "γ and core, traced through the same cycle by continuation, overlaid on these curves) needs "
@@ -358,7 +405,7 @@ def main(argv=None):
       "the calibration (κ_E = 2κ, Y and ν exact), the linearised levels of the stress-free sphere "
       "against the `sphere`-rest cycle, and the spectra.\n")
     (DOCS / "evolver.md").write_text("\n".join(md))
-    print(f"wrote {DOCS / 'evolver.md'} ({total:.0f} s)")
+    print(f"wrote {DOCS / 'evolver.md'}")
 
 
 if __name__ == "__main__":
