@@ -143,6 +143,16 @@ def test_linear_elastic_modulus_is_young(tmp_path):
 
 
 @needs_evolver
+def test_springs_give_young_times_the_weitzenboeck_factor(tmp_path):
+    """Dilation energy of springs (k = √3Y/2) over the continuum's = Σ(a²+b²+c²)/(4√3ΣA)."""
+    import calibration as cal
+    r = cal.stretching_ratio(4, "springs", stretch=1.02, young=3.0, workdir=tmp_path)
+    x, tri = ico.caspar_klug(4)
+    assert r["ratio"] == pytest.approx(ico.weitzenboeck_factor(x, tri), rel=1e-12)
+    assert ico.weitzenboeck_factor(*ico.icosahedron()) == pytest.approx(1.0, rel=1e-14)
+
+
+@needs_evolver
 def test_bending_modulus_multiplies_integral_of_mean_curvature_squared(tmp_path):
     """E2/(κ_E ε²(L−2)²/4) → 1 at rate 2 in P (l = 0: scaled sphere; l = 4: a bump)."""
     import calibration as cal

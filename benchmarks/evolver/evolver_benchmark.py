@@ -274,16 +274,18 @@ def render(data: dict):
     w("**Stretching.** Uniform scaling λ = 1.01 of the stress-free (P,0) sphere of radius R0, "
       "Y = 1: `linear_elastic` against Y/(1−ν)((λ²−1)/2)² A (exact for Green strain), springs "
       "against the linear-strain continuum Y/(1−ν)(λ−1)² A with Y = 2k/√3.\n")
-    w("| stretching | P | Evolver energy | continuum | ratio |")
-    w("|---|---|---|---|---|")
+    w("| stretching | P | Evolver energy | continuum | ratio | Weitzenböck factor of the lattice |")
+    w("|---|---|---|---|---|---|")
     for r in stretch_cal:
+        wf = ico.weitzenboeck_factor(*ico.caspar_klug(r["P"], em.R0))
         w(f"| {r['stretching']} | {r['P']} | {r['energy']:.10e} | {r['continuum']:.10e} | "
-          f"{r['ratio']:.12f} |")
+          f"{r['ratio']:.12f} | {wf:.12f} |")
     w(f"\nTriangular spring network, energy (k/2)(ℓ−ℓ0)² per bond, from its bond sums "
       f"(`icosadeltahedron.triangular_network_moduli`, dilation and pure shear): "
       f"ν = {lnet['poisson']:.15f}, Y/k = {lnet['young']:.15f} (2/√3 = {2 / math.sqrt(3):.15f}). "
       f"So `linear_elastic`'s modulus is Y exactly and springs give Y = 2k/√3, ν = 1/3 "
-      f"(ratio 1.003 above: the lattice's non-uniform bonds).\n")
+      f"(ratio 1.003 above: exactly the lattice's Weitzenböck factor Σ(a²+b²+c²)/(4√3 ΣA) ≥ 1, "
+      f"= 1 only for equilateral triangles; `icosadeltahedron.weitzenboeck_factor`).\n")
     w("**Bending.** Bumps r = R0(1 + εY_l0), ε = 1e-3, κ_E = 1: the second difference "
       "E2 = [E(ε)+E(−ε)−2E(0)]/2 of Evolver's energy against the continuum κ_E ε²(L−2)²/4 = "
       "κ_E ∫(H−H0)² dA (L = l(l+1); l = 0 is the scaled sphere, 4πκ_E(λ−1)²).\n")

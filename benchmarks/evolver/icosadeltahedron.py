@@ -140,3 +140,15 @@ def triangular_network_moduli(spring_constant: float) -> dict:
     w_shear = density(np.diag([1.0, -1.0]))     # = Y/(1+ν)
     nu = (w_dil - w_shear) / (w_dil + w_shear)
     return {"young": w_dil * (1 - nu), "poisson": nu}
+
+
+def weitzenboeck_factor(points: np.ndarray, triangles: np.ndarray) -> float:
+    """Σ (a² + b² + c²) / (4√3 Σ A) over the triangles (≥ 1, = 1 iff all are equilateral).
+
+    The ratio of a harmonic spring network's energy under a uniform dilation
+    to the continuum's with Y = 2k/√3: each triangle carries half of its three
+    bonds, (k/2) e² (a² + b² + c²)/2, against Y/(1−ν) e² A = √3 k e² A."""
+    x = points[triangles]
+    s = sum(np.sum((x[:, i] - x[:, (i + 1) % 3]) ** 2, axis=1) for i in range(3))
+    area = 0.5 * np.linalg.norm(np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), axis=1)
+    return float(s.sum() / (4 * math.sqrt(3) * area.sum()))
