@@ -122,7 +122,7 @@ def evolver_version() -> str:
         return f"unknown ({exc})"
 
 
-def fmt_jump(j, key):
+def fmt_jump(j):
     if j is None:
         return "none", "", ""
     return f"{j['p_before']:.1f}", f"{j['V_before']:.3f} → {j['V_after']:.3f}", f"{j['p_after']:.1f}"
@@ -325,8 +325,8 @@ def render(data: dict):
       "p after | lower jump p_b^l | at V/V0 | p after | saddle escapes |")
     w("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in runs:
-        ju = fmt_jump(r["jumps"]["upper"], "upper")
-        jl = fmt_jump(r["jumps"]["lower"], "lower")
+        ju = fmt_jump(r["jumps"]["upper"])
+        jl = fmt_jump(r["jumps"]["lower"])
         nsad = sum(s["saddle_steps"] for s in r["states"])
         w(f"| ({r['P']},0) | {r['rest']} | {r['vertices']} | {r['dofs']} | {len(r['states'])} | "
           f"{r['wall_s']:.1f} | {r['wall_s'] / len(r['states']):.2f} | {ju[0]} | {ju[1]} | {ju[2]} | "
