@@ -50,10 +50,14 @@ LMAX = 12
 BEND_LS = (0, 2, 3, 4, 6, 8)
 
 
-def volume_path(dv: float, vmin: float) -> list[float]:
-    """Targets V/V0: 1 − dv, …, vmin, …, 1 (the paper's cycle, V0 = 1)."""
-    n = int(round((1 - vmin) / dv))
-    down = [round(1 - k * dv, 10) for k in range(1, n + 1)]
+def volume_path(dv: float, vmin: float, fine=()) -> list[float]:
+    """Targets V/V0: 1 − dv, …, vmin, …, 1 (the paper's cycle, V0 = 1); inside each window
+    (lo, hi, dvf) of ``fine`` the step is dvf (to bracket a jump more closely)."""
+    down, v = [], 1.0
+    while v > vmin + 1e-9:
+        step = next((f for lo, hi, f in fine if lo - 1e-9 <= v - min(dv, f) and v <= hi + 1e-9), dv)
+        v = round(max(v - step, vmin), 10)
+        down.append(v)
     return down + down[::-1][1:] + [1.0]
 
 
@@ -80,18 +84,21 @@ def spectrum_of_points(x: np.ndarray) -> dict:
     return sp.spectrum(sp.alm_vertex(x, LMAX))
 
 
-def run_cycle(p: int, rest: str, dv: float, vmin: float, young: float, workdir: Path) -> dict:
+def run_cycle(p: int, rest: str, dv: float, vmin: float, young: float, workdir: Path,
+              fine=()) -> dict:
     x, tri = em.shell_geometry(p)
     text = em.datafile(x, tri, young=young, kappa_e=KAPPA_E, h_zero=1 / em.R0, poisson=NU,
                        stretching="linear_elastic", rest=rest)
-    targets = volume_path(dv, vmin)
+    targets = volume_path(dv, vmin, fine)
     print(f"  P = {p}, rest = {rest}: {len(x)} vertices, {len(targets) + 1} states ...", flush=True)
-    _, out, wall = em.run(text, em.deflation_commands(targets), workdir, name=f"P{p}_{rest}")
+    _, out, wall = em.run(text, em.deflation_commands(targets), workdir,
+                          name=f"P{p}_{rest}" + ("_fine" if fine else ""))
     states = em.parse_states(out, len(x))
     for s in states:
         s["spectrum"] = spectrum_of_points(s.pop("points"))
     print(f"    {wall:.1f} s", flush=True)
     return {"P": p, "rest": rest, "vertices": len(x), "dofs": 3 * len(x), "dv": dv, "vmin": vmin,
+            "fine": [list(f) for f in fine],
             "wall_s": wall, "states": states, "jumps": jumps(states)}
 
 
@@ -128,6 +135,12 @@ def fmt_jump(j):
     return f"{j['p_before']:.1f}", f"{j['V_before']:.3f} → {j['V_after']:.3f}", f"{j['p_after']:.1f}"
 
 
+def run_steps(r: dict) -> str:
+    """ΔV of a run, with its fine windows."""
+    fine = "".join(f", {f[2]:g} in [{f[0]:g}, {f[1]:g}]" for f in r.get("fine", []))
+    return f"{r['dv']:g}{fine}"
+
+
 def plot(runs, path: Path, pc_paper: float, pc_ours: float):
     import matplotlib
     matplotlib.use("Agg")
@@ -138,7 +151,7 @@ def plot(runs, path: Path, pc_paper: float, pc_ours: float):
         p = [s["pressure"] for s in r["states"]]
         turn = int(np.argmin(v))
         ls = "-" if r["rest"] == "flat" else "--"
-        lab = f"(P,0) = ({r['P']},0), rest {r['rest']}"
+        lab = f"(P,0) = ({r['P']},0), rest {r['rest']}" + (", fine ΔV" if r.get("fine") else "")
         line, = ax.plot(v[:turn + 1], p[:turn + 1], ls, marker=".", label=lab + ", loading")
         ax.plot(v[turn:], p[turn:], ls, marker="x", color=line.get_color(), alpha=0.6,
                 label=lab + ", unloading")
@@ -185,6 +198,10 @@ def main(argv=None):
     ap.add_argument("--vmin", type=float, default=0.8)
     ap.add_argument("--calibration-P", type=int, nargs="+", default=[8, 16, 32])
     ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "evolver")
+    ap.add_argument("--fine", type=float, nargs=3, action="append", default=[],
+                    metavar=("LO", "HI", "DV"), help="volume step DV inside LO <= V/V0 <= HI")
+    ap.add_argument("--add-runs", action="store_true",
+                    help="run only the cycles and add them to docs/evolver_results.json")
     ap.add_argument("--render-only", action="store_true",
                     help="rewrite docs/evolver.md and the figure from docs/evolver_results.json")
     args = ap.parse_args(argv)
@@ -192,6 +209,15 @@ def main(argv=None):
     results = DOCS / "evolver_results.json"
     if args.render_only:
         data = json.loads(results.read_text())
+    elif args.add_runs:
+        data = json.loads(results.read_text())
+        t0 = time.perf_counter()
+        new = [run_cycle(p, rest, args.dv, args.vmin, data["young"], args.workdir, args.fine)
+               for p in args.P for rest in args.rest]
+        data["runs"] += new
+        data["command"] += f"; then --add-runs {' '.join(sys.argv[1:])}"
+        data["total_s"] += time.perf_counter() - t0
+        results.write_text(json.dumps(data, indent=1, default=float))
     else:
         if em.evolver_executable() is None:
             sys.exit("evolver not found: apt-get install -y evolver-nox")
@@ -317,18 +343,19 @@ def render(data: dict):
       f"γ = {2 * GAMMA_PAPER:g}), ν = 1/3, R0 = {em.R0:.6f}, H0 = 1/R0 = {1 / em.R0:.6f}, "
       f"h/R0 = √(12(1−ν²)κ/Y)/R0 = {math.sqrt(12 * (1 - NU**2) * kappa / young) / em.R0:.4f} "
       f"(ours; {math.sqrt(12 * (1 - NU**2) * KAPPA_E / young) / em.R0:.4f} with κ_E). The lattice "
-      f"is scaled to enclose V0 = 1; volume steps ΔV = {dv:g} V0 from 1 to {vmin:g} and "
+      f"is scaled to enclose V0 = 1; volume steps ΔV = {dv:g} V0 (finer in the windows of the ΔV column) from 1 to {vmin:g} and "
       "back, each relaxed as above. Jump pressures: the loading step with the largest pressure drop "
       "(upper, p before it) and the unloading step with the largest rise (lower); their accuracy "
       "is limited by ΔV.\n")
-    w("| (P,0) | rest | vertices | dofs (3N) | states | wall [s] | s/state | upper jump p_b^u | at V/V0 | "
-      "p after | lower jump p_b^l | at V/V0 | p after | saddle escapes |")
-    w("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    w("| (P,0) | rest | vertices | dofs (3N) | ΔV/V0 | states | wall [s] | s/state | upper jump p_b^u | "
+      "at V/V0 | p after | lower jump p_b^l | at V/V0 | p after | saddle escapes |")
+    w("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in runs:
         ju = fmt_jump(r["jumps"]["upper"])
         jl = fmt_jump(r["jumps"]["lower"])
         nsad = sum(s["saddle_steps"] for s in r["states"])
-        w(f"| ({r['P']},0) | {r['rest']} | {r['vertices']} | {r['dofs']} | {len(r['states'])} | "
+        w(f"| ({r['P']},0) | {r['rest']} | {r['vertices']} | {r['dofs']} | {run_steps(r)} | "
+          f"{len(r['states'])} | "
           f"{r['wall_s']:.1f} | {r['wall_s'] / len(r['states']):.2f} | {ju[0]} | {ju[1]} | {ju[2]} | "
           f"{jl[0]} | {jl[1]} | {jl[2]} | {nsad} |")
     w(f"\nReferences (computed, `fem_shells.physics.theory`): paper's p_c = 4√(κ_E Y)/R0² = "
