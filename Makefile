@@ -45,6 +45,8 @@ benchmarks: setup
 	$(VPY) benchmarks/blas_mumps.py
 	$(VPY) benchmarks/spectroscopy_references.py
 	$(VPY) benchmarks/evolver/evolver_benchmark.py --P 4 8 --dv 0.01 --vmin 0.75
+	$(VPY) benchmarks/evolver/evolver_benchmark.py --add-runs --P 8 --rest flat --dv 0.01 --vmin 0.75 \
+	  --fine 0.80 0.81 0.002 --fine 0.87 0.88 0.002
 
 clean:
 	rm -rf $(VENV) .apt-done results meshes/*.npz

@@ -215,7 +215,7 @@ def main(argv=None):
         new = [run_cycle(p, rest, args.dv, args.vmin, data["young"], args.workdir, args.fine)
                for p in args.P for rest in args.rest]
         data["runs"] += new
-        data["command"] += f"; then --add-runs {' '.join(sys.argv[1:])}"
+        data["command"] += f"; then {' '.join(sys.argv[1:])}"
         data["total_s"] += time.perf_counter() - t0
         results.write_text(json.dumps(data, indent=1, default=float))
     else:
