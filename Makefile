@@ -7,9 +7,11 @@ PY       := /usr/bin/python3
 VENV     := .venv
 VPY      := $(VENV)/bin/python
 # libopenblas0-pthread: without it MUMPS runs on the reference BLAS, 6.8x slower (benchmarks/blas_mumps.py)
+# evolver-nox: Surface Evolver, only for benchmarks/evolver (its tests skip without it)
 APT_PKGS := python3-dolfinx python3-petsc4py python3-slepc4py python3-gmsh python3-meshio \
             python3-scipy python3-sympy python3-matplotlib python3-rich python3-pytest \
-            python3-venv python3-pip python3-setuptools openmpi-bin libopenblas0-pthread
+            python3-venv python3-pip python3-setuptools openmpi-bin libopenblas0-pthread \
+            evolver-nox
 STAMP    := $(VENV)/.installed
 
 .PHONY: setup demo test test-all benchmarks clean
@@ -44,6 +46,9 @@ benchmarks: setup
 	$(VPY) benchmarks/spectroscopy_references.py
 	$(VPY) benchmarks/defect_layouts.py
 	$(VPY) benchmarks/sweep_sphere.py
+	$(VPY) benchmarks/evolver/evolver_benchmark.py --P 4 8 --dv 0.01 --vmin 0.75
+	$(VPY) benchmarks/evolver/evolver_benchmark.py --add-runs --P 8 --rest flat --dv 0.01 --vmin 0.75 \
+	  --fine 0.80 0.81 0.002 --fine 0.87 0.88 0.002
 
 clean:
 	rm -rf $(VENV) .apt-done results meshes/*.npz
