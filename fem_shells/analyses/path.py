@@ -1,0 +1,358 @@
+"""The pressure–volume path of a shell by pseudo-arclength continuation, with its stability.
+
+A :class:`ShellPathProblem` adapts a :class:`~fem_shells.physics.shell.ShellModel`
+to :class:`~fem_shells.solvers.continuation.ArcLengthContinuation`:
+
+    arc weight a_i = 1/(N_u R²) on the displacement dofs (N_u = number of
+    displacement nodes), 0 on the σ dofs: ⟨Δu, Δu⟩ is the mean squared nodal
+    displacement over R²; the pressure is scaled by p_s = p_c = 4√(κY)/R².
+    saddle_negatives = number of σ dofs: the σ block −∫σ:A⁻¹σ of the HHJ tangent
+    is negative definite, so by Sylvester's law of inertia the tangent has
+    exactly that many negative eigenvalues plus those of its Schur complement
+    on u (the condensed stiffness) — whose count decides stability.
+
+:class:`PathTracer` runs the path point by point: every converged point goes to
+``path.csv`` (appended as found), to ``path.xdmf`` (displacement time series,
+t = step) and to a checkpoint (per-rank ``.npz`` of the owned continuation
+variables, then ``checkpoint.json``, each written atomically), so
+``resume=True`` continues a killed run from its last checkpoint with the same
+path.  Critical points: a sign change of dp/ds (dV/ds under volume control) is
+a fold; a change of the negative count without it is a bifurcation.  Both are
+located (:meth:`~fem_shells.solvers.continuation.ArcLengthContinuation.locate`)
+and classified by the spherical-harmonic content of their mode (the tangent
+at a fold, the null vectors of the tangent at a bifurcation).
+
+Branch switching at a bifurcation (``switch = true``): the (2l+1) critical
+modes φ_i span the kernel; the direction is the zonal combination
+d = Σ_i c_i φ_i with c_i the Y_l0 (axis z) coefficient of the normal component
+of φ_i, signed so that d's Y_l0 coefficient is positive (outward at the poles).
+It depends only on the mesh and the modes' span, not on SLEPc's basis.
+"""
+from __future__ import annotations
+
+import csv
+import io as _io
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from fem_shells.solvers.continuation import ArcLengthContinuation, PathPoint
+from fem_shells.solvers.errors import SolverError
+
+CSV_COLUMNS = ["step", "arclength", "pressure", "pressure_ratio", "volume_ratio", "stretching", "bending",
+               "total_energy", "potential", "newton_iterations", "negative", "stable", "dp_ds", "dv_ds", "ds",
+               "branch"]
+
+
+class ShellPathProblem:
+    """A ShellModel seen by the continuation solver (see the module docstring)."""
+
+    def __init__(self, model):
+        self.model = model
+        self.state, self.pressure, self.comm = model.state, model.pressure, model.comm
+        self.reference_volume = model.reference_volume
+        self.assemble_residual = model.assemble_residual
+        self.assemble_jacobian = model.assemble_jacobian
+        self.assemble_dvolume = model.assemble_dvolume
+        self.volume, self.energies = model.volume, model.energies
+        imap = model.space.dofmap.index_map
+        bs = model.space.dofmap.index_map_bs
+        self.n_owned = imap.size_local * bs
+        umap = model.u_space[2]
+        self.u_owned = umap[umap < self.n_owned]
+        n_u = self.comm.allreduce(len(self.u_owned), op=MPI.SUM)
+        n_all = imap.size_global * bs
+        self.saddle_negatives = n_all - n_u
+        self._nodes = n_u // 3
+        self.radius = model.params.radius
+
+    def arc_weight(self):
+        v = self.state.vector.duplicate()
+        v.set(0.0)
+        v.getArray()[self.u_owned] = 1.0 / (self._nodes * self.radius**2)
+        return v
+
+    def update_ghosts(self):
+        self.state.x.scatter_forward()
+
+    def displacement_of(self, vec):
+        """The displacement part of a state-layout Vec as a collapsed P2 Function."""
+        import dolfinx.fem
+
+        Wu, Vu, umap = self.model.u_space
+        f = dolfinx.fem.Function(self.model.space)
+        vec.copy(f.vector)
+        f.x.scatter_forward()
+        g = dolfinx.fem.Function(Vu)
+        g.x.array[:] = f.x.array[umap]
+        return g
+
+
+def zonal_direction(modes, projector, l):
+    """d = Σ c_i φ_i, c_i the Y_l0 coefficient of φ_i's normal component (module docstring).
+    ``modes``: list of (Vec, displacement Function).  Returns the Vec (None if all c_i = 0)."""
+    col = l * l + l
+    coeffs = [projector.power(u)[1][col] for _, u in modes]
+    d = modes[0][0].duplicate()
+    d.set(0.0)
+    for (v, _), c in zip(modes, coeffs):
+        d.axpy(c, v)
+    if not any(abs(c) > 0 for c in coeffs):
+        return None
+    return d
+
+
+class PathTracer:
+    """Trace the path of ``model`` from its current equilibrium; write as it goes into ``out``.
+
+    settings: dict of [analysis.path] (ds, ds_min, ds_max, target_iterations, max_steps,
+    until_pressure, until_volume_ratio, direction, switch, locate_tol); control: the load
+    control deciding stability and folds; pressure_scale: p_c; lmax_q: Q_l columns (None: no
+    spectroscopy).  run() -> dict for results.json["path"].
+    """
+
+    def __init__(self, model, settings, out, control="pressure", pressure_scale=1.0, petsc_options=None,
+                 lmax_q=None, xdmf=True, results=None, log=None, progress=None, stop=None):
+        self.model, self.s, self.out = model, settings, Path(out)
+        self.comm = model.comm
+        self.control = control
+        self.pc = float(pressure_scale)
+        self.problem = ShellPathProblem(model)
+        self.cont = ArcLengthContinuation(
+            self.problem, pressure_scale=self.pc, ds=settings["ds"], ds_min=settings["ds_min"],
+            ds_max=settings["ds_max"], target_iterations=settings["target_iterations"], control=control,
+            petsc_options=petsc_options)
+        self.lmax_q = lmax_q
+        self.xdmf = xdmf
+        self.results = results
+        self.log = log
+        self.progress = progress
+        self.stop = stop                     # callable(point) -> reason or None (extra stop rule)
+        self.points: list[dict] = []
+        self.critical: list[dict] = []
+        self.branch = 0
+        self.switched = False
+        from fem_shells.analyses.modes import HarmonicProjector
+
+        self.projector = HarmonicProjector(model.mesh, max(12, lmax_q or 0))
+        self._xdmf_file = None
+
+    # -- records ---------------------------------------------------------
+    def _record(self, pt: PathPoint) -> dict:
+        e = pt.energies
+        n = pt.negative(self.control)
+        rec = {"step": pt.step, "arclength": pt.arclength, "pressure": pt.pressure,
+               "pressure_ratio": pt.pressure / self.pc, "volume_ratio": pt.volume_ratio,
+               "stretching": e["stretching"], "bending": e["bending"], "total_energy": e["total"],
+               "potential": e["total"] + pt.pressure * pt.volume, "newton_iterations": pt.newton_iterations,
+               "negative": n, "stable": n == 0, "dp_ds": pt.dp_ds, "dv_ds": pt.dv_ds, "ds": pt.ds,
+               "branch": self.branch}
+        if self.lmax_q:
+            from fem_shells.run import model_shape_arrays
+            from fem_shells.shapes.spectroscopy import spectrum_of_mesh
+
+            pts, cells, disp = model_shape_arrays(self.model)
+            q = spectrum_of_mesh(pts, cells, disp, lmax=self.lmax_q)["Q"] if self.comm.rank == 0 else None
+            q = self.comm.bcast(q, root=0)
+            rec.update({f"Q{l}": q[l] for l in range(len(q))})
+        return rec
+
+    def _columns(self):
+        return CSV_COLUMNS + ([f"Q{l}" for l in range(self.lmax_q + 1)] if self.lmax_q else [])
+
+    def _write_csv(self, rows, mode):
+        if self.comm.rank != 0:
+            return
+        path = self.out / "path.csv"
+        if mode == "w":
+            buf = _io.StringIO()
+            w = csv.DictWriter(buf, fieldnames=self._columns(), extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+            tmp = path.with_name(".path.csv.tmp")
+            tmp.write_text(buf.getvalue())
+            os.replace(tmp, path)
+        else:
+            with open(path, "a", newline="") as f:
+                csv.DictWriter(f, fieldnames=self._columns(), extrasaction="ignore").writerows(rows)
+                f.flush()
+                os.fsync(f.fileno())
+
+    def _write_xdmf(self, step):
+        if not self.xdmf:
+            return
+        import dolfinx.io
+
+        if self._xdmf_file is None:
+            path = self.out / "path.xdmf"
+            mode = "a" if path.exists() and self._resumed else "w"
+            self._xdmf_file = dolfinx.io.XDMFFile(self.comm, str(path), mode)
+            if mode == "w":
+                self._xdmf_file.write_mesh(self.model.mesh)
+        u = self.model.displacement()
+        u.name = "displacement"
+        self._xdmf_file.write_function(u, float(step))
+
+    def _checkpoint(self):
+        arrays = self.cont.state_arrays()
+        step = int(self.cont.step_index)
+        name = self.out / f"checkpoint-{self.comm.rank}-{step}.npz"
+        tmp = name.with_name(f".{name.name}.tmp.npz")
+        np.savez(tmp, **arrays)
+        os.replace(tmp, name)
+        self.comm.barrier()
+        meta = {"step": step, "ranks": self.comm.size, "points": self.points, "critical_points": self.critical,
+                "branch": self.branch, "switched": self.switched, "last": self.cont.last.as_dict()}
+        from fem_shells import io
+
+        io.write_json_atomic(self.out / "checkpoint.json", meta, self.comm)
+        self.comm.barrier()
+        old = self.out / f"checkpoint-{self.comm.rank}-{step - 1}.npz"
+        if old.exists():
+            old.unlink()
+        for extra in self.out.glob(f"checkpoint-{self.comm.rank}-*.npz"):
+            if extra != name and extra.exists():
+                extra.unlink()
+
+    def _resume(self):
+        meta = json.loads((self.out / "checkpoint.json").read_text())
+        if meta["ranks"] != self.comm.size:
+            raise SolverError(f"--resume: the checkpoint was written by {meta['ranks']} ranks; "
+                              f"resume with mpirun -n {meta['ranks']}")
+        arrays = dict(np.load(self.out / f"checkpoint-{self.comm.rank}-{meta['step']}.npz"))
+        last = meta["last"]
+        energies = last.pop("energies")
+        extra = {k: last.pop(k) for k in list(last) if k not in PathPoint.__dataclass_fields__}
+        pt = PathPoint(energies=energies, extra=extra, **last)
+        self.cont.restore(arrays, pt)
+        self.points, self.critical = meta["points"], meta["critical_points"]
+        self.branch, self.switched = meta["branch"], meta["switched"]
+        self._write_csv(self.points, "w")    # drop rows written after the checkpoint
+        return pt
+
+    def _emit(self, pt):
+        rec = self._record(pt)
+        self.points.append(rec)
+        self._write_csv([rec], "a")
+        self._write_xdmf(pt.step)
+        self._checkpoint()
+        if self.progress:
+            self.progress(rec)
+        return rec
+
+    def summary(self) -> dict:
+        return {"points": self.points, "critical_points": self.critical, "control": self.control,
+                "pressure_scale": self.pc, "augmented_solves": self.cont.used_augmented}
+
+    def _flush(self):
+        if self.results is not None:
+            self.results["path"] = self.summary()
+
+    # -- critical points -----------------------------------------------------
+    def _critical(self, prev: PathPoint, pt: PathPoint):
+        """Classify and locate a critical point between prev and pt (None when there is none)."""
+        c = self.cont
+        fold = c.fold_indicator(prev) * c.fold_indicator(pt) < 0
+        change = pt.negative(self.control) != prev.negative(self.control)
+        if not (fold or change):
+            return None
+        kind = "fold" if fold else "bifurcation"
+        cp, state, tangent, tp = c.locate(kind, tol=self.s["locate_tol"])
+        entry = {"type": kind, "pressure": cp.pressure, "pressure_ratio": cp.pressure / self.pc,
+                 "volume_ratio": cp.volume_ratio, "arclength": cp.arclength, "step": pt.step,
+                 "negative_before": prev.negative(self.control), "negative_after": pt.negative(self.control),
+                 "bracket": cp.extra.get("bracket")}
+        modes = []
+        if kind == "fold":
+            modes = [(tangent, self.problem.displacement_of(tangent))]
+        else:
+            k = max(abs(entry["negative_after"] - entry["negative_before"]), 1)
+            values, vecs = c.critical_modes(state, k)
+            modes = [(v, self.problem.displacement_of(v)) for v in vecs]
+            entry["mode_eigenvalues"] = values
+        frac = np.zeros(self.projector.lmax + 1)
+        for _, u in modes:
+            f, _, n2 = self.projector.power(u)
+            frac += f / max(len(modes), 1)
+        entry["l"] = int(np.argmax(frac[1:]) + 1) if kind == "bifurcation" else int(np.argmax(frac))
+        entry["l_fraction"] = float(frac[entry["l"]])
+        entry["multiplicity"] = len(modes)
+        return entry, state, modes
+
+    # -- the loop --------------------------------------------------------
+    def run(self, resume=False, direction=None):
+        self._resumed = resume
+        s = self.s
+        direction = direction if direction is not None else (1.0 if s["direction"] == "increasing" else -1.0)
+        if resume and (self.out / "checkpoint.json").exists():
+            pt = self._resume()
+        else:
+            if self.comm.rank == 0:
+                for old in self.out.glob("checkpoint*"):
+                    old.unlink()
+            self.comm.barrier()
+            self._write_csv([], "w")
+            pt = self.cont.start(direction)
+            self._emit(pt)
+        start = (self.cont.w0.copy(), self.cont.p0)
+        reason = "max_steps"
+        try:
+            while self.cont.step_index < s["max_steps"]:
+                prev = pt
+                pt = self.cont.step()
+                found = self._critical(prev, pt)
+                if found:
+                    entry, state, modes = found
+                    self.critical.append(entry)
+                    if self.log:
+                        self.log.info("path: %s at p = %.6g (%.5f p_c), V/V0 = %.6f, l = %d", entry["type"],
+                                      entry["pressure"], entry["pressure_ratio"], entry["volume_ratio"],
+                                      entry["l"])
+                    self._flush()
+                    if entry["type"] == "bifurcation" and s["switch"] and not self.switched:
+                        d = zonal_direction(modes, self.projector, entry["l"]) or modes[0][0]
+                        self.cont.switch_branch(state, entry["pressure"], d)
+                        self.cont.ds = s["ds"]
+                        self.switched = True
+                        self.branch += 1
+                        entry["switched"] = True
+                        pt = self.cont.step()
+                self._emit(pt)
+                reason = self._stop_reason(prev, pt)
+                if reason:
+                    break
+        except SolverError as err:
+            self._flush()
+            raise SolverError(str(err), step=self.cont.step_index + 1, load=self.cont.p0,
+                              last_good={"pressure": self.cont.p0, "volume_ratio": pt.volume_ratio}) from None
+        finally:
+            if self._xdmf_file is not None:
+                self._xdmf_file.close()
+                self._xdmf_file = None
+        out = self.summary()
+        out["stop"] = reason
+        if self.results is not None:
+            self.results["path"] = out
+        return out
+
+    def _stop_reason(self, prev, pt):
+        s = self.s
+        if s["until_pressure"] and (prev.pressure - s["until_pressure"]) * (pt.pressure - s["until_pressure"]) <= 0:
+            return "until_pressure"
+        if s["until_volume_ratio"] and (prev.volume_ratio - s["until_volume_ratio"]) * \
+                (pt.volume_ratio - s["until_volume_ratio"]) <= 0:
+            return "until_volume_ratio"
+        first = self.points[0]
+        if len(self.points) > 3 and abs(pt.pressure - first["pressure"]) <= 0.5 * pt.ds * self.pc and \
+                abs(pt.volume_ratio - first["volume_ratio"]) <= 1e-6 + 0.5 * pt.ds:
+            return "returned_to_start"
+        if self.stop:
+            return self.stop(pt)
+        return None
+
+    def destroy(self):
+        self.cont.destroy()

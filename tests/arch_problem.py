@@ -1,0 +1,77 @@
+"""A one-dof shallow arch in mixed (saddle-point) form, posed as a PETSc problem object.
+
+Π(w, s; p) = s q(w) − s²/2 − p w,  q(w) = (w² − 2w)/√2.
+
+Stationarity in s gives s = q, so the stored energy is U(w) = q²/2 = (w² − 2w)²/4 and the
+equilibrium path is p(w) = U'(w) = w (w − 1)(w − 2): folds at w = 1 ∓ 1/√3 with
+p = ±2/(3√3).  The s block of the tangent is −1 (one negative eigenvalue by
+construction, like the σ block of the HHJ shell): saddle_negatives = 1.  Under
+pressure control the Schur complement U''(w) = 3w² − 6w + 2 is the stability
+modulus: stable for w < 1 − 1/√3 and w > 1 + 1/√3, one negative eigenvalue between.
+"""
+import math
+from types import SimpleNamespace
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+SQ2 = math.sqrt(2.0)
+
+
+def exact_pressure(w):
+    return w * (w - 1.0) * (w - 2.0)
+
+
+FOLD_W = 1.0 - 1.0 / math.sqrt(3.0)
+FOLD_P = exact_pressure(FOLD_W)
+
+
+class ArchProblem:
+    saddle_negatives = 1
+    reference_volume = 1.0
+
+    def __init__(self, comm=MPI.COMM_SELF):
+        self.comm = comm
+        self.state = SimpleNamespace(vector=PETSc.Vec().createSeq(2, comm=comm))
+        self.state.vector.set(0.0)
+        self.pressure = SimpleNamespace(value=0.0)
+
+    def update_ghosts(self):
+        pass
+
+    def _ws(self):
+        w, s = self.state.vector.getArray(readonly=True)
+        return float(w), float(s)
+
+    def assemble_residual(self, b=None):
+        b = b or self.state.vector.duplicate()
+        w, s = self._ws()
+        q, dq = (w * w - 2 * w) / SQ2, (2 * w - 2) / SQ2
+        b.setArray([s * dq - self.pressure.value, q - s])
+        return b
+
+    def assemble_dvolume(self, b=None):
+        b = b or self.state.vector.duplicate()
+        b.setArray([-1.0, 0.0])   # d R / dp ("volume" V = -w)
+        return b
+
+    def assemble_jacobian(self, A=None):
+        if A is None:
+            A = PETSc.Mat().createAIJ((2, 2), nnz=2, comm=self.comm)
+        w, s = self._ws()
+        dq, ddq = (2 * w - 2) / SQ2, 2 / SQ2
+        A.setValues([0, 1], [0, 1], [s * ddq, dq, dq, -1.0])
+        A.assemble()
+        return A
+
+    def arc_weight(self):
+        v = self.state.vector.duplicate()
+        v.setArray([1.0, 0.0])
+        return v
+
+    def volume(self):
+        return 1.0 - self._ws()[0]
+
+    def energies(self):
+        w, s = self._ws()
+        return {"total": s * (w * w - 2 * w) / SQ2 - 0.5 * s * s}

@@ -1,0 +1,81 @@
+"""Pseudo-arclength continuation (solvers/continuation.py) on a problem with exact folds.
+
+The mixed one-dof shallow arch of tests/arch_problem.py has the exact path
+p(w) = w(w − 1)(w − 2) with folds at w = 1 ∓ 1/√3, p = ±2/(3√3), and one
+negative eigenvalue of the condensed tangent U'' = 3w² − 6w + 2 between them
+(pressure control).  Its tangent has a −1 "σ block" (saddle_negatives = 1).
+"""
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from arch_problem import FOLD_P, FOLD_W, ArchProblem, exact_pressure  # noqa: E402
+
+from fem_shells.solvers.continuation import ArcLengthContinuation  # noqa: E402
+
+W_FOLDS = (1.0 - 1.0 / math.sqrt(3.0), 1.0 + 1.0 / math.sqrt(3.0))
+
+
+def trace(augmented="auto", steps=30, ds=0.1):
+    prob = ArchProblem()
+    cont = ArcLengthContinuation(prob, pressure_scale=1.0, ds=ds, ds_max=0.2, augmented=augmented)
+    pts = [(cont.start(), 0.0)]
+    folds = []
+    for _ in range(steps):
+        prev = pts[-1][0]
+        pt = cont.step()
+        w = float(prob.state.vector.getArray()[0])
+        if cont.fold_indicator(prev) * cont.fold_indicator(pt) < 0:
+            cp, state, tangent, tp = cont.locate("fold", tol=1e-10)
+            folds.append((float(state.getArray()[0]), cp.pressure, prev.negative_pressure,
+                          pt.negative_pressure))
+        pts.append((pt, w))
+    cont.destroy()
+    return pts, folds
+
+
+@pytest.mark.parametrize("augmented", ["auto", "always"])
+def test_arch_path_through_both_folds(augmented):
+    """The path follows p(w) through the fold, back down past the second fold and up again."""
+    pts, folds = trace(augmented)
+    ws = [w for _, w in pts]
+    assert max(ws) > 2.5 and min(ws) == 0.0          # went through both folds and beyond
+    err = max(abs(pt.pressure - exact_pressure(w)) for pt, w in pts)
+    assert err < 1e-10, err
+    # the negative count: 0 before the first fold, 1 between the folds, 0 after the second
+    for pt, w in pts:
+        expected = 1 if W_FOLDS[0] < w < W_FOLDS[1] else 0
+        assert pt.negative_pressure == expected, (w, pt.negative_pressure)
+        assert pt.negative_volume == 0      # one dof: nothing is left under volume control
+    # the steps are uniform in arc length: ds² = Δw² + Δp² (weights 1, p_s = 1)
+    for (a, wa), (b, wb) in zip(pts, pts[1:]):
+        chord = math.hypot(wb - wa, b.pressure - a.pressure)
+        assert b.ds * (1 - 1e-12) <= chord < 1.1 * b.ds   # ⟨t, ΔX⟩ = ds: the chord is longer
+
+
+def test_arch_folds_located():
+    """Both folds to 1e-6 in w (and p to 1e-10), the count changing by one across each."""
+    _, folds = trace()
+    assert len(folds) == 2
+    (w1, p1, n1a, n1b), (w2, p2, n2a, n2b) = folds
+    assert abs(w1 - W_FOLDS[0]) < 1e-6 and abs(w2 - W_FOLDS[1]) < 1e-6, (w1, w2)
+    assert abs(p1 - FOLD_P) < 1e-10 and abs(p2 + FOLD_P) < 1e-10
+    assert (n1a, n1b, n2a, n2b) == (0, 1, 1, 0)
+
+
+def test_arch_cutback_and_snes_options():
+    """A step too long for max_it = 1 is cut back until Newton converges in one iteration;
+    -snes_* options in petsc_options reach the corrector's SNES."""
+    prob = ArchProblem()
+    cont = ArcLengthContinuation(prob, pressure_scale=1.0, ds=0.2, ds_max=0.2, ds_min=1e-8,
+                                 petsc_options={"snes_max_it": "1", "snes_rtol": "1e-3"})
+    assert cont.snes.getTolerances()[3] == 1
+    cont.start()
+    pt = cont.step()
+    assert pt.ds < 0.2 and pt.newton_iterations == 1
+    w = float(prob.state.vector.getArray()[0])
+    assert abs(pt.pressure - exact_pressure(w)) < 1e-3
+    cont.destroy()
