@@ -2,6 +2,7 @@
 
     fem-shells check SCENE [--set k=v ...]
     fem-shells run SCENE [-o DIR] [--set k=v ...] [-- PETSc options]
+    fem-shells run --resume DIR        (continue a killed path from its checkpoint)
     fem-shells spectrum (--solid NAME | --shape FILE) [--estimator E] [--lmax L]
     fem-shells schema            (print docs/scenes.md)
 
@@ -26,11 +27,13 @@ def _parser() -> argparse.ArgumentParser:
     for name, text in (("check", "validate a scene and print derived numbers"),
                        ("run", "run the analyses a scene asks for")):
         p = sub.add_parser(name, help=text)
-        p.add_argument("scene", help="scene TOML file")
+        p.add_argument("scene", nargs="?" if name == "run" else None, help="scene TOML file")
         p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a key by its dotted name, e.g. shell.young=2.0")
         if name == "run":
             p.add_argument("-o", "--output", default=None, help="results folder (default results/<scene name>)")
+            p.add_argument("--resume", metavar="DIR", default=None,
+                           help="continue the killed run in DIR (its scene.toml) from its last path checkpoint")
     sp = sub.add_parser("spectrum", help="Q_l and W_l of an ideal solid or of a computed shape")
     what = sp.add_mutually_exclusive_group(required=True)
     what.add_argument("--solid", choices=("icosahedron", "dodecahedron", "cube", "octahedron", "tetrahedron"))
@@ -97,9 +100,18 @@ def main(argv: list[str] | None = None) -> int:
             return _spectrum(args)
         from fem_shells.run import SolverFailure, run_scene
 
-        scene = load_scene(args.scene, args.set)
+        if args.resume:
+            from pathlib import Path
+
+            if args.scene:
+                raise SceneError("--resume DIR: give no scene (the run's DIR/scene.toml is used)")
+            scene, output = load_scene(Path(args.resume) / "scene.toml", args.set), args.resume
+        elif not args.scene:
+            raise SceneError("run: give a scene file, or --resume DIR")
+        else:
+            scene, output = load_scene(args.scene, args.set), args.output or _default_output(args.scene)
         try:
-            run_scene(scene, args.output or _default_output(args.scene), petsc_options=petsc_options)
+            run_scene(scene, output, petsc_options=petsc_options, resume=bool(args.resume))
         except SolverFailure as err:
             print(f"fem-shells: solver failed: {err}", file=sys.stderr)
             return EXIT_SOLVER_FAILED

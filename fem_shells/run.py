@@ -108,14 +108,17 @@ def check_petsc_options(options: dict) -> None:
                          "the linear solver (KSP/PC/MUMPS options only); check the spelling")
 
 
-def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD,
+              resume: bool = False) -> dict:
     """Run ``scene`` into folder ``output``; return the results dict.
 
-    ``petsc_options``: the command-line words after ``--`` (``["-ksp_type", "preonly"]``).
+    ``petsc_options``: the command-line words after ``--`` (``["-ksp_type", "preonly"]``;
+    ``-snes_*`` options go to the continuation's corrector).  ``resume``: continue the
+    path of a killed run in ``output`` from its last checkpoint.
     """
     _refuse_unsupported(scene)
     petsc_options = _petsc_dict(petsc_options)
-    check_petsc_options(petsc_options)
+    check_petsc_options({k: v for k, v in petsc_options.items() if not k.startswith("snes_")})
     out = Path(output)
     if out.exists() and not out.is_dir():
         raise SceneError(f"-o {out}: exists and is not a folder; give a folder for the results")
@@ -150,6 +153,16 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
             log.error("%s", failure)
             raise
         computed.append("equilibrium")
+        results.flush()
+    if scene.asks("path"):
+        try:
+            with _timed(timings, "path"):
+                _path(scene, model, out, petsc_options, results, log, resume)
+        except SolverFailure as failure:
+            results["failure"] = failure.report
+            log.error("%s", failure)
+            raise
+        computed.append("path")
         results.flush()
     if scene.asks("buckling"):
         with _timed(timings, "buckling"):
@@ -236,6 +249,45 @@ def _buckling(scene: Scene, model, petsc_options):
     result = linear_buckling(model, scene["analysis.buckling"]["modes"], control=scene["load"]["control"],
                              petsc_options=petsc_options)
     return {"modes": result.levels}, result.mode_functions
+
+
+def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: bool) -> None:
+    """[analysis.path]: the continuation from the current equilibrium (p = 0 without
+    [analysis.equilibrium]); path.csv, path.xdmf, checkpoints and path.png in ``out``."""
+    from rich.progress import Progress
+
+    from fem_shells.analyses.path import PathTracer
+    from fem_shells.io.plots import plot_path
+    from fem_shells.solvers.errors import SolverError
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    if not scene.asks("equilibrium") and not resume:
+        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
+    settings = scene["analysis.path"]
+    lmax_q = scene["analysis.spectroscopy"]["lmax"] if scene.asks("spectroscopy") else None
+    with Progress(disable=model.comm.rank != 0, transient=True) as bar:
+        task = bar.add_task("path", total=settings["max_steps"])
+
+        def progress(rec):
+            bar.update(task, completed=rec["step"],
+                       description=f"path: p/p_c = {rec['pressure_ratio']:.4f}, V/V0 = {rec['volume_ratio']:.4f}")
+
+        tracer = PathTracer(model, settings, out, control=scene["load"]["control"],
+                            pressure_scale=scene.derived()["p_c_classical"], petsc_options=petsc_options,
+                            lmax_q=lmax_q, xdmf=scene["output"]["xdmf"], results=results, log=log,
+                            progress=progress)
+        try:
+            summary = tracer.run(resume=resume)
+        except SolverError as err:
+            report = {"stage": "path", "message": str(err), "step": err.step, "load": err.load,
+                      "last_converged": err.last_good, "history": err.history}
+            raise SolverFailure(str(err), report) from err
+        finally:
+            if model.comm.rank == 0 and tracer.points:
+                plot_path(tracer.points, tracer.critical, out / "path.png", pressure_scale=tracer.pc)
+            tracer.destroy()
+    log.info("path: %d points, %d critical points, stop: %s", len(summary["points"]),
+             len(summary["critical_points"]), summary["stop"])
 
 
 def _spectroscopy(scene: Scene, model) -> dict:

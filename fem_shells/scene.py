@@ -106,6 +106,20 @@ SCHEMA: dict[str, list[Field]] = {
     "analysis.buckling": [
         Field("modes", int, 10, "1", "number of critical pressures and modes", low=0),
     ],
+    "analysis.path": [
+        Field("ds", NUMBER, 0.05, "1", "first arc-length step, in the norm ds² = ⟨Δu,Δu⟩/(N_u R²) + (Δp/p_c)²",
+              low=0.0),
+        Field("ds_min", NUMBER, 1e-6, "1", "smallest step (cutbacks stop there: failure)", low=0.0),
+        Field("ds_max", NUMBER, 0.1, "1", "largest step (the step grows when Newton converges fast)", low=0.0),
+        Field("target_iterations", int, 4, "1", "Newton iterations per step the step size aims at", low=0),
+        Field("max_steps", int, 100, "1", "stop after this many points", low=0),
+        Field("until_pressure", NUMBER, 0.0, "force/length²", "stop when p crosses this value (0: unused)"),
+        Field("until_volume_ratio", NUMBER, 0.0, "1", "stop when V/V0 crosses this value (0: unused)", at_least=0),
+        Field("direction", str, "increasing", "-", "initial direction of the pressure",
+              choices=("increasing", "decreasing")),
+        Field("switch", bool, False, "-", "switch onto the buckled branch at the first bifurcation"),
+        Field("locate_tol", NUMBER, 1e-3, "1", "arc-length bracket to which critical points are located", low=0.0),
+    ],
     "analysis.spectroscopy": [
         Field("lmax", int, 12, "1", f"largest l of Q_l and W_l (1 to {LMAX_LIMIT})", low=0,
               high=LMAX_LIMIT + 1),

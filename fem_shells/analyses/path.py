@@ -262,15 +262,19 @@ class PathTracer:
             return None
         kind = "fold" if fold else "bifurcation"
         cp, state, tangent, tp = c.locate(kind, tol=self.s["locate_tol"])
-        entry = {"type": kind, "pressure": cp.pressure, "pressure_ratio": cp.pressure / self.pc,
-                 "volume_ratio": cp.volume_ratio, "arclength": cp.arclength, "step": pt.step,
+        at = cp.extra.get("interpolated") or {"pressure": cp.pressure, "volume_ratio": cp.volume_ratio,
+                                              "arclength": cp.arclength}
+        entry = {"type": kind, "pressure": at["pressure"], "pressure_ratio": at["pressure"] / self.pc,
+                 "volume_ratio": at["volume_ratio"], "arclength": at["arclength"], "step": pt.step,
+                 "located_pressure": cp.pressure, "eigenvalues_at_bracket": at.get("eigenvalues"),
                  "negative_before": prev.negative(self.control), "negative_after": pt.negative(self.control),
                  "bracket": cp.extra.get("bracket")}
         modes = []
         if kind == "fold":
             modes = [(tangent, self.problem.displacement_of(tangent))]
         else:
-            k = max(abs(entry["negative_after"] - entry["negative_before"]), 1)
+            k = max(abs(cp.negative(self.control) - entry["negative_before"]), 1)
+            entry["negative_at_mode"] = cp.negative(self.control)
             values, vecs = c.critical_modes(state, k)
             modes = [(v, self.problem.displacement_of(v)) for v in vecs]
             entry["mode_eigenvalues"] = values
@@ -299,7 +303,7 @@ class PathTracer:
             pt = self.cont.start(direction)
             self._emit(pt)
         start = (self.cont.w0.copy(), self.cont.p0)
-        reason = "max_steps"
+        reason = None
         try:
             while self.cont.step_index < s["max_steps"]:
                 prev = pt
@@ -334,7 +338,7 @@ class PathTracer:
                 self._xdmf_file.close()
                 self._xdmf_file = None
         out = self.summary()
-        out["stop"] = reason
+        out["stop"] = reason or "max_steps"
         if self.results is not None:
             self.results["path"] = out
         return out

@@ -523,6 +523,8 @@ class ArcLengthContinuation:
         a, b = 0.0, last.ds
         ga, gb = self.fold_indicator(self._prev["point"]), self.fold_indicator(last)
         best = (b, last)
+        pa = self._prev["point"]
+        state_a, state_b = self._prev["w"].copy(), snap["w"].copy()
         current = None
         side = 0
         for _ in range(max_evaluations):
@@ -534,14 +536,18 @@ class ArcLengthContinuation:
                     m = 0.5 * (a + b)
             else:
                 m = 0.5 * (a + b)
-            try:
-                gm, pt = self._at(m)
-            except SolverError:
-                # at a bifurcation the extended Jacobian is singular too: Newton fails close to
-                # it, and the bracket found so far is the answer
+            # at a bifurcation the extended Jacobian is singular too: Newton's basin shrinks
+            # to nothing close to it; a failed point is replaced by one farther from it
+            for m in (m, a + 0.35 * (b - a), a + 0.65 * (b - a)):
+                try:
+                    gm, pt = self._at(m)
+                    break
+                except SolverError:
+                    pt = None
+            current = m
+            if pt is None:
                 current = None
                 break
-            current = m
             if kind == "fold":
                 best = (m, pt)
                 if abs(gm) <= 1e-12:
@@ -558,18 +564,38 @@ class ArcLengthContinuation:
                     side = +1
             else:
                 if pt.negative(self.control) == n_a:
-                    a = m
+                    a, pa = m, pt
+                    state_a.destroy()
+                    state_a = self.p.state.vector.copy()
                 else:
                     b, best = m, (m, pt)
+                    state_b.destroy()
+                    state_b = self.p.state.vector.copy()
         sigma, pt = best
         if sigma != current:     # leave the state at the reported point
             _, pt = self._at(sigma)
         state, tangent = self.p.state.vector.copy(), self.tw.copy()
+        tp = self.tp
+        if kind == "bifurcation":
+            # the bracket ends are regular points; the eigenvalue of J crossing 0 is linear in
+            # the arc there: interpolate its zero (error O(bracket²))
+            ga = min(self.critical_modes(state_a, 1, vectors=False)[0])
+            kb = max(pt.negative(self.control) - n_a, 1)
+            gb = min(self.critical_modes(state_b, kb + 1, vectors=False)[0])
+            if ga > 0 > gb:
+                t = ga / (ga - gb)
+                pt.extra["interpolated"] = {"arclength": pa.arclength + t * (pt.arclength - pa.arclength),
+                                            "pressure": pa.pressure + t * (pt.pressure - pa.pressure),
+                                            "volume_ratio": pa.volume_ratio + t * (pt.volume_ratio
+                                                                                   - pa.volume_ratio),
+                                            "eigenvalues": [ga, gb]}
+        state_a.destroy()
+        state_b.destroy()
         pt.extra["bracket"] = b - a
         self._restore_snapshot(snap)
-        return pt, state, tangent, self.tp
+        return pt, state, tangent, tp
 
-    def critical_modes(self, state, count, tol=1e-10):
+    def critical_modes(self, state, count, tol=1e-10, vectors=True):
         """The ``count`` eigenvectors of J nearest 0 at ``state`` (SLEPc shift-and-invert, MUMPS):
         the critical modes of a bifurcation.  Returns (eigenvalues, list of Vecs); the problem is
         left at the last point."""
@@ -595,15 +621,18 @@ class ArcLengthContinuation:
         pc.setType("lu")
         pc.setFactorSolverType("mumps")
         eps.solve()
-        values, vectors = [], []
+        values, out = [], []
         for i in range(min(eps.getConverged(), count)):
             v = self.J.createVecRight()
             values.append(eps.getEigenpair(i, v).real)
-            vectors.append(v)
+            if vectors:
+                out.append(v)
+            else:
+                v.destroy()
         eps.destroy()
         self._J_fresh = True
         self._restore_snapshot(snap)
-        return values, vectors
+        return values, out
 
     def switch_branch(self, state, pressure, direction) -> None:
         """Restart the path at the critical ``state`` (at ``pressure``) along ``direction``

@@ -1,0 +1,91 @@
+"""`fem-shells run` with [analysis.path]: files as they come, --resume after a kill, 2 ranks.
+
+The physics of the path is asserted in tests/test_path_shell.py; here the
+path must be the same whatever happens to the run: killed and resumed, or on
+two MPI ranks.
+"""
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from fem_shells.cli import main
+
+SCENE = """
+[shell]
+fvk = 1000.0
+[mesh]
+size = 0.5
+[output]
+xdmf = false
+[analysis.path]
+ds = 0.1
+ds_max = 0.1
+max_steps = 6
+"""
+
+
+def _rows(folder):
+    with open(folder / "path.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def _same_path(a, b, rel=1e-8):
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b):
+        assert ra["step"] == rb["step"] and ra["negative"] == rb["negative"]
+        for key in ("pressure", "volume_ratio", "total_energy"):
+            x, y = float(ra[key]), float(rb[key])
+            assert abs(x - y) <= rel * max(abs(x), abs(y), 1e-300), (key, x, y)
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("path")
+    scene = tmp / "scene.toml"
+    scene.write_text(SCENE)
+    out = tmp / "serial"
+    assert main(["run", str(scene), "-o", str(out)]) == 0
+    return scene, out
+
+
+def test_path_files(serial):
+    import json
+
+    _, out = serial
+    rows = _rows(out)
+    assert [int(r["step"]) for r in rows] == list(range(7))
+    assert {"pressure", "volume_ratio", "negative", "stable", "newton_iterations", "total_energy"} <= set(rows[0])
+    results = json.loads((out / "results.json").read_text())
+    assert len(results["path"]["points"]) == 7 and results["path"]["stop"] == "max_steps"
+    assert (out / "path.png").exists() and (out / "checkpoint.json").exists()
+
+
+def test_resume_after_kill_gives_the_same_path(serial, tmp_path):
+    scene, reference = serial
+    out = tmp_path / "killed"
+    env = dict(os.environ, PYTHONPATH=os.getcwd())
+    proc = subprocess.Popen([sys.executable, "-m", "fem_shells.cli", "run", str(scene), "-o", str(out)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if (out / "path.csv").exists() and len(_rows(out)) >= 4:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert len(_rows(out)) < 7, "the run finished before it could be killed"
+    assert main(["run", "--resume", str(out)]) == 0
+    _same_path(_rows(out), _rows(reference))
+
+
+def test_two_ranks_same_path(serial, tmp_path, run_mpi):
+    scene, reference = serial
+    out = tmp_path / "mpi"
+    proc = run_mpi(["-m", "fem_shells.cli", "run", str(scene), "-o", str(out)])
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    _same_path(_rows(out), _rows(reference), rel=1e-7)
