@@ -35,12 +35,16 @@ def _rows(folder):
 
 
 def _same_path(a, b, rel=1e-8):
+    """Same steps and counts; values equal to ``rel`` of their scale along the path (the energy
+    at the rest state is round-off, 1e-26, and only agrees absolutely)."""
     assert len(a) == len(b)
+    keys = ("pressure", "volume_ratio", "total_energy")
+    scale = {k: max(abs(float(r[k])) for r in a) for k in keys}
     for ra, rb in zip(a, b):
         assert ra["step"] == rb["step"] and ra["negative"] == rb["negative"]
-        for key in ("pressure", "volume_ratio", "total_energy"):
+        for key in keys:
             x, y = float(ra[key]), float(rb[key])
-            assert abs(x - y) <= rel * max(abs(x), abs(y), 1e-300), (key, x, y)
+            assert abs(x - y) <= rel * scale[key], (key, x, y)
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,146 @@
+"""The stress-free sphere along its path: stability counts and the first bifurcation.
+
+Numbers fixed independently of the continuation code:
+- the negative count of the tangent by MUMPS LDLᵀ inertia equals the count of
+  negative eigenvalues from SLEPc's dense LAPACK solver, and at the rest state
+  it is exactly the number of σ dofs (the HHJ σ block is negative definite);
+- the path up to the first critical point is the uniform solution
+  φ = λ(p) X (theory.uniform_equilibrium_stretch, a 1-d root);
+- the first critical point is a bifurcation; its pressure agrees with the
+  linear buckling of the FEM model re-linearised about the last stable point of
+  the path, and (to the mesh error) with the exact bifurcation of the uniform
+  branch, det H_l(λ(p), p) = 0 of the harmonic Hessian of the energy
+  (theory.harmonic_energy_matrix), with the same l.
+"""
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from fem_shells.analyses.path import PathTracer, ShellPathProblem
+from fem_shells.mesh import sphere_mesh
+from fem_shells.physics import theory
+from fem_shells.physics.shell import ShellModel, ShellParameters
+from fem_shells.solvers.continuation import ArcLengthContinuation
+from fem_shells.solvers.newton import solve_equilibrium
+
+GAMMA = 1e3
+
+
+def exact_uniform_bifurcation(params, lmax=12):
+    """(p, l): the lowest p where det H_l(λ(p), p) = 0 along the uniform branch, l = 2..lmax."""
+    Y, nu, k, R = params.young, params.poisson, params.bending, params.radius
+
+    def det(p, l):
+        lam = theory.uniform_equilibrium_stretch(p, Y, nu, k, R)
+        return np.linalg.det(theory.harmonic_energy_matrix(l, Y, nu, k, lam, p, R))
+
+    pc = params.critical_pressure
+    best = (math.inf, None)
+    grid = np.linspace(0.5 * pc, 1.5 * pc, 101)
+    for l in range(2, lmax + 1):
+        d = [det(p, l) for p in grid]
+        for i in range(len(grid) - 1):
+            if d[i] > 0 >= d[i + 1]:
+                best = min(best, (brentq(det, grid[i], grid[i + 1], args=(l,), xtol=1e-14), l))
+                break
+    return best
+
+
+def _dense_negative_count(A):
+    """Negative eigenvalues of the symmetric matrix A by SLEPc's dense LAPACK solver."""
+    from slepc4py import SLEPc
+
+    eps = SLEPc.EPS().create(A.getComm())
+    eps.setOperators(A)
+    eps.setType("lapack")
+    eps.setProblemType(SLEPc.EPS.ProblemType.HEP)
+    n = A.getSize()[0]
+    eps.setDimensions(nev=n)
+    eps.solve()
+    values = np.array([eps.getEigenvalue(i).real for i in range(eps.getConverged())])
+    eps.destroy()
+    assert len(values) == n
+    return int(np.sum(values < 0)), np.min(np.abs(values)) / np.max(np.abs(values))
+
+
+def test_inertia_matches_slepc_dense_count():
+    """MUMPS inertia = SLEPc (LAPACK) negative count: at p = 0 (exactly the σ dofs) and on the
+    path past its first critical point (σ dofs + the modes that crossed).  On this coarse mesh
+    (h = 0.6) the discrete sphere is imperfect enough that its first critical point is a fold."""
+    mesh = sphere_mesh(size=0.6, degree=2)
+    params = ShellParameters.from_gamma(GAMMA)
+    model = ShellModel(mesh, params)
+    prob = ShellPathProblem(model)
+    cont = ArcLengthContinuation(prob, pressure_scale=params.critical_pressure, ds=0.15, ds_max=0.15)
+    pts = [cont.start()]
+    while pts[-1].negative_pressure == 0 and len(pts) < 40:
+        pts.append(cont.step())
+    assert pts[0].negative_pressure == 0 and pts[-1].negative_pressure > 0
+    for pt, state in ((pts[0], None), (pts[-1], model.state.vector.copy())):
+        if state is None:
+            model.state.vector.set(0.0)
+            model.state.x.scatter_forward()
+            model.pressure.value = 0.0
+        else:
+            state.copy(model.state.vector)
+            model.state.x.scatter_forward()
+            model.pressure.value = pt.pressure
+        neg, zero, _ = cont._inertia()
+        A = model.assemble_jacobian()
+        dense, gap = _dense_negative_count(A)
+        A.destroy()
+        assert zero == 0 and gap > 1e-12
+        assert neg == dense and neg - prob.saddle_negatives == pt.negative_pressure, (neg, dense)
+    cont.destroy()
+
+
+@pytest.fixture(scope="module")
+def sphere_path(tmp_path_factory):
+    mesh = sphere_mesh(size=0.3, degree=2)
+    params = ShellParameters.from_gamma(GAMMA)
+    model = ShellModel(mesh, params)
+    pc = params.critical_pressure
+    settings = dict(ds=0.15, ds_min=1e-6, ds_max=0.15, target_iterations=4, max_steps=30, until_pressure=0.0,
+                    until_volume_ratio=0.0, direction="increasing", switch=False, locate_tol=1e-3)
+    out = tmp_path_factory.mktemp("sphere_path")
+
+    def first_critical(pt):
+        return "critical" if tracer.critical else None
+
+    tracer = PathTracer(model, settings, out, pressure_scale=pc, xdmf=False, stop=first_critical)
+    summary = tracer.run()
+    tracer.destroy()
+    return model, params, summary
+
+
+def test_sphere_path_is_uniform_until_the_first_critical_point(sphere_path):
+    model, params, summary = sphere_path
+    crit = summary["critical_points"][0]
+    stable = [p for p in summary["points"] if p["pressure"] < crit["pressure"]]
+    assert len(stable) >= 5 and all(p["negative"] == 0 for p in stable)
+    for p in stable:
+        lam = theory.uniform_equilibrium_stretch(p["pressure"], params.young, params.poisson, params.bending)
+        assert abs(p["volume_ratio"] - lam**3) < 2e-5, (p["pressure"], p["volume_ratio"], lam**3)
+
+
+def test_first_critical_point_is_the_uniform_branch_bifurcation(sphere_path):
+    model, params, summary = sphere_path
+    crit = summary["critical_points"][0]
+    assert crit["type"] == "bifurcation"
+    p_exact, l_exact = exact_uniform_bifurcation(params)
+    assert crit["l"] == l_exact
+    # the mesh (h = 0.3) error of the level is a few 1e-3: the exact pressure to 1 %
+    assert abs(crit["pressure"] / p_exact - 1) < 1e-2, (crit["pressure"], p_exact)
+    # the located bifurcation against the FEM model's own linear buckling about the last
+    # stable point of the path (re-linearised there: the gap is second order in Δp)
+    from fem_shells.analyses.buckling import linear_buckling
+
+    last = max((p for p in summary["points"] if p["pressure"] < crit["pressure"]), key=lambda p: p["pressure"])
+    assert abs(last["pressure"] - crit["pressure"]) < 0.2 * params.critical_pressure
+    model.pressure.value = last["pressure"]
+    solve_equilibrium(model, pressure=last["pressure"], steps=1)
+    res = linear_buckling(model, 2 * l_exact + 1)
+    p_lin = min(m["pressure"] for m in res.levels)
+    assert abs(crit["pressure"] / p_lin - 1) < 2e-3, (crit["pressure"], p_lin)
