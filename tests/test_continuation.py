@@ -79,3 +79,34 @@ def test_arch_cutback_and_snes_options():
     w = float(prob.state.vector.getArray()[0])
     assert abs(pt.pressure - exact_pressure(w)) < 1e-3
     cont.destroy()
+
+
+def test_arch_cycle_jumps_at_both_folds():
+    """Loading–unloading cycle of the arch: up to p_max = 1, down to p_min = −1 (its lower fold
+    is at negative pressure).  The upper jump is at the
+    fold p_f = 2/(3√3) onto the far branch root of p(w) = p_f (w > 2), the lower jump at
+    −p_f onto the near root (w < 0); hysteresis 2 p_f; each jump lowers Π = U + pV and
+    lands on a stable state."""
+    import numpy as np
+
+    from fem_shells.analyses.cycle import run_cycle
+
+    prob = ArchProblem()
+    cont = ArcLengthContinuation(prob, pressure_scale=1.0, ds=0.1, ds_max=0.1)
+    res = run_cycle(cont, p_max=1.0, p_min=-1.0, amplitude=0.05, locate_tol=1e-10)
+    assert abs(res["upper_jump_pressure"] - FOLD_P) < 1e-10
+    assert abs(res["lower_jump_pressure"] + FOLD_P) < 1e-10
+    assert abs(res["hysteresis"] - 2 * FOLD_P) < 1e-9
+    up, down = res["jumps"]
+    roots_up = np.roots([1, -3, 2, -FOLD_P])        # w(w-1)(w-2) = p_f
+    roots_down = np.roots([1, -3, 2, FOLD_P])
+    w_far = max(r.real for r in roots_up if abs(r.imag) < 1e-9)
+    w_near = min(r.real for r in roots_down if abs(r.imag) < 1e-9)
+    # V = 1 - w for the arch
+    assert abs(up["volume_ratio_after"] - (1 - w_far)) < 1e-8
+    assert abs(down["volume_ratio_after"] - (1 - w_near)) < 1e-8
+    for j in (up, down):
+        assert j["type"] == "fold" and j["negative_after"] == 0
+        assert j["potential_after"] < j["potential_before"]
+    assert prob.pressure.value <= -1.0 and float(prob.state.vector.getArray()[0]) < 0
+    cont.destroy()
