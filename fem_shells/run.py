@@ -8,6 +8,7 @@ what was built and solved, in order.
 """
 from __future__ import annotations
 
+import math
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -164,6 +165,16 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
             raise
         computed.append("path")
         results.flush()
+    if scene.asks("cycle"):
+        try:
+            with _timed(timings, "cycle"):
+                results["cycle"] = _cycle(scene, model, out, petsc_options, results, log)
+        except SolverFailure as failure:
+            results["failure"] = failure.report
+            log.error("%s", failure)
+            raise
+        computed.append("cycle")
+        results.flush()
     if scene.asks("buckling"):
         with _timed(timings, "buckling"):
             results["buckling"], modes = _buckling(scene, model, petsc_options)
@@ -288,6 +299,80 @@ def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: b
             tracer.destroy()
     log.info("path: %d points, %d critical points, stop: %s", len(summary["points"]),
              len(summary["critical_points"]), summary["stop"])
+
+
+def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
+    """[analysis.cycle]: load to p_max, unload to 0 under pressure control, jumping where the branch
+    loses stability (analyses/cycle.py); cycle.csv, cycle.xdmf, cycle_jumps.xdmf, cycle.png."""
+    from fem_shells.analyses.cycle import run_cycle
+    from fem_shells.analyses.path import PathTracer, zonal_direction
+    from fem_shells.io.plots import plot_path
+    from fem_shells.solvers.errors import SolverError
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    if not scene.asks("equilibrium"):
+        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
+    c, pc = scene["analysis.cycle"], scene.derived()["p_c_classical"]
+    ds = (c["p_step"] or 0.05 * pc) / pc
+    settings = {"ds": ds, "ds_min": 1e-6 * ds, "ds_max": ds, "target_iterations": 4, "max_steps": c["max_steps"],
+                "until_pressure": 0.0, "until_volume_ratio": 0.0, "direction": "increasing", "switch": False,
+                "locate_tol": 1e-3 * ds}
+    tracer = PathTracer(model, settings, out, control="pressure", pressure_scale=pc, petsc_options=petsc_options,
+                        xdmf=scene["output"]["xdmf"], log=log, name="cycle")
+    tracer._resumed = False
+    tracer._write_csv([], "w")
+    jump_states = []
+
+    def emit(pt, leg):
+        tracer.branch = leg
+        tracer._emit(pt)
+
+    def on_critical(entry, state, tangent):
+        if entry["type"] == "fold":
+            return [tangent]
+        _, vecs = tracer.cont.critical_modes(state, 1 + 2 * int(math.sqrt(math.sqrt(scene.derived()["fvk"]))))
+        modes = [(v, tracer.problem.displacement_of(v)) for v in vecs]
+        l = max(range(2, tracer.projector.lmax + 1), key=lambda k: tracer.projector.power(modes[0][1])[0][k])
+        entry["l"] = l
+        d = zonal_direction(modes, tracer.projector, l)
+        return [v for v in ([d] if d is not None else []) + [vecs[0]]]
+
+    def on_jump(entry, before):
+        jump_states.append((tracer.problem.displacement_of(before), model.displacement()))
+        log.info("cycle: jump (%s) at p = %.6g = %.4f p_c: V/V0 %.5f -> %.5f, Π %.6g -> %.6g", entry["type"],
+                 entry["pressure"], entry["pressure"] / pc, entry["volume_ratio_before"], entry["volume_ratio_after"],
+                 entry["potential_before"], entry["potential_after"])
+
+    try:
+        res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
+                        on_critical=on_critical, on_jump=on_jump, max_steps=c["max_steps"],
+                        locate_tol=settings["locate_tol"], petsc_options=petsc_options)
+    except SolverError as err:
+        report = {"stage": "cycle", "message": str(err), "step": err.step, "load": err.load,
+                  "last_converged": err.last_good, "points": len(tracer.points)}
+        raise SolverFailure(str(err), report) from err
+    finally:
+        if tracer._xdmf_file is not None:
+            tracer._xdmf_file.close()
+            tracer._xdmf_file = None
+        if model.comm.rank == 0 and tracer.points:
+            plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc)
+    for j in res["jumps"]:
+        j["pressure_ratio"] = j["pressure"] / pc
+    for key in ("upper_jump_pressure", "lower_jump_pressure", "hysteresis"):
+        res[key + "_ratio"] = res[key] / pc if res[key] is not None else None
+    if model.comm.rank == 0 and tracer.points:
+        plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc,
+                  jumps=[(j["pressure"], j["volume_ratio_before"], j["volume_ratio_after"]) for j in res["jumps"]])
+    if scene["output"]["xdmf"] and jump_states:
+        funcs = []
+        for i, (before, after) in enumerate(jump_states):
+            before.name, after.name = f"jump{i}_before", f"jump{i}_after"
+            funcs += [before, after]
+        io.write_xdmf(out / "cycle_jumps.xdmf", model.mesh, funcs, model.comm)
+    res["points"] = tracer.points
+    tracer.destroy()
+    return res
 
 
 def _spectroscopy(scene: Scene, model) -> dict:

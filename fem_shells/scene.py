@@ -120,6 +120,14 @@ SCHEMA: dict[str, list[Field]] = {
         Field("switch", bool, False, "-", "switch onto the buckled branch at the first bifurcation"),
         Field("locate_tol", NUMBER, 1e-3, "1", "arc-length bracket to which critical points are located", low=0.0),
     ],
+    "analysis.cycle": [
+        Field("p_max", NUMBER, 0.0, "force/length²", "largest pressure of the loading leg (0: 1.5 p_c)", at_least=0),
+        Field("p_step", NUMBER, 0.0, "force/length²", "pressure step of the continuation, ds = p_step/p_c (0: 0.05 p_c)",
+              at_least=0),
+        Field("amplitude", NUMBER, 0.02, "1", "size of the perturbation along the critical mode at a jump (arc norm)",
+              low=0.0),
+        Field("max_steps", int, 400, "1", "continuation steps over the whole cycle", low=0),
+    ],
     "analysis.spectroscopy": [
         Field("lmax", int, 12, "1", f"largest l of Q_l and W_l (1 to {LMAX_LIMIT})", low=0,
               high=LMAX_LIMIT + 1),

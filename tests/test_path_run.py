@@ -66,7 +66,7 @@ def test_path_files(serial):
     assert {"pressure", "volume_ratio", "negative", "stable", "newton_iterations", "total_energy"} <= set(rows[0])
     results = json.loads((out / "results.json").read_text())
     assert len(results["path"]["points"]) == 7 and results["path"]["stop"] == "max_steps"
-    assert (out / "path.png").exists() and (out / "checkpoint.json").exists()
+    assert (out / "path.png").exists() and (out / "path-checkpoint.json").exists()
 
 
 def test_resume_after_kill_gives_the_same_path(serial, tmp_path):

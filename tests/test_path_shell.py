@@ -131,8 +131,8 @@ def test_first_critical_point_is_the_uniform_branch_bifurcation(sphere_path):
     assert crit["type"] == "bifurcation"
     p_exact, l_exact = exact_uniform_bifurcation(params)
     assert crit["l"] == l_exact
-    # the mesh (h = 0.3) error of the level is a few 1e-3: the exact pressure to 1 %
-    assert abs(crit["pressure"] / p_exact - 1) < 1e-2, (crit["pressure"], p_exact)
+    # measured 1.7e-4 at h = 0.3 (the FEM levels are ~4e-4 above theory at h = 0.15)
+    assert abs(crit["pressure"] / p_exact - 1) < 2e-3, (crit["pressure"], p_exact)
     # the located bifurcation against the FEM model's own linear buckling about the last
     # stable point of the path (re-linearised there: the gap is second order in Δp)
     from fem_shells.analyses.buckling import linear_buckling

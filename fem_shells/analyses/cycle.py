@@ -26,13 +26,14 @@ def _potential(problem, p):
     return problem.energies()["total"] + p * problem.volume()
 
 
-def run_cycle(cont, p_max, p_min=0.0, amplitude=0.02, emit=None, on_critical=None, max_steps=400, locate_tol=1e-6,
-              petsc_options=None):
+def run_cycle(cont, p_max, p_min=0.0, amplitude=0.02, emit=None, on_critical=None, on_jump=None, max_steps=400,
+              locate_tol=1e-6, petsc_options=None):
     """Cycle of ``cont`` (an ArcLengthContinuation at an equilibrium) up to p_max and down to p_min.
 
     emit(point, leg) is called per converged point; on_critical(entry, state, tangent) per located
     critical point and may return a list of direction Vecs to perturb along (default: the
-    tangent).  Returns {"jumps": [...], "upper_jump_pressure", "lower_jump_pressure",
+    tangent); on_jump(entry, state_before) after each accepted jump (the problem is at the
+    landing state).  Returns {"jumps": [...], "upper_jump_pressure", "lower_jump_pressure",
     "hysteresis"}."""
     prob = cont.p
     v0 = cont.v0
@@ -56,6 +57,8 @@ def run_cycle(cont, p_max, p_min=0.0, amplitude=0.02, emit=None, on_critical=Non
                          "volume_ratio_before": cp.volume_ratio, "leg": leg}
                 directions = (on_critical(entry, state, tangent) if on_critical else None) or [tangent]
                 jumps.append(_jump(cont, prob, cp, state, directions, amplitude, entry, petsc_options))
+                if on_jump:
+                    on_jump(jumps[-1], state)
                 pt = cont.start(direction)
                 if emit:
                     emit(pt, leg)

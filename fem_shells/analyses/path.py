@@ -13,8 +13,9 @@ to :class:`~fem_shells.solvers.continuation.ArcLengthContinuation`:
 
 :class:`PathTracer` runs the path point by point: every converged point goes to
 ``path.csv`` (appended as found), to ``path.xdmf`` (displacement time series,
-t = step) and to a checkpoint (per-rank ``.npz`` of the owned continuation
-variables, then ``checkpoint.json``, each written atomically), so
+t = step) and to a checkpoint (per-rank ``path-checkpoint-RANK-STEP.npz`` of the
+owned continuation variables, then ``path-checkpoint.json`` with the records so
+far, each written atomically; the json is the commit point), so
 ``resume=True`` continues a killed run from its last checkpoint with the same
 path.  Critical points: a sign change of dp/ds (dV/ds under volume control) is
 a fold; a change of the negative count without it is a bifurcation.  Both are
@@ -116,8 +117,9 @@ class PathTracer:
     """
 
     def __init__(self, model, settings, out, control="pressure", pressure_scale=1.0, petsc_options=None,
-                 lmax_q=None, xdmf=True, results=None, log=None, progress=None, stop=None):
+                 lmax_q=None, xdmf=True, results=None, log=None, progress=None, stop=None, name="path"):
         self.model, self.s, self.out = model, settings, Path(out)
+        self.name = name                     # file stem: NAME.csv, NAME.xdmf, NAME-checkpoint*
         self.comm = model.comm
         self.control = control
         self.pc = float(pressure_scale)
@@ -167,13 +169,13 @@ class PathTracer:
     def _write_csv(self, rows, mode):
         if self.comm.rank != 0:
             return
-        path = self.out / "path.csv"
+        path = self.out / f"{self.name}.csv"
         if mode == "w":
             buf = _io.StringIO()
             w = csv.DictWriter(buf, fieldnames=self._columns(), extrasaction="ignore")
             w.writeheader()
             w.writerows(rows)
-            tmp = path.with_name(".path.csv.tmp")
+            tmp = path.with_name(f".{self.name}.csv.tmp")
             tmp.write_text(buf.getvalue())
             os.replace(tmp, path)
         else:
@@ -188,7 +190,7 @@ class PathTracer:
         import dolfinx.io
 
         if self._xdmf_file is None:
-            path = self.out / "path.xdmf"
+            path = self.out / f"{self.name}.xdmf"
             mode = "a" if path.exists() and self._resumed else "w"
             self._xdmf_file = dolfinx.io.XDMFFile(self.comm, str(path), mode)
             if mode == "w":
@@ -200,7 +202,7 @@ class PathTracer:
     def _checkpoint(self):
         arrays = self.cont.state_arrays()
         step = int(self.cont.step_index)
-        name = self.out / f"checkpoint-{self.comm.rank}-{step}.npz"
+        name = self.out / f"{self.name}-checkpoint-{self.comm.rank}-{step}.npz"
         tmp = name.with_name(f".{name.name}.tmp.npz")
         np.savez(tmp, **arrays)
         os.replace(tmp, name)
@@ -209,21 +211,18 @@ class PathTracer:
                 "branch": self.branch, "switched": self.switched, "last": self.cont.last.as_dict()}
         from fem_shells import io
 
-        io.write_json_atomic(self.out / "checkpoint.json", meta, self.comm)
+        io.write_json_atomic(self.out / f"{self.name}-checkpoint.json", meta, self.comm)
         self.comm.barrier()
-        old = self.out / f"checkpoint-{self.comm.rank}-{step - 1}.npz"
-        if old.exists():
-            old.unlink()
-        for extra in self.out.glob(f"checkpoint-{self.comm.rank}-*.npz"):
+        for extra in self.out.glob(f"{self.name}-checkpoint-{self.comm.rank}-*.npz"):
             if extra != name and extra.exists():
                 extra.unlink()
 
     def _resume(self):
-        meta = json.loads((self.out / "checkpoint.json").read_text())
+        meta = json.loads((self.out / f"{self.name}-checkpoint.json").read_text())
         if meta["ranks"] != self.comm.size:
             raise SolverError(f"--resume: the checkpoint was written by {meta['ranks']} ranks; "
                               f"resume with mpirun -n {meta['ranks']}")
-        arrays = dict(np.load(self.out / f"checkpoint-{self.comm.rank}-{meta['step']}.npz"))
+        arrays = dict(np.load(self.out / f"{self.name}-checkpoint-{self.comm.rank}-{meta['step']}.npz"))
         last = meta["last"]
         energies = last.pop("energies")
         extra = {k: last.pop(k) for k in list(last) if k not in PathPoint.__dataclass_fields__}
@@ -292,11 +291,11 @@ class PathTracer:
         self._resumed = resume
         s = self.s
         direction = direction if direction is not None else (1.0 if s["direction"] == "increasing" else -1.0)
-        if resume and (self.out / "checkpoint.json").exists():
+        if resume and (self.out / f"{self.name}-checkpoint.json").exists():
             pt = self._resume()
         else:
             if self.comm.rank == 0:
-                for old in self.out.glob("checkpoint*"):
+                for old in self.out.glob(f"{self.name}-checkpoint*"):
                     old.unlink()
             self.comm.barrier()
             self._write_csv([], "w")
