@@ -34,7 +34,6 @@ from __future__ import annotations
 import csv
 import io as _io
 import json
-import math
 import os
 from pathlib import Path
 
@@ -279,7 +278,7 @@ class PathTracer:
             entry["mode_eigenvalues"] = values
         frac = np.zeros(self.projector.lmax + 1)
         for _, u in modes:
-            f, _, n2 = self.projector.power(u)
+            f, _, _ = self.projector.power(u)
             frac += f / max(len(modes), 1)
         entry["l"] = int(np.argmax(frac[1:]) + 1) if kind == "bifurcation" else int(np.argmax(frac))
         entry["l_fraction"] = float(frac[entry["l"]])
@@ -301,7 +300,6 @@ class PathTracer:
             self._write_csv([], "w")
             pt = self.cont.start(direction)
             self._emit(pt)
-        start = (self.cont.w0.copy(), self.cont.p0)
         reason = None
         try:
             while self.cont.step_index < s["max_steps"]:
