@@ -133,14 +133,15 @@ def test_first_critical_point_is_the_uniform_branch_bifurcation(sphere_path):
     assert crit["l"] == l_exact
     # measured 1.7e-4 at h = 0.3 (the FEM levels are ~4e-4 above theory at h = 0.15)
     assert abs(crit["pressure"] / p_exact - 1) < 2e-3, (crit["pressure"], p_exact)
-    # the located bifurcation against the FEM model's own linear buckling about the last
-    # stable point of the path (re-linearised there: the gap is second order in Δp)
+    # the located bifurcation against the FEM model's own linear buckling re-linearised about
+    # the uniform state just below it (Δp = 0.2 % of p: the linearisation error is a small
+    # fraction of Δp)
     from fem_shells.analyses.buckling import linear_buckling
 
-    last = max((p for p in summary["points"] if p["pressure"] < crit["pressure"]), key=lambda p: p["pressure"])
-    assert abs(last["pressure"] - crit["pressure"]) < 0.2 * params.critical_pressure
-    model.pressure.value = last["pressure"]
-    solve_equilibrium(model, pressure=last["pressure"], steps=1)
+    p0 = 0.998 * crit["pressure"]
+    solve_equilibrium(model, pressure=p0, steps=1)
+    lam = theory.uniform_equilibrium_stretch(p0, params.young, params.poisson, params.bending)
+    assert abs(model.volume() / model.reference_volume - lam**3) < 2e-5     # on the uniform branch
     res = linear_buckling(model, 2 * l_exact + 1)
     p_lin = min(m["pressure"] for m in res.levels)
-    assert abs(crit["pressure"] / p_lin - 1) < 2e-3, (crit["pressure"], p_lin)
+    assert abs(crit["pressure"] / p_lin - 1) < 1e-3, (crit["pressure"], p_lin)

@@ -10,8 +10,11 @@ critical mode at a bifurcation, both signs tried) by ``amplitude`` in the arc
 norm, then relaxed at fixed p by the energy-decreasing pseudo-transient solve
 (:func:`fem_shells.solvers.descent.descend`).  A jump is accepted only when the
 landing state is an equilibrium with negative count 0 (MUMPS inertia) and a
-lower Π = U + pV than the critical state, and is not the critical state
-itself (|ΔV|/V0 > 10 × amplitude²); the leg then continues from it.
+lower Π = U + pV than the critical state, is not the critical state
+itself (|ΔV|/V0 > 10 × amplitude²) and encloses a positive volume (the model
+has no self-contact: the stress-free sphere under pressure has no stable
+buckled state and its descent runs through itself to V < 0, which is refused
+with a SolverError); the leg then continues from it.
 
 ``run_cycle`` knows no shells: it drives an ArcLengthContinuation and reports
 through callbacks, so tests pose it on a problem with an exact answer.
@@ -101,7 +104,8 @@ def _jump(cont, prob, cp, state, directions, amplitude, entry, petsc_options):
             neg = cont._inertia()[0] - cont.saddle
             pi_after = _potential(prob, p)
             v = prob.volume() / cont.v0
-            moved = abs(v - cp.volume_ratio) > 10 * amplitude**2
+            # a landing with V <= 0 has passed through itself (there is no contact in the model)
+            moved = abs(v - cp.volume_ratio) > 10 * amplitude**2 and v > 0
             tried.append({"negative": neg, "potential_after": pi_after, "volume_ratio": v})
             if neg == 0 and pi_after < pi_before and moved:
                 entry.update(volume_ratio_after=v, potential_before=pi_before, potential_after=pi_after,

@@ -13,7 +13,7 @@ to :class:`~fem_shells.solvers.continuation.ArcLengthContinuation`:
 
 :class:`PathTracer` runs the path point by point: every converged point goes to
 ``path.csv`` (appended as found), to ``path.xdmf`` (displacement time series,
-t = step) and to a checkpoint (per-rank ``path-checkpoint-RANK-STEP.npz`` of the
+t = index of the point in path.csv) and to a checkpoint (per-rank ``path-checkpoint-RANK-STEP.npz`` of the
 owned continuation variables, then ``path-checkpoint.json`` with the records so
 far, each written atomically; the json is the commit point), so
 ``resume=True`` continues a killed run from its last checkpoint with the same
@@ -196,7 +196,7 @@ class PathTracer:
                 self._xdmf_file.write_mesh(self.model.mesh)
         u = self.model.displacement()
         u.name = "displacement"
-        self._xdmf_file.write_function(u, float(step))
+        self._xdmf_file.write_function(u, float(len(self.points) - 1))   # t = index of the point
 
     def _checkpoint(self):
         arrays = self.cont.state_arrays()
