@@ -93,3 +93,12 @@ def test_two_ranks_same_path(serial, tmp_path, run_mpi):
     proc = run_mpi(["-m", "fem_shells.cli", "run", str(scene), "-o", str(out)])
     assert proc.returncode == 0, proc.stderr[-2000:]
     _same_path(_rows(out), _rows(reference), rel=1e-7)
+
+
+def test_resume_refuses_a_scene_and_a_missing_folder(tmp_path, capsys):
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    assert main(["run", str(scene), "--resume", str(tmp_path)]) == 2
+    assert "--resume DIR: give no scene" in capsys.readouterr().err
+    assert main(["run", "--resume", str(tmp_path / "nothing")]) == 2
+    assert "scene.toml" in capsys.readouterr().err
