@@ -94,7 +94,8 @@ def plot_path(points, critical, filename: str | Path, pressure_scale: float = 1.
         s = np.array([p["arclength"] for p in points])
         for l in ql:
             if l >= 2:
-                ax2.semilogy(s, [max(p[f"Q{l}"], 1e-12) for p in points], label=f"Q{l}")
+                ax2.semilogy(s, [max(p[f"Q{l}"], 1e-12) for p in points], label=f"Q{l}",
+                             color=plt.cm.viridis((l - 2) / max(max(ql) - 2, 1)))
         ax2.set_xlabel("arc length")
         ax2.set_ylabel("Q_l")
         ax2.legend(fontsize=7, ncol=2)
