@@ -315,7 +315,7 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
     c, pc = scene["analysis.cycle"], scene.derived()["p_c_classical"]
     ds = (c["p_step"] or 0.05 * pc) / pc
     settings = {"ds": ds, "ds_min": 1e-6 * ds, "ds_max": ds, "target_iterations": 4, "max_steps": c["max_steps"],
-                "until_pressure": 0.0, "until_volume_ratio": 0.0, "direction": "increasing", "switch": False,
+                "until_pressure": 0.0, "until_volume_ratio": 0.0, "direction": "increasing", "switch": False, "switch_ds": ds,
                 "locate_tol": 1e-3 * ds}
     tracer = PathTracer(model, settings, out, control="pressure", pressure_scale=pc, petsc_options=petsc_options,
                         xdmf=scene["output"]["xdmf"], log=log, name="cycle")

@@ -118,6 +118,8 @@ SCHEMA: dict[str, list[Field]] = {
         Field("direction", str, "increasing", "-", "initial direction of the pressure",
               choices=("increasing", "decreasing")),
         Field("switch", bool, False, "-", "switch onto the buckled branch at the first bifurcation"),
+        Field("switch_ds", NUMBER, 0.02, "1", "first arc-length step off a bifurcation along the critical mode",
+              low=0.0),
         Field("locate_tol", NUMBER, 1e-3, "1", "arc-length bracket to which critical points are located", low=0.0),
     ],
     "analysis.cycle": [

@@ -103,7 +103,7 @@ def sphere_path(tmp_path_factory):
     model = ShellModel(mesh, params)
     pc = params.critical_pressure
     settings = dict(ds=0.15, ds_min=1e-6, ds_max=0.15, target_iterations=4, max_steps=30, until_pressure=0.0,
-                    until_volume_ratio=0.0, direction="increasing", switch=False, locate_tol=1e-3)
+                    until_volume_ratio=0.0, direction="increasing", switch=False, switch_ds=0.02, locate_tol=1e-3)
     out = tmp_path_factory.mktemp("sphere_path")
 
     def first_critical(pt):

@@ -110,7 +110,7 @@ class PathTracer:
     """Trace the path of ``model`` from its current equilibrium; write as it goes into ``out``.
 
     settings: dict of [analysis.path] (ds, ds_min, ds_max, target_iterations, max_steps,
-    until_pressure, until_volume_ratio, direction, switch, locate_tol); control: the load
+    until_pressure, until_volume_ratio, direction, switch, switch_ds, locate_tol); control: the load
     control deciding stability and folds; pressure_scale: p_c; lmax_q: Q_l columns (None: no
     spectroscopy).  run() -> dict for results.json["path"].
     """
@@ -317,7 +317,7 @@ class PathTracer:
                     if entry["type"] == "bifurcation" and s["switch"] and not self.switched:
                         d = zonal_direction(modes, self.projector, entry["l"]) or modes[0][0]
                         self.cont.switch_branch(state, entry["pressure"], d)
-                        self.cont.ds = s["ds"]
+                        self.cont.ds = s["switch_ds"]
                         self.switched = True
                         self.branch += 1
                         entry["switched"] = True
