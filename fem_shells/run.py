@@ -346,7 +346,8 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
     try:
         res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
                         on_critical=on_critical, on_jump=on_jump, max_steps=c["max_steps"],
-                        locate_tol=settings["locate_tol"], petsc_options=petsc_options)
+                        locate_tol=settings["locate_tol"], petsc_options=petsc_options,
+                        admissible=lambda v: v > 0)   # no self-contact: V <= 0 went through itself
     except SolverError as err:
         report = {"stage": "cycle", "message": str(err), "step": err.step, "load": err.load,
                   "last_converged": err.last_good, "points": len(tracer.points)}

@@ -11,8 +11,8 @@ norm, then relaxed at fixed p by the energy-decreasing pseudo-transient solve
 (:func:`fem_shells.solvers.descent.descend`).  A jump is accepted only when the
 landing state is an equilibrium with negative count 0 (MUMPS inertia) and a
 lower Π = U + pV than the critical state, is not the critical state
-itself (|ΔV|/V0 > 10 × amplitude²) and encloses a positive volume (the model
-has no self-contact: the stress-free sphere under pressure has no stable
+itself (|ΔV|/V0 > 10 × amplitude²) and is admissible — for the shell, encloses
+a positive volume (the model has no self-contact: the stress-free sphere under pressure has no stable
 buckled state and its descent runs through itself to V < 0, which is refused
 with a SolverError); the leg then continues from it.
 
@@ -30,13 +30,13 @@ def _potential(problem, p):
 
 
 def run_cycle(cont, p_max, p_min=0.0, amplitude=0.02, emit=None, on_critical=None, on_jump=None, max_steps=400,
-              locate_tol=1e-6, petsc_options=None):
+              locate_tol=1e-6, petsc_options=None, admissible=None):
     """Cycle of ``cont`` (an ArcLengthContinuation at an equilibrium) up to p_max and down to p_min.
 
     emit(point, leg) is called per converged point; on_critical(entry, state, tangent) per located
     critical point and may return a list of direction Vecs to perturb along (default: the
     tangent); on_jump(entry, state_before) after each accepted jump (the problem is at the
-    landing state).  Returns {"jumps": [...], "upper_jump_pressure", "lower_jump_pressure",
+    landing state); admissible(volume_ratio) -> bool refuses landings (the shell: V > 0).  Returns {"jumps": [...], "upper_jump_pressure", "lower_jump_pressure",
     "hysteresis"}."""
     prob = cont.p
     v0 = cont.v0
@@ -59,7 +59,8 @@ def run_cycle(cont, p_max, p_min=0.0, amplitude=0.02, emit=None, on_critical=Non
                 entry = {"type": "fold" if fold else "bifurcation", "pressure": cp.pressure,
                          "volume_ratio_before": cp.volume_ratio, "leg": leg}
                 directions = (on_critical(entry, state, tangent) if on_critical else None) or [tangent]
-                jumps.append(_jump(cont, prob, cp, state, directions, amplitude, entry, petsc_options))
+                jumps.append(_jump(cont, prob, cp, state, directions, amplitude, entry, petsc_options,
+                                   admissible))
                 if on_jump:
                     on_jump(jumps[-1], state)
                 pt = cont.start(direction)
@@ -79,7 +80,7 @@ def run_cycle(cont, p_max, p_min=0.0, amplitude=0.02, emit=None, on_critical=Non
     return out
 
 
-def _jump(cont, prob, cp, state, directions, amplitude, entry, petsc_options):
+def _jump(cont, prob, cp, state, directions, amplitude, entry, petsc_options, admissible):
     """Perturb the critical ``state`` along each direction (± for bifurcations) and relax; the
     first landing that is stable, lowers Π and leaves the critical state is taken."""
     p = cp.pressure
@@ -104,8 +105,7 @@ def _jump(cont, prob, cp, state, directions, amplitude, entry, petsc_options):
             neg = cont._inertia()[0] - cont.saddle
             pi_after = _potential(prob, p)
             v = prob.volume() / cont.v0
-            # a landing with V <= 0 has passed through itself (there is no contact in the model)
-            moved = abs(v - cp.volume_ratio) > 10 * amplitude**2 and v > 0
+            moved = abs(v - cp.volume_ratio) > 10 * amplitude**2 and (admissible is None or admissible(v))
             tried.append({"negative": neg, "potential_after": pi_after, "volume_ratio": v})
             if neg == 0 and pi_after < pi_before and moved:
                 entry.update(volume_ratio_after=v, potential_before=pi_before, potential_after=pi_after,
