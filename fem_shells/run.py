@@ -304,8 +304,10 @@ def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: b
 def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
     """[analysis.cycle]: load to p_max, unload to 0 under pressure control, jumping where the branch
     loses stability (analyses/cycle.py); cycle.csv, cycle.xdmf, cycle_jumps.xdmf, cycle.png."""
+    import numpy as np
+
     from fem_shells.analyses.cycle import run_cycle
-    from fem_shells.analyses.path import PathTracer, zonal_direction
+    from fem_shells.analyses.path import PathTracer, critical_direction
     from fem_shells.io.plots import plot_path
     from fem_shells.solvers.errors import SolverError
     from fem_shells.solvers.newton import solve_equilibrium
@@ -330,12 +332,10 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
     def on_critical(entry, state, tangent):
         if entry["type"] == "fold":
             return [tangent]
-        _, vecs = tracer.cont.critical_modes(state, 1 + 2 * int(math.sqrt(math.sqrt(scene.derived()["fvk"]))))
+        _, vecs = tracer.cont.critical_modes(state, 1)
         modes = [(v, tracer.problem.displacement_of(v)) for v in vecs]
-        l = max(range(2, tracer.projector.lmax + 1), key=lambda k: tracer.projector.power(modes[0][1])[0][k])
-        entry["l"] = l
-        d = zonal_direction(modes, tracer.projector, l)
-        return [v for v in ([d] if d is not None else []) + [vecs[0]]]
+        entry["l"] = int(np.argmax(tracer.projector.power(modes[0][1])[0][1:]) + 1)
+        return [critical_direction(modes, tracer.projector)]
 
     def on_jump(entry, before):
         jump_states.append((tracer.problem.displacement_of(before), model.displacement()))

@@ -145,3 +145,28 @@ def test_first_critical_point_is_the_uniform_branch_bifurcation(sphere_path):
     res = linear_buckling(model, 2 * l_exact + 1)
     p_lin = min(m["pressure"] for m in res.levels)
     assert abs(crit["pressure"] / p_lin - 1) < 1e-3, (crit["pressure"], p_lin)
+
+
+@pytest.mark.slow
+def test_switching_at_the_bifurcation_follows_the_unstable_buckled_branch(tmp_path):
+    """After switching along the first critical mode the pressure falls, the branch is unstable
+    under pressure control and encloses less volume than the uniform state at the same p."""
+    mesh = sphere_mesh(size=0.3, degree=2)
+    params = ShellParameters.from_gamma(GAMMA)
+    model = ShellModel(mesh, params)
+    pc = params.critical_pressure
+    settings = dict(ds=0.15, ds_min=1e-6, ds_max=0.15, target_iterations=4, max_steps=12, until_pressure=0.0,
+                    until_volume_ratio=0.0, direction="increasing", switch=True, switch_ds=0.02, locate_tol=1e-3)
+    tracer = PathTracer(model, settings, tmp_path, pressure_scale=pc, xdmf=False)
+    summary = tracer.run()
+    tracer.destroy()
+    crit = summary["critical_points"][0]
+    assert crit["type"] == "bifurcation" and crit.get("switched")
+    after = [p for p in summary["points"] if p["branch"] == 1]
+    assert len(after) >= 3
+    pressures = [p["pressure"] for p in after]
+    assert all(b < a for a, b in zip(pressures, pressures[1:])) and pressures[0] < crit["pressure"]
+    for p in after:
+        assert p["negative"] > 0
+        lam = theory.uniform_equilibrium_stretch(p["pressure"], params.young, params.poisson, params.bending)
+        assert p["volume_ratio"] < lam**3 - 1e-4

@@ -23,11 +23,14 @@ located (:meth:`~fem_shells.solvers.continuation.ArcLengthContinuation.locate`)
 and classified by the spherical-harmonic content of their mode (the tangent
 at a fold, the null vectors of the tangent at a bifurcation).
 
-Branch switching at a bifurcation (``switch = true``): the (2l+1) critical
-modes φ_i span the kernel; the direction is the zonal combination
-d = Σ_i c_i φ_i with c_i the Y_l0 (axis z) coefficient of the normal component
-of φ_i, signed so that d's Y_l0 coefficient is positive (outward at the poles).
-It depends only on the mesh and the modes' span, not on SLEPc's basis.
+Branch switching at a bifurcation (``switch = true``): the next step starts
+from the located point along the first critical mode — the eigenvector of the
+tangent nearest 0 there, i.e. the first of the mesh-split (2l+1) multiplet to
+cross — signed so that its largest harmonic coefficient is positive
+(:func:`critical_direction`), with the short step ``switch_ds``.  The zonal
+combination Σ c_i φ_i (c_i the Y_l0 coefficients) was tried first: from it the
+corrector went back to the uniform branch, since it is not an eigen-direction
+of the split multiplet.
 """
 from __future__ import annotations
 
@@ -92,17 +95,16 @@ class ShellPathProblem:
         return g
 
 
-def zonal_direction(modes, projector, l):
-    """d = Σ c_i φ_i, c_i the Y_l0 coefficient of φ_i's normal component (module docstring).
-    ``modes``: list of (Vec, displacement Function).  Returns the Vec (None if all c_i = 0)."""
-    col = l * l + l
-    coeffs = [projector.power(u)[1][col] for _, u in modes]
-    d = modes[0][0].duplicate()
-    d.set(0.0)
-    for (v, _), c in zip(modes, coeffs):
-        d.axpy(c, v)
-    if not any(abs(c) > 0 for c in coeffs):
-        return None
+def critical_direction(modes, projector):
+    """The first critical mode (the eigenvector of the tangent nearest 0 at the located
+    bifurcation: the first of the mesh-split multiplet to cross), signed so that its largest
+    spherical-harmonic coefficient (normal component) is positive.  ``modes``: list of
+    (Vec, displacement Function).  Returns a new Vec."""
+    v, u = modes[0]
+    c = projector.power(u)[1]
+    d = v.copy()
+    if c[int(np.argmax(np.abs(c)))] < 0:
+        d.scale(-1.0)
     return d
 
 
@@ -315,7 +317,7 @@ class PathTracer:
                                       entry["l"])
                     self._flush()
                     if entry["type"] == "bifurcation" and s["switch"] and not self.switched:
-                        d = zonal_direction(modes, self.projector, entry["l"]) or modes[0][0]
+                        d = critical_direction(modes, self.projector)
                         self.cont.switch_branch(state, entry["pressure"], d)
                         self.cont.ds = s["switch_ds"]
                         self.switched = True
