@@ -317,8 +317,9 @@ class PathTracer:
                                       entry["l"])
                     self._flush()
                     if entry["type"] == "bifurcation" and s["switch"] and not self.switched:
+                        self._emit(pt)           # the point past the bifurcation is kept too
                         d = critical_direction(modes, self.projector)
-                        self.cont.switch_branch(state, entry["pressure"], d)
+                        self.cont.switch_branch(state, entry["located_pressure"], d)
                         self.cont.ds = s["switch_ds"]
                         self.switched = True
                         self.branch += 1
