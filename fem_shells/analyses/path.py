@@ -27,7 +27,9 @@ Branch switching at a bifurcation (``switch = true``): the next step starts
 from the located point along the first critical mode — the eigenvector of the
 tangent nearest 0 there, i.e. the first of the mesh-split (2l+1) multiplet to
 cross — signed so that its largest harmonic coefficient is positive
-(:func:`critical_direction`), with the short step ``switch_ds``.  The zonal
+(:func:`critical_direction`), with the short step ``switch_ds``; if the
+corrector lands farther than 3 switch_ds from the bifurcation (it can run off
+to the uniform branch), the other sign, then half the step, is tried.  The zonal
 combination Σ c_i φ_i (c_i the Y_l0 coefficients) was tried first: from it the
 corrector went back to the uniform branch, since it is not an eigen-direction
 of the split multiplet.
@@ -318,13 +320,7 @@ class PathTracer:
                     self._flush()
                     if entry["type"] == "bifurcation" and s["switch"] and not self.switched:
                         self._emit(pt)           # the point past the bifurcation is kept too
-                        d = critical_direction(modes, self.projector)
-                        self.cont.switch_branch(state, entry["located_pressure"], d)
-                        self.cont.ds = s["switch_ds"]
-                        self.switched = True
-                        self.branch += 1
-                        entry["switched"] = True
-                        pt = self.cont.step()
+                        pt = self._switch(entry, state, critical_direction(modes, self.projector))
                 self._emit(pt)
                 reason = self._stop_reason(prev, pt)
                 if reason:
@@ -342,6 +338,38 @@ class PathTracer:
         if self.results is not None:
             self.results["path"] = out
         return out
+
+    def _switch(self, entry, state, d):
+        """First step off the bifurcation along ±d (d first), then with half the step: accepted
+        when it lands within 3 switch_ds of the bifurcation (the corrector can also run off to a
+        far point of the uniform branch, whose large displacement has a component ds along d)."""
+        c, p_star = self.cont, entry["located_pressure"]
+        step0, arc0 = c.step_index, c.arclength
+        w = state.duplicate()
+        tried = []
+        for ds in (self.s["switch_ds"], 0.5 * self.s["switch_ds"]):
+            for sign in (1.0, -1.0):
+                d.copy(w)
+                w.scale(sign)
+                c.switch_branch(state, p_star, w)
+                c.ds = ds
+                c.step_index, c.arclength = step0, arc0
+                try:
+                    pt = c.step()
+                except SolverError as err:
+                    tried.append(str(err))
+                    continue
+                w.waxpy(-1.0, state, c.w0)
+                dist = c.norm(w, c.p0 - p_star)
+                tried.append(f"sign {sign:+g}, ds {ds:g}: landed {dist:.3g} away")
+                if dist <= 3 * ds:
+                    self.switched = True
+                    self.branch += 1
+                    entry.update(switched=True, switch_sign=sign, switch_ds=ds)
+                    w.destroy()
+                    return pt
+        w.destroy()
+        raise SolverError(f"branch switching at p = {p_star:.6g} failed: {tried}", load=p_star)
 
     def _stop_reason(self, prev, pt):
         s = self.s
