@@ -165,8 +165,10 @@ def test_switching_at_the_bifurcation_follows_the_unstable_buckled_branch(tmp_pa
     after = [p for p in summary["points"] if p["branch"] == 1]
     assert len(after) >= 3
     pressures = [p["pressure"] for p in after]
-    assert all(b < a for a, b in zip(pressures, pressures[1:])) and pressures[0] < crit["pressure"]
+    # the switch starts from the located state just past the bifurcation (its bracket end)
+    assert all(b < a for a, b in zip(pressures, pressures[1:])) and pressures[0] < crit["located_pressure"]
     for p in after:
         assert p["negative"] > 0
         lam = theory.uniform_equilibrium_stretch(p["pressure"], params.young, params.poisson, params.bending)
-        assert p["volume_ratio"] < lam**3 - 1e-4
+        # below the uniform branch by more than 5 × the FEM's error on it (4e-6 at h = 0.3)
+        assert p["volume_ratio"] < lam**3 - 2e-5, (p["pressure"], p["volume_ratio"], lam**3)
