@@ -8,6 +8,7 @@ what was built and solved, in order.
 """
 from __future__ import annotations
 
+import math
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -108,14 +109,17 @@ def check_petsc_options(options: dict) -> None:
                          "the linear solver (KSP/PC/MUMPS options only); check the spelling")
 
 
-def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD,
+              resume: bool = False) -> dict:
     """Run ``scene`` into folder ``output``; return the results dict.
 
-    ``petsc_options``: the command-line words after ``--`` (``["-ksp_type", "preonly"]``).
+    ``petsc_options``: the command-line words after ``--`` (``["-ksp_type", "preonly"]``;
+    ``-snes_*`` options go to the continuation's corrector).  ``resume``: continue the
+    path of a killed run in ``output`` from its last checkpoint.
     """
     _refuse_unsupported(scene)
     petsc_options = _petsc_dict(petsc_options)
-    check_petsc_options(petsc_options)
+    check_petsc_options({k: v for k, v in petsc_options.items() if not k.startswith("snes_")})
     out = Path(output)
     if out.exists() and not out.is_dir():
         raise SceneError(f"-o {out}: exists and is not a folder; give a folder for the results")
@@ -150,6 +154,26 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
             log.error("%s", failure)
             raise
         computed.append("equilibrium")
+        results.flush()
+    if scene.asks("path"):
+        try:
+            with _timed(timings, "path"):
+                _path(scene, model, out, petsc_options, results, log, resume)
+        except SolverFailure as failure:
+            results["failure"] = failure.report
+            log.error("%s", failure)
+            raise
+        computed.append("path")
+        results.flush()
+    if scene.asks("cycle"):
+        try:
+            with _timed(timings, "cycle"):
+                results["cycle"] = _cycle(scene, model, out, petsc_options, results, log)
+        except SolverFailure as failure:
+            results["failure"] = failure.report
+            log.error("%s", failure)
+            raise
+        computed.append("cycle")
         results.flush()
     if scene.asks("buckling"):
         with _timed(timings, "buckling"):
@@ -236,6 +260,120 @@ def _buckling(scene: Scene, model, petsc_options):
     result = linear_buckling(model, scene["analysis.buckling"]["modes"], control=scene["load"]["control"],
                              petsc_options=petsc_options)
     return {"modes": result.levels}, result.mode_functions
+
+
+def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: bool) -> None:
+    """[analysis.path]: the continuation from the current equilibrium (p = 0 without
+    [analysis.equilibrium]); path.csv, path.xdmf, checkpoints and path.png in ``out``."""
+    from rich.progress import Progress
+
+    from fem_shells.analyses.path import PathTracer
+    from fem_shells.io.plots import plot_path
+    from fem_shells.solvers.errors import SolverError
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    if not scene.asks("equilibrium") and not resume:
+        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
+    settings = scene["analysis.path"]
+    lmax_q = scene["analysis.spectroscopy"]["lmax"] if scene.asks("spectroscopy") else None
+    with Progress(disable=model.comm.rank != 0, transient=True) as bar:
+        task = bar.add_task("path", total=settings["max_steps"])
+
+        def progress(rec):
+            bar.update(task, completed=rec["step"],
+                       description=f"path: p/p_c = {rec['pressure_ratio']:.4f}, V/V0 = {rec['volume_ratio']:.4f}")
+
+        tracer = PathTracer(model, settings, out, control=scene["load"]["control"],
+                            pressure_scale=scene.derived()["p_c_classical"], petsc_options=petsc_options,
+                            lmax_q=lmax_q, xdmf=scene["output"]["xdmf"], results=results, log=log,
+                            progress=progress)
+        try:
+            summary = tracer.run(resume=resume)
+        except SolverError as err:
+            report = {"stage": "path", "message": str(err), "step": err.step, "load": err.load,
+                      "last_converged": err.last_good, "history": err.history}
+            raise SolverFailure(str(err), report) from err
+        finally:
+            if model.comm.rank == 0 and tracer.points:
+                plot_path(tracer.points, tracer.critical, out / "path.png", pressure_scale=tracer.pc)
+            tracer.destroy()
+    log.info("path: %d points, %d critical points, stop: %s", len(summary["points"]),
+             len(summary["critical_points"]), summary["stop"])
+
+
+def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
+    """[analysis.cycle]: load to p_max, unload to 0 under pressure control, jumping where the branch
+    loses stability (analyses/cycle.py); cycle.csv, cycle.xdmf, cycle_jumps.xdmf, cycle.png."""
+    import numpy as np
+
+    from fem_shells.analyses.cycle import run_cycle
+    from fem_shells.analyses.path import PathTracer, critical_direction
+    from fem_shells.io.plots import plot_path
+    from fem_shells.solvers.errors import SolverError
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    if not scene.asks("equilibrium"):
+        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
+    c, pc = scene["analysis.cycle"], scene.derived()["p_c_classical"]
+    ds = (c["p_step"] or 0.05 * pc) / pc
+    settings = {"ds": ds, "ds_min": 1e-6 * ds, "ds_max": ds, "target_iterations": 4, "max_steps": c["max_steps"],
+                "until_pressure": 0.0, "until_volume_ratio": 0.0, "direction": "increasing", "switch": False, "switch_ds": ds,
+                "locate_tol": 1e-3 * ds}
+    tracer = PathTracer(model, settings, out, control="pressure", pressure_scale=pc, petsc_options=petsc_options,
+                        xdmf=scene["output"]["xdmf"], log=log, name="cycle")
+    tracer._resumed = False
+    tracer._write_csv([], "w")
+    jump_states = []
+
+    def emit(pt, leg):
+        tracer.branch = leg
+        tracer._emit(pt)
+
+    def on_critical(entry, state, tangent):
+        if entry["type"] == "fold":
+            return [tangent]
+        _, vecs = tracer.cont.critical_modes(state, 1)
+        modes = [(v, tracer.problem.displacement_of(v)) for v in vecs]
+        entry["l"] = int(np.argmax(tracer.projector.power(modes[0][1])[0][1:]) + 1)
+        return [critical_direction(modes, tracer.projector)]
+
+    def on_jump(entry, before):
+        jump_states.append((tracer.problem.displacement_of(before), model.displacement()))
+        log.info("cycle: jump (%s) at p = %.6g = %.4f p_c: V/V0 %.5f -> %.5f, Π %.6g -> %.6g", entry["type"],
+                 entry["pressure"], entry["pressure"] / pc, entry["volume_ratio_before"], entry["volume_ratio_after"],
+                 entry["potential_before"], entry["potential_after"])
+
+    try:
+        res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
+                        on_critical=on_critical, on_jump=on_jump, max_steps=c["max_steps"],
+                        locate_tol=settings["locate_tol"], petsc_options=petsc_options,
+                        admissible=lambda v: v > 0)   # no self-contact: V <= 0 went through itself
+    except SolverError as err:
+        report = {"stage": "cycle", "message": str(err), "step": err.step, "load": err.load,
+                  "last_converged": err.last_good, "points": len(tracer.points)}
+        raise SolverFailure(str(err), report) from err
+    finally:
+        if tracer._xdmf_file is not None:
+            tracer._xdmf_file.close()
+            tracer._xdmf_file = None
+        if model.comm.rank == 0 and tracer.points:
+            plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc)
+    for j in res["jumps"]:
+        j["pressure_ratio"] = j["pressure"] / pc
+    for key in ("upper_jump_pressure", "lower_jump_pressure", "hysteresis"):
+        res[key + "_ratio"] = res[key] / pc if res[key] is not None else None
+    if model.comm.rank == 0 and tracer.points:
+        plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc,
+                  jumps=[(j["pressure"], j["volume_ratio_before"], j["volume_ratio_after"]) for j in res["jumps"]])
+    if scene["output"]["xdmf"] and jump_states:
+        funcs = []
+        for i, (before, after) in enumerate(jump_states):
+            before.name, after.name = f"jump{i}_before", f"jump{i}_after"
+            funcs += [before, after]
+        io.write_xdmf(out / "cycle_jumps.xdmf", model.mesh, funcs, model.comm)
+    res["points"] = tracer.points
+    tracer.destroy()
+    return res
 
 
 def _spectroscopy(scene: Scene, model) -> dict:
