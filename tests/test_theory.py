@@ -144,3 +144,69 @@ def test_l0_l1_are_not_buckling():
         assert min(p0[0], p1[0]) > 10 * pc
         assert all(l >= 2 for _, l, _ in theory.buckling_levels(Y, nu, k, nlevels=6))
         assert theory.toroidal_buckling_pressure_l(2, Y, nu, k) > 3 * pc
+
+
+@functools.lru_cache(maxsize=None)
+def _uniform_force():
+    """(λ, p, Y, ν, κ, λ̄) -> dΠ/dλ of φ = λX from the same nonlinear energy (R = 1; Gauss in θ)."""
+    th, lam, p, Y, nu, k, lb = sp.symbols("theta lam p Y nu k lb", real=True)
+    phi_ = sp.symbols("phi_", real=True)
+    Xf = sp.Matrix([sp.sin(th) * sp.cos(phi_), sp.sin(th) * sp.sin(phi_), sp.cos(th)])
+    d = [th, phi_]
+    g = sp.Matrix([[1, 0], [0, sp.sin(th) ** 2]])
+    dphi = [sp.diff(lam * Xf, q) for q in d]
+    C = sp.Matrix(2, 2, lambda i, j: dphi[i].dot(dphi[j]))
+    eps = g.inv() * (C - g) / 2
+    Ws = Y / (2 * (1 - nu**2)) * ((1 - nu) * (eps * eps).trace() + nu * eps.trace() ** 2)
+    nt = dphi[0].cross(dphi[1])
+    n = nt / sp.sqrt(nt.dot(nt))
+    b = sp.Matrix(2, 2, lambda i, j: sp.diff(lam * Xf, d[i], d[j]).dot(n))
+    beta = g.inv() * (b + lb * g)
+    Wb = k / 2 * ((1 - nu) * (beta * beta).trace() + nu * beta.trace() ** 2)
+    dens = ((Ws + Wb) * sp.sin(th) + p / 3 * (lam * Xf).dot(nt)).subs(phi_, 0)
+    f = sp.lambdify((th, lam, p, Y, nu, k, lb), sp.diff(dens, lam), "numpy")
+    xg, wg = np.polynomial.legendre.leggauss(60)
+    th_q, w_q = 0.5 * math.pi * (xg + 1), 0.5 * math.pi * wg
+    return lambda *args: 2 * math.pi * float(np.sum(w_q * f(th_q, *args)))
+
+
+@pytest.mark.parametrize("rest", ["sphere", "flat"])
+def test_uniform_bifurcation_is_singular_second_variation_on_the_branch(rest):
+    """p*_l of ``uniform_bifurcation_pressure`` against an independent root: the uniform branch
+    λ(p) from dΠ/dλ = 0 of the symbolic energy, the Hessian by the direct expansion about the
+    stretched sphere φ = λ(p)X (not about the rest state), det = 0 by Brent's method."""
+    from scipy.optimize import brentq
+
+    Y, nu, k, l = 1000.0, 1 / 3, 1.0, 5
+    lb = 1.0 if rest == "sphere" else 0.0
+    force = _uniform_force()
+
+    def lam_of(p):
+        return brentq(lambda lam: force(lam, p, Y, nu, k, lb), 0.9, 1.01, xtol=1e-15)
+
+    def det(p):
+        return np.linalg.det(_direct_matrix(l, lam_of(p), p, Y, nu, k, lb))
+
+    p_th = theory.uniform_bifurcation_pressure(l, Y, nu, k, rest_curvature=rest)
+    p_lin = theory.buckling_pressure_l(l, Y, nu, k, rest_curvature=rest)
+    p_direct = brentq(det, p_lin, 1.2 * p_lin, xtol=1e-10 * p_lin)
+    assert p_th == pytest.approx(p_direct, rel=1e-6)
+    assert theory.uniform_equilibrium_stretch(p_th, Y, nu, k, rest_curvature=rest) == pytest.approx(
+        lam_of(p_th), rel=1e-12)
+    assert det(0.98 * p_direct) > 0 > det(1.02 * p_direct)
+
+
+@pytest.mark.parametrize("nu", [1 / 3, 0.3])
+def test_uniform_bifurcation_lies_above_the_linearised_onset_by_2_1_minus_nu_over_sqrt_gamma(nu):
+    """The linear pencil K0 + Δp K1 is the first-order Taylor expansion of the tangent along the
+    path; the exact bifurcation of the uniform branch lies higher, p*/p_lin - 1 → 2(1-ν)/√γ
+    (the pre-buckling strain at p_c): within 7% of it at γ = 10³, 0.5% at 10⁶; same l."""
+    k = 1.0
+    for g, tol in [(1e3, 0.07), (1e4, 0.015), (1e6, 0.005)]:
+        Y = g * k
+        lmax = int(2 * g**0.25) + 4  # l_c ≈ γ^(1/4)
+        (p_star, l_star, _), = theory.uniform_bifurcation_levels(Y, nu, k, nlevels=1, lmax=lmax)
+        (p_lin, l_lin, _), = theory.buckling_levels(Y, nu, k, nlevels=1, lmax=lmax)
+        assert l_star == l_lin
+        gap = p_star / p_lin - 1
+        assert gap == pytest.approx(2 * (1 - nu) / math.sqrt(g), rel=tol)

@@ -62,6 +62,21 @@ zero mode of the follower load); the remaining l = 1 direction is a
 membrane mode with p_1 ≈ Y/((1-ν)R) ≫ p_c.  Neither is reported as
 buckling by :func:`buckling_levels`.
 
+Bifurcation of the uniform branch
+---------------------------------
+The linear-buckling pencil is the first-order Taylor expansion in p of the
+tangent along the pre-buckling path.  The exact onset of this energy is
+where the tangent on the exact uniform branch becomes singular:
+
+    det H(λ(p), p) = 0,   f(λ(p), p) = 0,
+
+the lowest such p > p0 for level l (:func:`uniform_bifurcation_pressure`)
+and its minimum over l (:func:`uniform_bifurcation_levels`).  It lies above
+the linearised level: p*_l/p_l − 1 = 2(1−ν)/√γ (1 + O(1/√γ)) (measured from
+these formulas: ×√γ/(2(1−ν)) = 0.944, 0.988, 0.996, 0.999 at γ = 10³ … 10⁶
+for ν = 1/3).  l = 0, 1 are the uniform fold and the translation/membrane
+modes, as for the linearised pencil.
+
 Units: every function takes dimensional (Y, κ, R) and uses
 p_l(Y, κ, R) = p_l(Y, κ/R², 1)/R.
 """
@@ -82,6 +97,9 @@ __all__ = [
     "buckling_pressures_l",
     "buckling_levels",
     "toroidal_buckling_pressure_l",
+    "uniform_hessian_determinant",
+    "uniform_bifurcation_pressure",
+    "uniform_bifurcation_levels",
 ]
 
 _REST = {"sphere": 1.0, "flat": 0.0}
@@ -285,5 +303,62 @@ def buckling_levels(young: float, poisson: float, bending: float, radius: float 
         lmax = int(4 * g**0.25) + 3 * nlevels + 4
     levels = [(buckling_pressure_l(l, young, poisson, bending, radius, rest_curvature, pressure), l,
                2 * l + 1) for l in range(2, lmax + 1)]
+    levels.sort()
+    return levels[:nlevels]
+
+
+def uniform_hessian_determinant(l: int, pressure: float, young: float, poisson: float, bending: float,
+                                radius: float = 1.0, rest_curvature: str = "sphere") -> float:
+    """det H(λ(p), p) of the poloidal level l (l ≥ 2) on the exact uniform branch λ(p) of
+    :func:`uniform_equilibrium_stretch` (R = 1 units inside, as :func:`harmonic_energy_matrix`)."""
+    lam = uniform_equilibrium_stretch(pressure, young, poisson, bending, radius, rest_curvature)
+    H = harmonic_energy_matrix(l, young, poisson, bending, lam, pressure, radius, rest_curvature)
+    return float(np.linalg.det(H))
+
+
+def uniform_bifurcation_pressure(l: int, young: float, poisson: float, bending: float,
+                                 radius: float = 1.0, rest_curvature: str = "sphere",
+                                 pressure: float = 0.0, scan: int = 50) -> float:
+    r"""The exact bifurcation pressure p*_l of the uniform branch for the poloidal level l ≥ 2.
+
+    The lowest p > p0 (``pressure``, a stable point of the branch) with
+
+        det H(λ(p), p) = 0,   Yλ(λ²-1)/(1-ν) + 2κ(1+ν)(λ-λ̄)/R² + pRλ² = 0,
+
+    H the exact second variation about φ = λX (:func:`harmonic_energy_matrix`).
+    Bracketed by scanning [p0, 2 p_l] in ``scan`` steps (p_l the linearised level,
+    :func:`buckling_pressure_l`, which lies below p*_l), then Brent's method to
+    1e-14 relative.  Returns inf when det H keeps its sign there.
+    """
+    from scipy.optimize import brentq
+
+    if l < 2:
+        raise ValueError("uniform_bifurcation_pressure: l ≥ 2 (l = 0 is the uniform fold, l = 1 the "
+                         "translation and a membrane mode)")
+    p_lin = buckling_pressure_l(l, young, poisson, bending, radius, rest_curvature, pressure)
+    if not math.isfinite(p_lin):
+        return math.inf
+    args = (young, poisson, bending, radius, rest_curvature)
+    ps = np.linspace(pressure, pressure + 2 * (p_lin - pressure), scan + 1)
+    d_prev = uniform_hessian_determinant(l, ps[0], *args)
+    for a, b in zip(ps[:-1], ps[1:]):
+        d = uniform_hessian_determinant(l, b, *args)
+        if d_prev * d <= 0:
+            return float(brentq(lambda q: uniform_hessian_determinant(l, q, *args), a, b,
+                                xtol=1e-15 * abs(b), rtol=1e-14))
+        d_prev = d
+    return math.inf
+
+
+def uniform_bifurcation_levels(young: float, poisson: float, bending: float, radius: float = 1.0,
+                               rest_curvature: str = "sphere", nlevels: int = 1, lmax: int | None = None,
+                               pressure: float = 0.0):
+    """The lowest ``nlevels`` exact bifurcations [(p*_l, l, 2l+1), ...] of the uniform branch,
+    sorted by pressure, l ≥ 2 (the first is the onset of this energy under pressure control)."""
+    if lmax is None:
+        g = foppl_von_karman(young, bending, radius)
+        lmax = int(4 * g**0.25) + 3 * nlevels + 4
+    levels = [(uniform_bifurcation_pressure(l, young, poisson, bending, radius, rest_curvature, pressure),
+               l, 2 * l + 1) for l in range(2, lmax + 1)]
     levels.sort()
     return levels[:nlevels]
