@@ -152,8 +152,13 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
         computed.append("equilibrium")
         results.flush()
     if scene.asks("buckling"):
-        with _timed(timings, "buckling"):
-            results["buckling"], modes = _buckling(scene, model, petsc_options)
+        try:
+            with _timed(timings, "buckling"):
+                results["buckling"], modes = _buckling(scene, model, petsc_options)
+        except SolverFailure as failure:
+            results["failure"] = failure.report
+            log.error("%s", failure)
+            raise
         computed.append("buckling")
         pc = derived["p_c_classical"]
         for level in _level_summary(results["buckling"]["modes"]):
@@ -226,16 +231,34 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
 
 def _buckling(scene: Scene, model, petsc_options):
     """Linear buckling about the current equilibrium; without [analysis.equilibrium] that is
-    the p = 0 equilibrium (the rest state itself only for a stress-free rest curvature)."""
-    from fem_shells.analyses.buckling import linear_buckling
+    the p = 0 equilibrium (the rest state itself only for a stress-free rest curvature).
+    ``onset = "path"``: re-linearised about the path until the level stops moving (the
+    model is put back at its base state after)."""
+    from fem_shells.analyses.buckling import buckling_onset, linear_buckling
+    from fem_shells.solvers.errors import SolverError
     from fem_shells.solvers.newton import solve_equilibrium
 
     if not scene.asks("equilibrium"):
         solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
 
-    result = linear_buckling(model, scene["analysis.buckling"]["modes"], control=scene["load"]["control"],
-                             petsc_options=petsc_options)
-    return {"modes": result.levels}, result.mode_functions
+    b, control = scene["analysis.buckling"], scene["load"]["control"]
+    try:
+        if b["onset"] == "path":
+            result = buckling_onset(model, b["modes"], control=control, rtol=b["onset_rtol"],
+                                    max_iterations=b["onset_iterations"], petsc_options=petsc_options)
+        else:
+            result = linear_buckling(model, b["modes"], control=control, petsc_options=petsc_options)
+    except SolverError as err:
+        report = {"stage": "buckling", "message": str(err), "step": err.step, "load": err.load,
+                  "last_converged": err.last_good, "history": err.history}
+        raise SolverFailure(str(err), report) from err
+    solve = result.solve
+    out = {"modes": result.levels, "onset": b["onset"], "base_pressure": result.pressure0,
+           "negative_count": solve["negative_count"], "negative_count_from": solve["negative_count_from"],
+           "eigensolves": solve["eigensolves"], "max_backward_error": solve["max_backward_error"]}
+    if b["onset"] == "path":
+        out.update(iterations=solve["iterations"], onset_rtol=solve["rtol"])
+    return out, result.mode_functions
 
 
 def _spectroscopy(scene: Scene, model) -> dict:

@@ -105,6 +105,12 @@ SCHEMA: dict[str, list[Field]] = {
     ],
     "analysis.buckling": [
         Field("modes", int, 10, "1", "number of critical pressures and modes", low=0),
+        Field("onset", str, "linearised", "-",
+              "'linearised': K + Δp dK/dp about the base state; 'path': re-linearise about the "
+              "equilibrium at the estimate until it stops moving (where the path loses stability)",
+              choices=("linearised", "path")),
+        Field("onset_rtol", NUMBER, 1e-4, "1", "'path' onset: stop when |Δp| ≤ onset_rtol · p", low=0.0),
+        Field("onset_iterations", int, 12, "1", "'path' onset: at most this many re-linearisations", low=0),
     ],
     "analysis.spectroscopy": [
         Field("lmax", int, 12, "1", f"largest l of Q_l and W_l (1 to {LMAX_LIMIT})", low=0,

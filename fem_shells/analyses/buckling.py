@@ -33,9 +33,10 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 
 from fem_shells.analyses.modes import HarmonicProjector, group_multiplets
-from fem_shells.solvers.buckling import generalized_eigen, lowest_tangent_eigenvalues
+from fem_shells.solvers.buckling import generalized_eigen, ldlt_solve, lowest_tangent_eigenvalues
+from fem_shells.solvers.errors import SolverError
 
-__all__ = ["BucklingResult", "linear_buckling", "tangent_eigenvalues"]
+__all__ = ["BucklingResult", "ONSETS", "buckling_onset", "linear_buckling", "tangent_eigenvalues"]
 
 
 @dataclass
@@ -52,6 +53,7 @@ class BucklingResult:
     timings: dict = field(default_factory=dict)
     dofs: int = 0
     raw_modes: list = field(default_factory=list)  # collapsed P2 displacements
+    solve: dict = field(default_factory=dict)  # negative count of the base state, eigensolve record
 
     def multiplets(self):
         """[(mean pressure, l, multiplicity, mean l_fraction)], one per multiplet."""
@@ -68,20 +70,22 @@ class BucklingResult:
 
 
 def _dK_dp_central_difference(model, z, fd_strain):
-    """-dK/dp by a central difference along the pre-buckling path (w0 + εz, p0 + ε)."""
+    """(-dK/dp, dg/dp) by central differences along the pre-buckling path (w0 ± εz, p0 ± ε):
+    B = -[K(+) - K(-)]/(2ε) and g' = [g(+) - g(-)]/(2ε) = V''(w0) z, g = dV/dw."""
     from mpi4py import MPI
 
     x0 = model.state.vector.copy()
     p0 = float(model.pressure.value)
     zmax = model.comm.allreduce(float(np.max(np.abs(z.x.array))) if z.x.array.size else 0.0, op=MPI.MAX)
     eps = fd_strain * model.params.radius / max(zmax, 1e-300)
-    mats = []
+    mats, dvs = [], []
     for s in (+1.0, -1.0):
         x0.copy(model.state.vector)
         model.state.vector.axpy(s * eps, z.vector)
         model.state.x.scatter_forward()
         model.pressure.value = p0 + s * eps
         mats.append(model.assemble_jacobian())
+        dvs.append(model.assemble_dvolume())
     x0.copy(model.state.vector)
     model.state.x.scatter_forward()
     model.pressure.value = p0
@@ -90,7 +94,11 @@ def _dK_dp_central_difference(model, z, fd_strain):
     Bm.axpy(-1.0, mats[0], structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
     Bm.scale(1.0 / (2 * eps))   # = -(K+ - K-)/(2ε); pin rows: 1 - 1 = 0
     mats[0].destroy()
-    return Bm
+    dg = dvs[0]
+    dg.axpy(-1.0, dvs[1])
+    dg.scale(1.0 / (2 * eps))
+    dvs[1].destroy()
+    return Bm, dg
 
 
 class _RigidRemover:
@@ -142,49 +150,57 @@ def _require_equilibrium(model):
                          "first (for rest_curvature 'flat' or H0 ≠ 1/R the rest state is not one)")
 
 
-def _bordered_by_volume(K, B, g):
-    """The pencil on volume-preserving perturbations: [[K, g], [gᵀ, 0]], [[B, 0], [0, 0]].
+def _bordered_by_volume(K, B, g, dg):
+    """The pencil on volume-preserving perturbations along the path:
 
-    g = dV/dw (pinned rows 0). The extra unknown (the multiplier, global index n,
-    owned by the last rank) has a zero row in the second matrix, so it never
-    yields a finite eigenvalue. Returns the two AIJ matrices of size n + 1.
+        A = [[K, g], [gᵀ, 0]],   B̂ = -dA/dp = [[B, -g'], [-g'ᵀ, 0]],
+
+    g = dV/dw, g' = dg/dp = V''(w0) z (pinned rows 0).  The g' border is the change of the
+    constraint along the path: (A + Δp dA/dp) x̂ = 0 keeps (g + Δp g')ᵀx = 0, the volume
+    constraint linearised about the perturbed state.  On a uniformly scaled sphere g' ∥ g
+    and it changes no eigenvalue; on a non-spherical base state it does.  The extra
+    unknown (the multiplier, global index n) is owned by the last rank.  Both matrices get
+    one nonzero pattern.  Returns the two AIJ matrices of size n + 1.
     """
     comm = K.getComm()
     size, rank = comm.getSize(), comm.getRank()
     start = K.getOwnershipRange()[0]
-    gloc = g.getArray(readonly=True)
-    nz = np.flatnonzero(gloc)
-    pieces = comm.tompi4py().gather((start + nz, gloc[nz]), root=size - 1)
-    last_row = None
+    gloc, dgloc = g.getArray(readonly=True), dg.getArray(readonly=True)
+    nz = np.flatnonzero((gloc != 0.0) | (dgloc != 0.0))
+    pieces = comm.tompi4py().gather((start + nz, gloc[nz], dgloc[nz]), root=size - 1)
+    rows = (None, None)
     if rank == size - 1:
-        cols = np.concatenate([p[0] for p in pieces]).astype(PETSc.IntType)
-        last_row = (cols, np.concatenate([p[1] for p in pieces]))
-    return _augment(K, gloc, last_row), _augment(B, None, None)
+        cols = np.concatenate([q[0] for q in pieces]).astype(PETSc.IntType)
+        rows = ((cols, np.concatenate([q[1] for q in pieces])), (cols, -np.concatenate([q[2] for q in pieces])))
+    return _augment(K, nz, gloc[nz], rows[0]), _augment(B, nz, -dgloc[nz], rows[1])
 
 
-def _augment(M, column, last_row):
-    """M (n × n, AIJ) bordered by one row and column: ``column`` (local values of
-    the new column, or None for zero) and ``last_row`` (global columns, values)."""
+def _augment(M, rows, column, last_row):
+    """M (n × n, AIJ) bordered by one column and one row, in CSR arrays (no loop over rows).
+
+    ``rows``: the local rows with an entry in the new column n, ``column`` their values;
+    ``last_row``: (global columns, values) of row n on the last rank (None elsewhere).
+    The corner (n, n) is kept in the pattern with value 0.
+    """
     comm = M.getComm()
     n = M.getSize()[0]
     owner = comm.getRank() == comm.getSize() - 1
     ai, aj, aa = M.getValuesCSR()
-    rows = []
-    for i in range(len(ai) - 1):
-        cols, vals = aj[ai[i]:ai[i + 1]], aa[ai[i]:ai[i + 1]]
-        if column is not None and column[i] != 0.0:
-            cols, vals = np.append(cols, n), np.append(vals, column[i])
-        rows.append((cols, vals))
+    at = ai[rows + 1]   # insert at the end of each of these rows (n is the largest column)
+    indices = np.insert(aj, at, n).astype(PETSc.IntType)
+    values = np.insert(aa, at, column).astype(PETSc.ScalarType)
+    counts = np.diff(ai)
+    counts[rows] += 1
+    nloc = len(counts)
     if owner:
-        cols, vals = last_row if last_row is not None else (np.zeros(0, PETSc.IntType), np.zeros(0))
-        if column is None:  # keep the diagonal entry in the pattern (value 0)
-            cols, vals = np.append(cols, n), np.append(vals, 0.0)
-        rows.append((cols, vals))
-    indptr = np.concatenate([[0], np.cumsum([len(c) for c, _ in rows])]).astype(PETSc.IntType)
-    indices = np.concatenate([c for c, _ in rows]).astype(PETSc.IntType)
-    values = np.concatenate([v for _, v in rows]).astype(PETSc.ScalarType)
-    nloc = len(rows)
-    return PETSc.Mat().createAIJ([(nloc, n + 1), (nloc, n + 1)], csr=(indptr, indices, values), comm=comm)
+        cols, vals = last_row
+        indices = np.concatenate([indices, cols, [n]]).astype(PETSc.IntType)
+        values = np.concatenate([values, vals, [0.0]]).astype(PETSc.ScalarType)
+        counts = np.append(counts, len(cols) + 1)
+        nloc += 1
+    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(PETSc.IntType)
+    A = PETSc.Mat().createAIJ([(nloc, n + 1), (nloc, n + 1)], csr=(indptr, indices, values), comm=comm)
+    return A
 
 
 def _restrict(v, K):
@@ -269,21 +285,51 @@ def _output_function(mesh, u):
     return out
 
 
-def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | None = None,
+def _moment_dofs(model) -> int:
+    """Global number of σ (moment) dofs: the mixed space's size minus the displacement's."""
+    n = model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs
+    Vu = model.u_space[1]
+    return n - Vu.dofmap.index_map.size_global * Vu.dofmap.index_map_bs if model.has_bending else 0
+
+
+def _automatic_shift(model, p0, negative):
+    """Shift Δp of the shift-and-invert: 0.85 (p_c - p0) below the classical pressure
+    p_c = 4 sqrt(κY)/R² when the base state is stable and below it; else 0.  Near the
+    lowest levels (which lie within a few % of p_c for a sphere) Krylov–Schur converges
+    in a few restarts; the inertia check catches a level below the shift."""
+    pc = model.params.critical_pressure
+    if negative > 0 or not pc or not math.isfinite(pc) or p0 >= 0.85 * pc:
+        return 0.0
+    return 0.85 * (pc - p0)
+
+
+def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: int | None = None,
                     multiplet_tol: float = 0.01, tol: float = 1e-10, petsc_options=None,
                     extra: int | None = None, fd_strain: float = 1e-5,
-                    degeneracy_tol: float = 1e-3, control: str = "pressure") -> BucklingResult:
+                    degeneracy_tol: float = 1e-3, control: str = "pressure",
+                    above_pressure: float | None = None) -> BucklingResult:
     """The lowest ``nmodes`` critical pressures (above p0) of ``model`` at its current state.
 
     The model's state must be an equilibrium at pressure p0 = model.pressure.value
     (for a stress-free rest sphere: the rest state, p0 = 0).  ``target`` is the
-    shift of the shift-and-invert, as Δp (0: the smallest |Δp|).  Each mode
+    shift of the shift-and-invert, as Δp (0: the smallest |Δp|; None: 0.85 (p_c - p0),
+    see :func:`_automatic_shift`; if the LDLᵀ inertia of K - σB counts more levels
+    below the shift than were found, the solve is repeated about 0).  Critical
+    pressures above ``above_pressure`` are kept (default p0: Δp > 0; the path onset
+    passes 0, so that a base state beyond a level returns its Δp < 0).  Each mode
     is classified by its normal displacement (:class:`HarmonicProjector`,
     l ≤ lmax; default from γ).  Modes with dominant l ≤ 1 are not buckling
     (translation / membrane modes at p ~ Y/R) and are dropped.
 
     ``control = "volume"`` restricts the modes to volume-preserving perturbations
-    (gᵀx = 0, g = dV/dw; bordered pencil), as at a volume-controlled state.
+    (gᵀx = 0, g = dV/dw; bordered pencil, with the path derivative g' = V''z of the
+    border, :func:`_bordered_by_volume`), as at a volume-controlled state.
+
+    Checks: the base state's negative count (``result.solve["negative_count"]``: negative
+    eigenvalues of the displacement Hessian, on gᵀx = 0 under volume control) from the
+    MUMPS LDLᵀ inertia of the factorisation that gives z = dw/dp (its σ block holds n_σ
+    negative pivots); too few converged pairs, too few levels above the floor, or a
+    backward error > 1e-8 raise SolverError.
 
     Accidentally degenerate levels (pressures within ``degeneracy_tol``, e.g.
     l = 8 and 11 at γ = 10⁴, 1.4e-4 apart) come out of the eigensolver as
@@ -302,8 +348,6 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
 
     Raises ValueError when the state is not an equilibrium (|R| > 1e-6 |V'| p_scale).
     """
-    from fem_shells.solvers.linear import LinearSolver
-
     t0 = time.perf_counter()
     timings = {}
     p0 = float(model.pressure.value)
@@ -316,29 +360,54 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     if extra is None:
         extra = 2 * int(round(g ** 0.25)) + 3 if math.isfinite(g) else 4
 
+    if control not in ("pressure", "volume"):
+        raise ValueError(f"control must be 'pressure' or 'volume', got {control!r}")
     t = time.perf_counter()
     K = model.assemble_jacobian()
     rhs = model.assemble_dvolume()
     rhs.scale(-1.0)
-    lin = LinearSolver(model.comm, K, petsc_options=petsc_options, prefix="fem_shells_buckling_path_")
-    lin.solve(rhs, z.vector)
+    inertia = ldlt_solve(K, rhs, z.vector, petsc_options, prefix="fem_shells_buckling_path_")
     z.x.scatter_forward()
-    lin.destroy()
-    B = _dK_dp_central_difference(model, z, fd_strain)
+    n_sigma = _moment_dofs(model)
+    dV = model.assemble_dvolume()
+    dV_dp = dV.dot(z.vector)           # gᵀz = dV/dp along the path
+    negative = inertia[0] - n_sigma     # Haynsworth: K_σσ < 0 holds n_σ of K's negative pivots
+    if control == "volume":             # on gᵀx = 0: one fewer when gᵀK⁻¹g < 0, i.e. gᵀz > 0
+        negative -= int(dV_dp > 0)
+    B, dg = _dK_dp_central_difference(model, z, fd_strain)
     timings["assemble"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    floor = p0 if above_pressure is None else float(above_pressure)
+    shift = _automatic_shift(model, p0, negative) if target is None else float(target)
+    nev = nmodes + extra
     if control == "volume":
-        Ka, Ba = _bordered_by_volume(K, B, model.assemble_dvolume())
-        res = generalized_eigen(Ka, Ba, nmodes + extra, target=target, tol=tol, filter=lambda lam: lam > 0,
-                                prefix="fem_shells_buckling_")
-        res.vectors = [_restrict(v, K) for v in res.vectors]
-        Ka.destroy(); Ba.destroy()
-    elif control == "pressure":
-        res = generalized_eigen(K, B, nmodes + extra, target=target, tol=tol, filter=lambda lam: lam > 0,
-                                prefix="fem_shells_buckling_")
+        A_, B_ = _bordered_by_volume(K, B, dV, dg)
     else:
-        raise ValueError(f"control must be 'pressure' or 'volume', got {control!r}")
+        A_, B_ = K, B
+    border = 1 if control == "volume" else 0
+    attempts = []
+    while True:
+        res = generalized_eigen(A_, B_, nev, target=shift, tol=tol, filter=lambda lam: p0 + lam > floor,
+                                prefix="fem_shells_buckling_", symmetric=True, same_pattern=True)
+        # Sylvester: with a stable base (negative = 0) the negative pivots of A - σB beyond
+        # the moments' (and the border's) count the levels Δp in (0, σ)
+        below = res.shift_inertia[0] - n_sigma - border - negative if shift > 0 else 0
+        found = int(np.sum((res.values > 0) & (res.values < shift)))
+        attempts.append({"shift": shift, "iterations": int(res.iterations), "nconv": int(res.nconv),
+                         "levels_below_shift": below, "found_below_shift": found})
+        if negative > 0 or shift <= 0 or found >= below:
+            break
+        for v in res.vectors:
+            v.destroy()
+        shift = 0.0   # levels were missed below the shift: solve about Δp = 0 (the slow, safe shift)
+    if control == "volume":
+        res.vectors = [_restrict(v, K) for v in res.vectors]
+        A_.destroy(); B_.destroy()
+    if len(res.values) < nmodes:
+        raise SolverError(f"linear_buckling: only {len(res.values)} critical pressures above {floor:.6g} "
+                          f"among the {nev} eigenvalues nearest the shift Δp = {shift:.6g} (p0 = {p0:.6g}); "
+                          "ask fewer modes or a larger 'extra'")
     timings["eigensolve"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -366,7 +435,8 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
         modes.append(u); ls.append(l); fr.append(f); ps.append(p0 + dp); kept_rs.append(r)
     for v in vectors:
         v.destroy()
-    K.destroy(); B.destroy(); rhs.destroy()
+    for o in (K, B, rhs, dV, dg):
+        o.destroy()
     order = np.argsort(ps, kind="stable")
     keep = min(nmodes, len(order))
     while keep < len(order) and ls[order[keep]] == ls[order[keep - 1]] and \
@@ -388,7 +458,10 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     timings["classify"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     dofs = model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs
-    return BucklingResult(levels, outs, p0, rs, timings, dofs, modes)
+    solve = {"negative_count": int(negative), "negative_count_from": "MUMPS LDLᵀ inertia of the tangent",
+             "dvolume_dpressure": float(dV_dp), "eigensolves": attempts,
+             "max_backward_error": float(np.max(res.backward_errors)) if len(res.values) else 0.0}
+    return BucklingResult(levels, outs, p0, rs, timings, dofs, modes, solve)
 
 
 def displacement_mass_matrix(model):
@@ -414,3 +487,87 @@ def tangent_eigenvalues(model, nev: int = 6, target: float = 0.0, tol: float = 1
     res = lowest_tangent_eigenvalues(K, nev, M, target=target, tol=tol)
     K.destroy(); M.destroy()
     return res.values, res
+
+
+ONSETS = ("linearised", "path")
+
+
+def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: float = 1e-4,
+                   max_iterations: int = 10, petsc_options=None, progress=None, restore: bool = True,
+                   **kw) -> BucklingResult:
+    r"""The onset along the nonlinear path: re-linearise about the equilibrium at the current
+    estimate of the critical pressure until the estimate stops moving.
+
+    Start: :func:`linear_buckling` about the model's current equilibrium (p0), giving
+    p_1 = p0 + Δp_min.  Iteration k: solve the equilibrium (volume-controlled Newton, for
+    either ``control``) at V_k = V + (dV/dp) Δp, the first-order volume of p_k on the
+    path, linearise about it (with ``control``), p_{k+1} = p_k + Δp_min (Δp_min may be
+    negative once past the level: the levels kept are those above p = 0); from the
+    second step on the volume goes by secant steps on Δp_min(V) = 0 (bisection once the
+    root is bracketed and the secant leaves the bracket).  Converged when |Δp_min| ≤ ``rtol`` · p_{k+1}; the
+    fixed point is where the tangent on the path is singular (Δp = 0), and since each
+    step is a Newton step on that condition the last one is accurate to ~rtol².  The
+    levels returned are those of the last linearisation, p_k + Δp.  ``result.solve``
+    gains "onset" = "path" and "iterations" (base pressure, V/V0, critical pressure,
+    negative count, Newton iterations per step).  ``restore``: put the model back at
+    the state it started from.  SolverError when it does not converge in
+    ``max_iterations`` (it says the last estimates) or an equilibrium solve fails.
+    """
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    x_start = model.state.vector.copy()
+    p_start = float(model.pressure.value)
+    v0 = model.reference_volume
+    history, points = [], []
+    try:
+        res = linear_buckling(model, nmodes, control=control, petsc_options=petsc_options,
+                              above_pressure=0.0, **kw)
+        newton = 0
+        for k in range(max_iterations + 1):
+            base = res.pressure0
+            critical = res.levels[0]["pressure"]
+            dp = critical - base
+            record = {"iteration": k, "pressure": base, "volume_ratio": model.volume() / v0,
+                      "critical_pressure": critical, "l": res.levels[0]["l"],
+                      "negative_count": res.solve["negative_count"], "newton_iterations": newton}
+            history.append(record)
+            if progress:
+                progress(record)
+            if abs(dp) <= rtol * abs(critical):
+                break
+            if k == max_iterations:
+                raise SolverError(f"buckling onset 'path': not converged in {max_iterations} re-linearisations "
+                                  f"(rtol {rtol:g}); critical-pressure estimates "
+                                  f"{[h['critical_pressure'] for h in history]}",
+                                  step=k, load=critical, history=history,
+                                  last_good={"pressure": base, "volume_ratio": record["volume_ratio"]})
+            # step along the path in the volume (robust through a pressure fold, where the
+            # pressure-controlled Newton has no solution beyond and a singular tangent at it):
+            # first to the first-order volume of p_k, then secant steps on Δp(V) = 0
+            # (bisection when the secant leaves a bracket of the root)
+            volume = model.volume() / v0
+            points.append((volume, dp))
+            if len(points) == 1:
+                target = volume + res.solve["dvolume_dpressure"] * dp / v0
+            else:
+                (v1, f1), (v2, f2) = points[-2], points[-1]
+                target = v2 - f2 * (v2 - v1) / (f2 - f1) if f2 != f1 else v2
+                below = [v for v, f in points if f > 0]   # stable side: Δp > 0
+                above = [v for v, f in points if f < 0]
+                if below and above:
+                    lo, hi = min(below), max(above)   # the root is between (V falls as p rises)
+                    if not min(lo, hi) < target < max(lo, hi):
+                        target = 0.5 * (lo + hi)
+            eq = solve_equilibrium(model, volume_ratio=target, steps=2 if k == 0 else 1,
+                                   petsc_options=petsc_options)
+            newton = eq.newton_iterations
+            res = linear_buckling(model, nmodes, control=control, petsc_options=petsc_options,
+                                  above_pressure=0.0, target=0.0, **kw)
+    finally:
+        if restore:
+            x_start.copy(model.state.vector)
+            model.state.x.scatter_forward()
+            model.pressure.value = p_start
+        x_start.destroy()
+    res.solve.update({"onset": "path", "iterations": history, "rtol": rtol})
+    return res

@@ -14,6 +14,16 @@ generalized_eigen(A, B, nev, target)
     eigenvalues, i.e. θ = 1/(λ - target) = 0 after the shift-and-invert,
     and are never returned.  So do the dofs on which B vanishes (moments).
 
+With ``symmetric=True`` (A and B symmetric) the shift-and-invert factorises
+A - target·B by MUMPS LDLᵀ instead of LU and returns its inertia
+(``shift_inertia`` = (negative, zero, positive) pivots, MUMPS INFOG(12), null
+pivots by ICNTL(24)): by Sylvester's law it counts the eigenvalues on either
+side of the shift when the caller knows the inertia at another shift.
+
+Checks: fewer than ``nev`` converged pairs, or a pair whose backward error
+‖Ax - λBx‖/((‖A‖ + |λ|‖B‖)‖x‖) exceeds ``max_backward_error``, raise
+:class:`SolverError` (what converged, the tolerance, and what to change).
+
 lowest_tangent_eigenvalues(K, nev, M=None)
     The eigenvalues of K nearest ``target`` (default 0): K x = μ M x, M a
     mass matrix (possibly singular, e.g. only on displacement dofs: then the
@@ -29,6 +39,8 @@ import numpy as np
 from petsc4py import PETSc
 from slepc4py import SLEPc
 
+from fem_shells.solvers.errors import SolverError
+
 _COUNTER = itertools.count()
 
 
@@ -36,7 +48,8 @@ _COUNTER = itertools.count()
 class EigenResult:
     """Converged eigenpairs: ``values`` (real parts, sorted as asked), ``imag``,
     ``vectors`` (PETSc Vecs, real parts), ``residuals`` (relative, ||Ax-λBx||/(|λ|·||x||)),
-    ``iterations``, ``nconv``."""
+    ``iterations``, ``nconv``, ``backward_errors``, ``shift_inertia`` ((neg, zero, pos) of
+    A - target·B, only with ``symmetric=True``)."""
 
     values: np.ndarray
     imag: np.ndarray
@@ -44,17 +57,24 @@ class EigenResult:
     residuals: np.ndarray
     iterations: int
     nconv: int
+    backward_errors: np.ndarray = None
+    shift_inertia: tuple | None = None
 
 
-def _lu_options(prefix):
-    """MUMPS LU for the shift-and-invert solves (options under ``prefix``st_).  Sets only
-    the options not already in the database; returns their names (to delete them after)."""
+def _lu_options(prefix, symmetric=False):
+    """MUMPS LU (or LDLᵀ, ``symmetric``) for the shift-and-invert solves (options under
+    ``prefix``st_).  Sets only the options not already in the database; returns their
+    names (to delete them after)."""
     db = PETSc.Options()
     written = []
-    for k, v in {"st_ksp_type": "preonly", "st_pc_type": "lu", "st_pc_factor_mat_solver_type": "mumps",
-                 "st_mat_mumps_icntl_14": 80,  # workspace headroom for indefinite pivoting
-                 "st_mat_mumps_icntl_24": 1,   # null pivot detection
-                 }.items():
+    options = {"st_ksp_type": "preonly", "st_pc_type": "cholesky" if symmetric else "lu",
+               "st_pc_factor_mat_solver_type": "mumps",
+               "st_mat_mumps_icntl_14": 80,  # workspace headroom for indefinite pivoting
+               "st_mat_mumps_icntl_24": 1,   # null pivot detection
+               }
+    if symmetric:
+        options["st_mat_mumps_icntl_13"] = 1  # the global inertia also under MPI (no ScaLAPACK root)
+    for k, v in options.items():
         if not db.hasName(prefix + k):
             db[prefix + k] = v
             written.append(prefix + k)
@@ -63,12 +83,17 @@ def _lu_options(prefix):
 
 def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, ncv: int | None = None,
                       max_it: int = 500, problem_type: str = "gnhep", sort: str = "real",
-                      filter=None, prefix: str | None = None) -> EigenResult:
+                      filter=None, prefix: str | None = None, symmetric: bool = False,
+                      max_backward_error: float = 1e-8, same_pattern: bool = False) -> EigenResult:
     """``nev`` eigenpairs of A x = λ B x nearest ``target`` (shift-and-invert, MUMPS).
 
     sort: "real" (ascending λ) or "distance" (ascending |λ - target|).
     filter: optional callable λ -> bool applied before sorting (e.g. λ > 0).
     ``prefix``: PETSc options prefix (``-<prefix>eps_...`` overrides apply).
+    ``symmetric``: LDLᵀ shift-and-invert, returns the inertia of A - target·B.
+    ``same_pattern``: B's nonzero pattern is A's (A - target·B is formed in place).
+    Raises SolverError when fewer than ``nev`` pairs converge (before ``filter``) or a
+    backward error exceeds ``max_backward_error``.
     """
     comm = A.getComm()
     eps = SLEPc.EPS().create(comm)
@@ -86,14 +111,26 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     st = eps.getST()
     st.setType(SLEPc.ST.Type.SINVERT)
     st.setShift(target)
+    if same_pattern and B is not None:
+        st.setMatStructure(PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
     prefix = prefix or f"fem_shells_eig{next(_COUNTER)}_"
-    written = _lu_options(prefix)
+    written = _lu_options(prefix, symmetric)
+    inertia = None
     try:
         eps.setOptionsPrefix(prefix)
         eps.setFromOptions()
+        eps.setUp()
+        ksp = st.getKSP()
+        if symmetric:
+            inertia = tuple(int(v) for v in ksp.getPC().getFactorMatrix().getInertia())
         eps.solve()
         nconv = eps.getConverged()
-        vals, imag, vecs, res = [], [], [], []
+        its = eps.getIterationNumber()
+        if nconv < nev:
+            raise SolverError(f"eigensolver: {nconv} of {nev} eigenpairs converged after {its} "
+                              f"iterations (tol {tol:g}, ncv {eps.getDimensions()[1]}, shift {target:.6g}); "
+                              f"raise -{prefix}eps_max_it or -{prefix}eps_ncv, or move the shift")
+        vals, imag, vecs, res, bwd = [], [], [], [], []
         vr = A.createVecRight()
         vi = A.createVecRight()
         for i in range(nconv):
@@ -104,8 +141,8 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
             imag.append(lam.imag)
             vecs.append(vr.copy())
             res.append(eps.computeError(i, SLEPc.EPS.ErrorType.RELATIVE))
+            bwd.append(eps.computeError(i, SLEPc.EPS.ErrorType.BACKWARD))
         vr.destroy(); vi.destroy()
-        its = eps.getIterationNumber()
     finally:
         eps.destroy()
         db = PETSc.Options()
@@ -115,12 +152,19 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     # keep the nev nearest the target (SLEPc may return more, e.g. the "infinite"
     # eigenvalues of constrained rows when the space is exhausted)
     near = np.argsort(np.abs(vals - target), kind="stable")[:nev]
-    vals, imag, res = vals[near], np.asarray(imag)[near], np.asarray(res)[near]
+    vals, imag, res, bwd = vals[near], np.asarray(imag)[near], np.asarray(res)[near], np.asarray(bwd)[near]
     vecs = [vecs[i] for i in near]
+    bad = np.flatnonzero(bwd > max_backward_error)
+    if bad.size:
+        for v in vecs:
+            v.destroy()
+        raise SolverError(f"eigensolver: {bad.size} of {len(vals)} eigenpairs have a backward error above "
+                          f"{max_backward_error:g} (worst {bwd.max():.2g} at λ = {vals[bad[0]]:.6g}); "
+                          f"tighten -{prefix}eps_tol (now {tol:g})")
     key = vals if sort == "real" else np.abs(vals - target)
     order = np.argsort(key, kind="stable")
     return EigenResult(vals[order], np.asarray(imag)[order], [vecs[i] for i in order],
-                       np.asarray(res)[order], its, nconv)
+                       np.asarray(res)[order], its, nconv, bwd[order], inertia)
 
 
 def lowest_tangent_eigenvalues(K, nev: int, M=None, target: float = 0.0, tol: float = 1e-10,
@@ -130,3 +174,40 @@ def lowest_tangent_eigenvalues(K, nev: int, M=None, target: float = 0.0, tol: fl
     the constraints are infinite and not returned."""
     return generalized_eigen(K, M, nev, target=target, tol=tol, sort="real", prefix=prefix,
                              problem_type="gnhep")
+
+
+def ldlt_solve(A, b, x, petsc_options=None, prefix: str | None = None) -> tuple:
+    """Solve A x = b (A symmetric, possibly indefinite) by MUMPS LDLᵀ; return A's inertia
+    (negative, zero, positive pivots: INFOG(12), INFOG(28) null pivots by ICNTL(24)).
+
+    ``petsc_options`` (dict, e.g. the run's MUMPS settings) go under ``prefix``; the
+    factorisation is LDLᵀ whatever they say about the PC type.  A solve that fails, or
+    a singular A (null pivots), raises SolverError.
+    """
+    prefix = prefix or f"fem_shells_ldlt{next(_COUNTER)}_"
+    db = PETSc.Options()
+    opts = {k: v for k, v in (petsc_options or {}).items() if not k.startswith(("ksp_type", "pc_type"))}
+    opts.update({"ksp_type": "preonly", "pc_type": "cholesky", "pc_factor_mat_solver_type": "mumps",
+                 "mat_mumps_icntl_24": 1, "mat_mumps_icntl_13": 1})
+    written = [prefix + k for k in opts if not db.hasName(prefix + k)]
+    for k, v in opts.items():
+        if not db.hasName(prefix + k):
+            db[prefix + k] = v
+    ksp = PETSc.KSP().create(A.getComm())
+    try:
+        ksp.setOptionsPrefix(prefix)
+        ksp.setOperators(A)
+        ksp.setFromOptions()
+        ksp.setUp()
+        inertia = tuple(int(v) for v in ksp.getPC().getFactorMatrix().getInertia())
+        ksp.solve(b, x)
+        if ksp.getConvergedReason() < 0:
+            raise SolverError(f"LDLᵀ solve failed (KSP reason {ksp.getConvergedReason()})")
+    finally:
+        ksp.destroy()
+        for name in written:
+            db.delValue(name)
+    if inertia[1] > 0:
+        raise SolverError(f"LDLᵀ: the matrix is singular ({inertia[1]} null pivots); the state is a "
+                          "critical point (fold or bifurcation), not a base state for linear buckling")
+    return inertia
