@@ -181,3 +181,71 @@ def test_last_multiplet_is_completed():
     """Asking for 7 modes of the l = 5 level returns all 11."""
     par, model, res = run(1e3, 0.3, 7)
     assert [m["l"] for m in res.levels] == [5] * 11 and res.levels[-1]["multiplicity"] == 11
+
+
+def test_generalized_eigen_reports_too_few_converged_pairs_and_the_inertia():
+    """Too few converged pairs raise SolverError naming the count; with symmetric=True the
+    LDLᵀ inertia of A - σB counts the eigenvalues below the shift (B = I: those < σ)."""
+    from fem_shells.solvers.errors import SolverError
+
+    n = 200
+    A = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
+    B = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
+    a = 1.0 + np.arange(n) * 0.01 * (1 + 0.3 * np.sin(np.arange(n)))
+    for i in range(n):
+        A[i, i] = a[i]
+        B[i, i] = 1.0
+    A.assemble(); B.assemble()
+    with pytest.raises(SolverError, match=r"of 40 eigenpairs converged"):
+        generalized_eigen(A, B, 40, target=0.0, ncv=41, max_it=1)
+    res = generalized_eigen(A, B, 5, target=1.1, symmetric=True, same_pattern=True)
+    assert res.shift_inertia[0] == int(np.sum(a < 1.1))
+    assert np.allclose(res.values, np.sort(a[np.argsort(np.abs(a - 1.1))[:5]]), rtol=1e-10)
+    assert np.all(res.backward_errors < 1e-12)
+
+
+def test_base_state_negative_count():
+    """The negative count of the base state (MUMPS LDLᵀ inertia minus the σ block): 0 at the
+    stable rest state of the stress-free sphere, 2l+1 on the uniform branch just past its
+    first bifurcation (the whole l multiplet), where the pencil returns Δp < 0."""
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    par, model, res = run(1e2, 0.4, 5)
+    assert res.solve["negative_count"] == 0
+    p_star, l, mult = theory.uniform_bifurcation_levels(par.young, par.poisson, par.bending, nlevels=1)[0]
+    solve_equilibrium(model, volume_ratio=theory.uniform_equilibrium_stretch(
+        1.03 * p_star, par.young, par.poisson, par.bending) ** 3, steps=2)
+    past = linear_buckling(model, mult, above_pressure=0.0, target=0.0)
+    assert past.solve["negative_count"] == mult
+    assert min(m["pressure"] for m in past.levels) < past.pressure0
+
+
+@pytest.mark.parametrize("gamma, size, control", [
+    (1e3, 0.2, "pressure"),
+    pytest.param(1e3, 0.2, "volume", marks=pytest.mark.slow),
+    pytest.param(1e4, 0.1, "pressure", marks=pytest.mark.slow),
+])
+def test_path_onset_is_the_exact_bifurcation_of_the_uniform_branch(gamma, size, control):
+    """onset = "path" (re-linearised about the equilibrium at the estimate) lands on the exact
+    bifurcation p*_l of the uniform branch (theory.uniform_bifurcation_levels, det H(λ(p), p) = 0)
+    within 0.2%, with its l; the linearised onset about the rest state is theory's p_l
+    (0.2%), so the FEM shows the gap p*/p_l - 1 ≈ 2(1-ν)/√γ. The base state is stable at
+    rest, and the model is put back at it."""
+    from fem_shells.analyses.buckling import buckling_onset
+
+    par = ShellParameters.from_gamma(gamma)
+    model = ShellModel(sphere_mesh(1.0, size, 2), par)
+    (p_star, l, mult), = theory.uniform_bifurcation_levels(par.young, par.poisson, par.bending, nlevels=1)
+    (p_lin, l_lin, _), = theory.buckling_levels(par.young, par.poisson, par.bending, nlevels=1)
+    path = buckling_onset(model, mult, control=control)
+    onset = path.levels[0]
+    its = path.solve["iterations"]
+    assert onset["l"] == l == l_lin
+    assert onset["pressure"] == pytest.approx(p_star, rel=2e-3)
+    lin = its[0]["critical_pressure"]     # the first step is the linearised onset about the rest state
+    assert lin == pytest.approx(p_lin, rel=2e-3)
+    assert onset["pressure"] / lin - 1 > 0.5 * (p_star / p_lin - 1)   # the gap is there, ≈ 2(1-ν)/√γ
+    assert its[0]["negative_count"] == 0 and len(its) <= 12
+    assert abs(its[-1]["critical_pressure"] - its[-1]["pressure"]) <= 1e-4 * onset["pressure"]
+    assert float(model.pressure.value) == 0.0 and model.volume() == pytest.approx(model.reference_volume,
+                                                                                  rel=1e-12)

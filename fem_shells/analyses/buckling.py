@@ -525,10 +525,11 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
         newton = 0
         for k in range(max_iterations + 1):
             base = res.pressure0
-            critical = res.levels[0]["pressure"]
+            level = _critical_level(res)
+            critical = level["pressure"]
             dp = critical - base
             record = {"iteration": k, "pressure": base, "volume_ratio": model.volume() / v0,
-                      "critical_pressure": critical, "l": res.levels[0]["l"],
+                      "critical_pressure": critical, "l": level["l"],
                       "negative_count": res.solve["negative_count"], "newton_iterations": newton}
             history.append(record)
             if progress:
@@ -569,5 +570,19 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
             model.state.x.scatter_forward()
             model.pressure.value = p_start
         x_start.destroy()
+    res.levels = [m for m in res.levels if m["pressure"] >= critical]
     res.solve.update({"onset": "path", "iterations": history, "rtol": rtol})
     return res
+
+
+def _critical_level(res):
+    """The level the path meets next: the lowest Δp > 0 about a stable base state (negative
+    count 0), the highest Δp < 0 (the nearest below) about an unstable one.  (About a
+    near-critical base the mesh's imperfection couples the near-null modes into dK/dp and
+    adds levels on the far side; the negative count says which side the onset is on.)"""
+    side = [m for m in res.levels if (m["pressure"] > res.pressure0) == (res.solve["negative_count"] == 0)]
+    if not side:
+        raise SolverError(f"buckling onset 'path': no level on the {'upper' if res.solve['negative_count'] == 0 else 'lower'} "
+                          f"side of the base state p = {res.pressure0:.6g} (negative count "
+                          f"{res.solve['negative_count']}); ask more modes")
+    return min(side, key=lambda m: abs(m["pressure"] - res.pressure0))

@@ -1,0 +1,127 @@
+"""The linear-buckling eigen-solve in units of one factorisation of the tangent, today vs after.
+
+    .venv/bin/python benchmarks/eigensolve.py [--gamma 1e3] [--size 0.15]
+
+One tangent K and B = -dK/dp of the stress-free sphere (P2 × HHJ1), the
+lowest level's multiplet (2l+1 modes) plus the multiplet-completion margin
+that ``linear_buckling`` asks (nev = 2l+1 + 2γ^{1/4} + 3).  In the same run:
+
+* the unit: one MUMPS factorisation of K (LU and LDLᵀ, best of 3, each with
+  its first solve);
+* "before": the eigen-solve as it was (Krylov–Schur, shift-and-invert about
+  Δp = 0, MUMPS LU, ncv = max(2 nev + 10, nev + 20), tol 1e-10);
+* "after": ``linear_buckling``'s configuration now (shift 0.85 (p_c − p0),
+  MUMPS LDLᵀ whose inertia checks that no level lies below the shift, A − σB
+  formed in place), and two subspace sizes around its default;
+* the whole ``linear_buckling`` call (z solve, dK/dp, eigen-solve, classification).
+
+Writes the table into docs/benchmarks.md (section "Eigen-solve in factorisations").
+"""
+import argparse
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import dolfinx
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def factorisation_time(K, kind):
+    best = np.inf
+    for _ in range(3):
+        ksp = PETSc.KSP().create(K.getComm())
+        ksp.setOperators(K)
+        ksp.setType("preonly")
+        pc = ksp.getPC()
+        pc.setType(kind)
+        pc.setFactorSolverType("mumps")
+        b, x = K.createVecs()
+        b.set(1.0)
+        t = time.perf_counter()
+        ksp.solve(b, x)
+        best = min(best, time.perf_counter() - t)
+        ksp.destroy()
+    return best
+
+
+def main():
+    from fem_shells.analyses import buckling as ab
+    from fem_shells.mesh import sphere_mesh
+    from fem_shells.physics import theory
+    from fem_shells.physics.shell import ShellModel, ShellParameters
+    from fem_shells.solvers.buckling import generalized_eigen, ldlt_solve
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--gamma", type=float, default=1e3)
+    ap.add_argument("--size", type=float, default=0.15)
+    args = ap.parse_args()
+    par = ShellParameters.from_gamma(args.gamma)
+    model = ShellModel(sphere_mesh(1.0, args.size, 2), par)
+    pc = par.critical_pressure
+    (p_th, l, mult), = theory.buckling_levels(par.young, par.poisson, par.bending, 1.0, nlevels=1)
+    nev = mult + 2 * int(round(args.gamma ** 0.25)) + 3
+
+    K = model.assemble_jacobian()
+    rhs = model.assemble_dvolume()
+    rhs.scale(-1.0)
+    z = dolfinx.fem.Function(model.space)
+    ldlt_solve(K, rhs, z.vector)
+    B, dg = ab._dK_dp_central_difference(model, z, 1e-5)
+    t_lu, t_ldlt = factorisation_time(K, "lu"), factorisation_time(K, "cholesky")
+
+    shift = ab._automatic_shift(model, 0.0, 0)
+    runs = [("before: shift 0, LU, ncv = max(2nev+10, nev+20)", dict(target=0.0)),
+            ("after: shift 0.85 p_c, LDLᵀ, same ncv", dict(target=shift, symmetric=True, same_pattern=True)),
+            ("after, ncv = nev + 20", dict(target=shift, symmetric=True, same_pattern=True, ncv=nev + 20)),
+            ("after, ncv = 3 nev", dict(target=shift, symmetric=True, same_pattern=True, ncv=3 * nev))]
+    rows = []
+    for label, kw in runs:
+        t = time.perf_counter()
+        res = generalized_eigen(K, B, nev, tol=1e-10, filter=lambda lam: lam > 0, **kw)
+        dt = time.perf_counter() - t
+        unit = t_ldlt if kw.get("symmetric") else t_lu
+        rows.append((label, dt, dt / unit, res.iterations, res.nconv, res.values[0] / pc,
+                     float(np.max(res.backward_errors))))
+        print(rows[-1], flush=True)
+        for v in res.vectors:
+            v.destroy()
+    t = time.perf_counter()
+    full = ab.linear_buckling(model, mult)
+    t_full = time.perf_counter() - t
+
+    lines = ["## Eigen-solve in factorisations", "",
+             f"`benchmarks/eigensolve.py --gamma {args.gamma:g} --size {args.size:g}` (serial, one run, "
+             f"{time.strftime('%Y-%m-%d')}, PETSc/SLEPc {PETSc.Sys.getVersion()}, {MPI.COMM_WORLD.size} rank; "
+             "the 2-core machine was shared with other jobs, so compare the ratios, not the seconds). "
+             f"Stress-free sphere γ = {args.gamma:g}, h = {args.size:g}, {K.getSize()[0]} dofs; "
+             f"nev = {nev} (the l = {l} multiplet, {mult} modes, and the completion margin). "
+             f"Unit: one MUMPS factorisation + solve of K, LU {t_lu:.2f} s, LDLᵀ {t_ldlt:.2f} s "
+             "(each run below is divided by the factorisation it uses).", "",
+             "| eigen-solve | wall [s] | factorisations | restarts | converged | lowest p/p_c | max backward error |",
+             "|---|---|---|---|---|---|---|"]
+    for label, dt, ratio, its, nconv, p0, bwd in rows:
+        lines.append(f"| {label} | {dt:.2f} | {ratio:.1f} | {its} | {nconv} | {p0:.5f} | {bwd:.1e} |")
+    tm = full.timings
+    lines += ["", f"Whole `linear_buckling(model, {mult})` now: {t_full:.2f} s = {t_full / t_ldlt:.1f} "
+              f"LDLᵀ factorisations (z solve with inertia + dK/dp: {tm['assemble']:.2f} s, eigen-solve "
+              f"{tm['eigensolve']:.2f} s, classification {tm['classify']:.2f} s); lowest level "
+              f"{full.levels[0]['pressure'] / pc:.5f} p_c (theory {p_th / pc:.5f}). Shift-and-invert "
+              "about Δp = 0 puts the wanted levels at θ = 1/Δp, all within a few % of each other, so "
+              "Krylov–Schur needs many restarts; about 0.85 p_c they are 5–10× further apart than "
+              "the rest of the spectrum. The LDLᵀ inertia of K − σB counts the levels below the "
+              "shift (Sylvester, the base state being stable), so a shift above a level is detected "
+              "and the solve repeated about 0.", ""]
+    md = ROOT / "docs" / "benchmarks.md"
+    text = md.read_text()
+    text = re.sub(r"## Eigen-solve in factorisations.*?(?=\n## |\Z)", "", text, flags=re.S).rstrip() + "\n\n"
+    md.write_text(text + "\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
