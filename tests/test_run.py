@@ -229,3 +229,27 @@ def test_volume_controlled_run_buckles_at_the_pressure_controlled_levels(tmp_pat
     assert [m["l"] for m in v["buckling"]["modes"]] == [m["l"] for m in q["buckling"]["modes"]]
     assert [m["pressure"] for m in v["buckling"]["modes"]] == pytest.approx(
         [m["pressure"] for m in q["buckling"]["modes"]], rel=1e-6)
+
+
+def test_buckling_run_path_onset(tmp_path):
+    """onset = "path" in a run: results.json["buckling"] keeps "modes" and adds the onset,
+    its iterations and the base state's negative count; the onset is the exact bifurcation
+    of the uniform branch (γ = 10², l = 2, within 1% on this coarse mesh), above the
+    linearised one; the state written afterwards is the base state (p = 0)."""
+    from fem_shells.physics import theory
+
+    text = "[shell]\nyoung = 100.0\nfvk = 100.0\n[mesh]\nsize = 0.4\n[analysis.buckling]\nmodes = 5\nonset = \"path\"\n"
+    out = tmp_path / "out"
+    assert main(["run", str(_scene(tmp_path, text)), "-o", str(out)]) == 0
+    b = json.loads((out / "results.json").read_text())["buckling"]
+    (p_star, l, _), = theory.uniform_bifurcation_levels(100.0, 1 / 3, 1.0, nlevels=1)
+    assert b["onset"] == "path" and b["negative_count"] == 0 and b["base_pressure"] == 0.0
+    assert b["modes"][0]["l"] == l and b["modes"][0]["pressure"] == pytest.approx(p_star, rel=0.01)
+    assert b["iterations"][0]["critical_pressure"] < 0.95 * b["modes"][0]["pressure"]
+    assert set(b["modes"][0]) >= {"pressure", "l", "l_fraction", "multiplicity"}
+
+
+def test_buckling_onset_name_is_checked(tmp_path, capsys):
+    text = "[shell]\nyoung = 100.0\nfvk = 100.0\n[analysis.buckling]\nonset = \"nonlinear\"\n"
+    assert main(["check", str(_scene(tmp_path, text))]) == 2
+    assert "analysis.buckling.onset" in capsys.readouterr().err
