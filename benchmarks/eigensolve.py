@@ -6,8 +6,8 @@ One tangent K and B = -dK/dp of the stress-free sphere (P2 × HHJ1), the
 lowest level's multiplet (2l+1 modes) plus the multiplet-completion margin
 that ``linear_buckling`` asks (nev = 2l+1 + 2γ^{1/4} + 3).  In the same run:
 
-* the unit: one MUMPS factorisation of K (LU and LDLᵀ, best of 3, each with
-  its first solve);
+* the unit: one MUMPS factorisation of K (LU or LDLᵀ, best of 3, each with
+  its first solve), timed again just before each measurement;
 * "before": the eigen-solve as it was (Krylov–Schur, shift-and-invert about
   Δp = 0, MUMPS LU, ncv = max(2 nev + 10, nev + 20), tol 1e-10);
 * "after": ``linear_buckling``'s configuration now (shift 0.85 (p_c − p0),
@@ -81,15 +81,17 @@ def main():
             ("after, ncv = 3 nev", dict(target=shift, symmetric=True, same_pattern=True, ncv=3 * nev))]
     rows = []
     for label, kw in runs:
+        # the unit measured right before each solve: the shared machine's load drifts
+        unit = factorisation_time(K, "cholesky" if kw.get("symmetric") else "lu")
         t = time.perf_counter()
         res = generalized_eigen(K, B, nev, tol=1e-10, filter=lambda lam: lam > 0, **kw)
         dt = time.perf_counter() - t
-        unit = t_ldlt if kw.get("symmetric") else t_lu
         rows.append((label, dt, dt / unit, res.iterations, res.nconv, res.values[0] / pc,
                      float(np.max(res.backward_errors))))
         print(rows[-1], flush=True)
         for v in res.vectors:
             v.destroy()
+    t_ldlt = factorisation_time(K, "cholesky")
     t = time.perf_counter()
     full = ab.linear_buckling(model, mult)
     t_full = time.perf_counter() - t
@@ -101,7 +103,8 @@ def main():
              f"Stress-free sphere γ = {args.gamma:g}, h = {args.size:g}, {K.getSize()[0]} dofs; "
              f"nev = {nev} (the l = {l} multiplet, {mult} modes, and the completion margin). "
              f"Unit: one MUMPS factorisation + solve of K, LU {t_lu:.2f} s, LDLᵀ {t_ldlt:.2f} s "
-             "(each run below is divided by the factorisation it uses).", "",
+             "(measured at the start; each run below is divided by the factorisation it uses, "
+             "timed again just before it).", "",
              "| eigen-solve | wall [s] | factorisations | restarts | converged | lowest p/p_c | max backward error |",
              "|---|---|---|---|---|---|---|"]
     for label, dt, ratio, its, nconv, p0, bwd in rows:

@@ -249,3 +249,74 @@ def test_path_onset_is_the_exact_bifurcation_of_the_uniform_branch(gamma, size, 
     assert abs(its[-1]["critical_pressure"] - its[-1]["pressure"]) <= 1e-4 * onset["pressure"]
     assert float(model.pressure.value) == 0.0 and model.volume() == pytest.approx(model.reference_volume,
                                                                                   rel=1e-12)
+
+
+def test_volume_border_keeps_the_path_derivative():
+    """Volume-controlled pencil on a non-spherical base state (conformal factor
+    ω = 0.1 P2(cos θ): prestressed, not a sphere at p = 0): the border of B̂ = -dA/dp is
+    -g', g' = V''z, and equals the central difference of dV/dw between the equilibria
+    solved at p0 ± δ; g' is not parallel to g (so the old border, 0, was not a rescaling);
+    and the lowest critical pressures equal those of the pencil built entirely from those
+    two solved equilibria (A(p0 ± δ) bordered by their own g), to 2e-7."""
+    from fem_shells.analyses import buckling as ab
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    mesh = sphere_mesh(1.0, 0.4, 2)
+    par = ShellParameters.from_gamma(1e2)
+    V = dolfinx.fem.FunctionSpace(mesh, ("Lagrange", 2))
+    omega = dolfinx.fem.Function(V)
+    omega.interpolate(lambda x: 0.1 * (1.5 * x[2] ** 2 - 0.5))
+    model = ShellModel(mesh, par, omega=omega)
+    solve_equilibrium(model, pressure=0.0, steps=1)
+    res = ab.linear_buckling(model, 4, control="volume")
+
+    # g' and the bordered B̂ as linear_buckling builds them
+    K, g = model.assemble_jacobian(), model.assemble_dvolume()
+    z = dolfinx.fem.Function(model.space)
+    ab.ldlt_solve(K, -g, z.vector)
+    B, dg = ab._dK_dp_central_difference(model, z, 1e-5)
+    A0, Bhat = ab._bordered_by_volume(K, B, g, dg)
+    e = Bhat.createVecRight()
+    e.set(0.0)
+    n = K.getSize()[0]
+    if e.getOwnershipRange()[1] == n + 1:
+        e.setValue(n, 1.0)
+    e.assemble()
+    border = Bhat.createVecLeft()
+    Bhat.mult(e, border)
+    border = _restrict_copy(border, K)
+    # the same from equilibria solved at p0 ± δ
+    delta = 1e-3 * par.critical_pressure
+    x0 = model.state.vector.copy()
+    solved = []
+    for s in (+1.0, -1.0):
+        x0.copy(model.state.vector)
+        model.state.x.scatter_forward()
+        model.pressure.value = 0.0
+        solve_equilibrium(model, pressure=s * delta, steps=1)
+        Ks, gs = model.assemble_jacobian(), model.assemble_dvolume()
+        solved.append((ab._bordered_by_volume(Ks, Ks, gs, gs)[0], gs))
+    x0.copy(model.state.vector)
+    model.state.x.scatter_forward()
+    model.pressure.value = 0.0
+    dg_fd = solved[0][1].copy()
+    dg_fd.axpy(-1.0, solved[1][1])
+    dg_fd.scale(1 / (2 * delta))
+    diff = border.copy()
+    diff.axpy(1.0, dg_fd)                     # border = -g'
+    assert diff.norm() < 1e-3 * dg_fd.norm()
+    perp = dg.copy()
+    perp.axpy(-dg.dot(g) / g.dot(g), g)
+    assert perp.norm() > 1e-2 * dg.norm()     # non-spherical: g' has a part ⊥ g
+    B_fd = solved[1][0].copy()
+    B_fd.axpy(-1.0, solved[0][0], PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+    B_fd.scale(1 / (2 * delta))               # -(A(+) - A(-))/(2δ)
+    fd = generalized_eigen(A0, B_fd, 8, target=res.levels[0]["pressure"], filter=lambda lam: lam > 0)
+    got = [m["pressure"] for m in res.levels[:2]]
+    assert got == pytest.approx(list(fd.values[:2]), rel=2e-7)
+
+
+def _restrict_copy(v, K):
+    x = K.createVecRight()
+    x.array[:] = v.getArray(readonly=True)[: x.getLocalSize()]
+    return x
