@@ -113,12 +113,15 @@ def main():
     lines += ["", f"Whole `linear_buckling(model, {mult})` now: {t_full:.2f} s = {t_full / t_ldlt:.1f} "
               f"LDLᵀ factorisations (z solve with inertia + dK/dp: {tm['assemble']:.2f} s, eigen-solve "
               f"{tm['eigensolve']:.2f} s, classification {tm['classify']:.2f} s); lowest level "
-              f"{full.levels[0]['pressure'] / pc:.5f} p_c (theory {p_th / pc:.5f}). Shift-and-invert "
-              "about Δp = 0 puts the wanted levels at θ = 1/Δp, all within a few % of each other, so "
-              "Krylov–Schur needs many restarts; about 0.85 p_c they are 5–10× further apart than "
-              "the rest of the spectrum. The LDLᵀ inertia of K − σB counts the levels below the "
-              "shift (Sylvester, the base state being stable), so a shift above a level is detected "
-              "and the solve repeated about 0.", ""]
+              f"{full.levels[0]['pressure'] / pc:.5f} p_c (theory {p_th / pc:.5f}). Why the shift: "
+              "shift-and-invert maps a level Δp to θ = 1/(Δp − σ); about σ = 0 the wanted levels "
+              "(0.89–0.95 p_c at γ = 10³) and the next ones (l = 7 at 1.08 p_c) have θ within 20% "
+              "of each other, about σ = 0.85 p_c they are a factor 2.5–6 apart, so Krylov–Schur "
+              "needs fewer restarts. The LDLᵀ factorisation costs what LU does here, and its inertia "
+              "counts the levels below the shift (Sylvester, the base state being stable): a shift "
+              "above a level is detected and the solve repeated about 0. A smaller subspace "
+              "(ncv = nev + 20) restarts more; a larger one (3 nev) costs more orthogonalisation "
+              "than it saves restarts.", ""]
     md = ROOT / "docs" / "benchmarks.md"
     text = md.read_text()
     text = re.sub(r"## Eigen-solve in factorisations.*?(?=\n## |\Z)", "", text, flags=re.S).rstrip() + "\n\n"

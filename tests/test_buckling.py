@@ -138,8 +138,10 @@ def test_volume_control_keeps_the_volume_and_the_l_ge_2_levels():
     par, model, free = run(1e3, 0.3, 11)
     bordered = linear_buckling(model, 11, control="volume")
     assert [m["l"] for m in bordered.levels] == [m["l"] for m in free.levels] == [5] * 11
+    # rel 3e-8 (was 1e-8 before the g' border): on the discrete sphere g' = V''z is parallel
+    # to g only up to the mesh, and the border now carries it
     assert [m["pressure"] for m in bordered.levels] == pytest.approx([m["pressure"] for m in free.levels],
-                                                                      rel=1e-8)
+                                                                      rel=3e-8)
     g = model.assemble_dvolume(bcs=[])  # the modes' rigid parts were removed: use the unpinned dV/dw
     for u in bordered.raw_modes:
         x = dolfinx.fem.Function(model.space)

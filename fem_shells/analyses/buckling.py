@@ -499,12 +499,14 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
     estimate of the critical pressure until the estimate stops moving.
 
     Start: :func:`linear_buckling` about the model's current equilibrium (p0), giving
-    p_1 = p0 + Δp_min.  Iteration k: solve the equilibrium (volume-controlled Newton, for
-    either ``control``) at V_k = V + (dV/dp) Δp, the first-order volume of p_k on the
-    path, linearise about it (with ``control``), p_{k+1} = p_k + Δp_min (Δp_min may be
-    negative once past the level: the levels kept are those above p = 0); from the
-    second step on the volume goes by secant steps on Δp_min(V) = 0 (bisection once the
-    root is bracketed and the secant leaves the bracket).  Converged when |Δp_min| ≤ ``rtol`` · p_{k+1}; the
+    p_1 = p0 + Δp_min.  Iteration k: solve the equilibrium at the estimate and linearise
+    about it (with ``control``), p_{k+1} = p_k + Δp_min (Δp_min may be negative once past
+    the level: the levels kept are those above p = 0).  Pressure control: Newton at
+    p_{k+1} (bisected towards the last converged state when it finds no solution: a fold;
+    a fold closer than rtol raises SolverError naming it).  Volume control: Newton at
+    V_k = V + (dV/dp) Δp, the first-order volume of p_{k+1}, then secant steps on
+    Δp_min(V) = 0 (bisection once the root is bracketed and the secant leaves the
+    bracket).  Converged when |Δp_min| ≤ ``rtol`` · p_{k+1}; the
     fixed point is where the tangent on the path is singular (Δp = 0), and since each
     step is a Newton step on that condition the last one is accurate to ~rtol².  The
     levels returned are those of the last linearisation, p_k + Δp.  ``result.solve``
@@ -518,7 +520,7 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
     x_start = model.state.vector.copy()
     p_start = float(model.pressure.value)
     v0 = model.reference_volume
-    history, points = [], []
+    history, points, p_fail = [], [], None
     try:
         res = linear_buckling(model, nmodes, control=control, petsc_options=petsc_options,
                               above_pressure=0.0, **kw)
@@ -542,25 +544,46 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
                                   f"{[h['critical_pressure'] for h in history]}",
                                   step=k, load=critical, history=history,
                                   last_good={"pressure": base, "volume_ratio": record["volume_ratio"]})
-            # step along the path in the volume (robust through a pressure fold, where the
-            # pressure-controlled Newton has no solution beyond and a singular tangent at it):
-            # first to the first-order volume of p_k, then secant steps on Δp(V) = 0
-            # (bisection when the secant leaves a bracket of the root)
-            volume = model.volume() / v0
-            points.append((volume, dp))
-            if len(points) == 1:
-                target = volume + res.solve["dvolume_dpressure"] * dp / v0
+            if control == "pressure":
+                # pressure-controlled Newton to the estimate: from below (the linearisation
+                # about a stable state undershoots) it stays on the pre-buckling branch; where
+                # it finds no solution (a fold of the discrete path) the step is bisected
+                # between the last converged state and the failed pressure
+                target = critical if p_fail is None else min(critical, 0.5 * (base + p_fail))
+                try:
+                    eq = solve_equilibrium(model, pressure=target, steps=1, petsc_options=petsc_options)
+                except SolverError:
+                    p_fail = target if p_fail is None else min(p_fail, target)
+                    if p_fail - float(model.pressure.value) <= rtol * p_fail:
+                        raise SolverError(f"buckling onset 'path': the pressure-controlled path ends in a "
+                                          f"fold at p = {p_fail:.6g} (no equilibrium above), before the "
+                                          f"estimated level {critical:.6g}; trace it with volume control",
+                                          step=k, load=p_fail, history=history,
+                                          last_good={"pressure": float(model.pressure.value),
+                                                     "volume_ratio": model.volume() / v0}) from None
+                    res = linear_buckling(model, nmodes, control=control, petsc_options=petsc_options,
+                                          above_pressure=0.0, target=0.0, **kw)
+                    newton = 0
+                    continue
             else:
-                (v1, f1), (v2, f2) = points[-2], points[-1]
-                target = v2 - f2 * (v2 - v1) / (f2 - f1) if f2 != f1 else v2
-                below = [v for v, f in points if f > 0]   # stable side: Δp > 0
-                above = [v for v, f in points if f < 0]
-                if below and above:
-                    lo, hi = min(below), max(above)   # the root is between (V falls as p rises)
-                    if not min(lo, hi) < target < max(lo, hi):
-                        target = 0.5 * (lo + hi)
-            eq = solve_equilibrium(model, volume_ratio=target, steps=2 if k == 0 else 1,
-                                   petsc_options=petsc_options)
+                # volume control: step in the volume (the path goes on through a pressure
+                # fold), first to the first-order volume of p_k, then secant steps on
+                # Δp(V) = 0 (bisection when the secant leaves a bracket of the root)
+                volume = model.volume() / v0
+                points.append((volume, dp))
+                if len(points) == 1:
+                    target = volume + res.solve["dvolume_dpressure"] * dp / v0
+                else:
+                    (v1, f1), (v2, f2) = points[-2], points[-1]
+                    target = v2 - f2 * (v2 - v1) / (f2 - f1) if f2 != f1 else v2
+                    below = [v for v, f in points if f > 0]   # stable side: Δp > 0
+                    above = [v for v, f in points if f < 0]
+                    if below and above:
+                        lo, hi = min(below), max(above)   # the root is between (V falls as p rises)
+                        if not min(lo, hi) < target < max(lo, hi):
+                            target = 0.5 * (lo + hi)
+                eq = solve_equilibrium(model, volume_ratio=target, steps=2 if k == 0 else 1,
+                                       petsc_options=petsc_options)
             newton = eq.newton_iterations
             res = linear_buckling(model, nmodes, control=control, petsc_options=petsc_options,
                                   above_pressure=0.0, target=0.0, **kw)
