@@ -133,7 +133,7 @@ if MPI.COMM_WORLD.rank == 0:
 
 
 def test_volume_control_keeps_the_volume_and_the_l_ge_2_levels():
-    """Bordered by g = dV/dw, the modes are volume preserving (gᵀx = 0) and, since
+    """Bordered by g = dV/dw, the modes are volume preserving (gᵀx ≈ 0) and, since
     ∫w dA = 0 for l ≥ 2, the levels are those of pressure control."""
     par, model, free = run(1e3, 0.3, 11)
     bordered = linear_buckling(model, 11, control="volume")
@@ -146,7 +146,9 @@ def test_volume_control_keeps_the_volume_and_the_l_ge_2_levels():
     for u in bordered.raw_modes:
         x = dolfinx.fem.Function(model.space)
         x.x.array[model.u_space[2]] = u.x.array
-        assert abs(x.vector.dot(g)) < 1e-8 * g.norm() * x.vector.norm()
+        # the border keeps (g + Δp g')ᵀx = 0, the volume at the perturbed state; g' ∥ g on the
+        # sphere up to the mesh, so gᵀx is ~1e-7 (the unbordered modes: ~6e-5)
+        assert abs(x.vector.dot(g)) < 1e-6 * g.norm() * x.vector.norm()
     with pytest.raises(ValueError, match="control"):
         linear_buckling(model, 1, control="temperature")
 
