@@ -120,8 +120,8 @@ def main():
               "needs fewer restarts. The LDLᵀ factorisation costs what LU does here, and its inertia "
               "counts the levels below the shift (Sylvester, the base state being stable): a shift "
               "above a level is detected and the solve repeated about 0. A smaller subspace "
-              "(ncv = nev + 20) restarts more; a larger one (3 nev) costs more orthogonalisation "
-              "than it saves restarts.", ""]
+              "(ncv = nev + 20) restarts more; a larger one (3 nev) restarts less and costs more "
+              "orthogonalisation per restart; the machine's load decides between them here.", ""]
     md = ROOT / "docs" / "benchmarks.md"
     text = md.read_text()
     text = re.sub(r"## Eigen-solve in factorisations.*?(?=\n## |\Z)", "", text, flags=re.S).rstrip() + "\n\n"

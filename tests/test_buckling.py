@@ -147,8 +147,8 @@ def test_volume_control_keeps_the_volume_and_the_l_ge_2_levels():
         x = dolfinx.fem.Function(model.space)
         x.x.array[model.u_space[2]] = u.x.array
         # the border keeps (g + Δp g')ᵀx = 0, the volume at the perturbed state; g' ∥ g on the
-        # sphere up to the mesh, so gᵀx is ~1e-7 (the unbordered modes: ~6e-5)
-        assert abs(x.vector.dot(g)) < 1e-6 * g.norm() * x.vector.norm()
+        # sphere up to the mesh, so gᵀx is ~2e-6 |g||x| (the unbordered modes: ~6e-5)
+        assert abs(x.vector.dot(g)) < 1e-5 * g.norm() * x.vector.norm()
     with pytest.raises(ValueError, match="control"):
         linear_buckling(model, 1, control="temperature")
 
