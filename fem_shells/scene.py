@@ -110,6 +110,12 @@ SCHEMA: dict[str, list[Field]] = {
     ],
     "analysis.buckling": [
         Field("modes", int, 10, "1", "number of critical pressures and modes", low=0),
+        Field("onset", str, "linearised", "-",
+              "'linearised': K + Δp dK/dp about the base state; 'path': re-linearise about the "
+              "equilibrium at the estimate until it stops moving (where the path loses stability)",
+              choices=("linearised", "path")),
+        Field("onset_rtol", NUMBER, 1e-4, "1", "'path' onset: stop when |Δp| ≤ onset_rtol · p", low=0.0),
+        Field("onset_iterations", int, 12, "1", "'path' onset: at most this many re-linearisations", low=0),
     ],
     "analysis.path": [
         Field("ds", NUMBER, 0.05, "1", "first arc-length step, in the norm ds² = ⟨Δu,Δu⟩/(N_u R²) + (Δp/p_c)²",

@@ -133,18 +133,22 @@ if MPI.COMM_WORLD.rank == 0:
 
 
 def test_volume_control_keeps_the_volume_and_the_l_ge_2_levels():
-    """Bordered by g = dV/dw, the modes are volume preserving (gᵀx = 0) and, since
+    """Bordered by g = dV/dw, the modes are volume preserving (gᵀx ≈ 0) and, since
     ∫w dA = 0 for l ≥ 2, the levels are those of pressure control."""
     par, model, free = run(1e3, 0.3, 11)
     bordered = linear_buckling(model, 11, control="volume")
     assert [m["l"] for m in bordered.levels] == [m["l"] for m in free.levels] == [5] * 11
+    # rel 3e-8 (was 1e-8 before the g' border): on the discrete sphere g' = V''z is parallel
+    # to g only up to the mesh, and the border now carries it
     assert [m["pressure"] for m in bordered.levels] == pytest.approx([m["pressure"] for m in free.levels],
-                                                                      rel=1e-8)
+                                                                      rel=3e-8)
     g = model.assemble_dvolume(bcs=[])  # the modes' rigid parts were removed: use the unpinned dV/dw
     for u in bordered.raw_modes:
         x = dolfinx.fem.Function(model.space)
         x.x.array[model.u_space[2]] = u.x.array
-        assert abs(x.vector.dot(g)) < 1e-8 * g.norm() * x.vector.norm()
+        # the border keeps (g + Δp g')ᵀx = 0, the volume at the perturbed state; g' ∥ g on the
+        # sphere up to the mesh, so gᵀx is ~2e-6 |g||x| (the unbordered modes: ~6e-5)
+        assert abs(x.vector.dot(g)) < 1e-5 * g.norm() * x.vector.norm()
     with pytest.raises(ValueError, match="control"):
         linear_buckling(model, 1, control="temperature")
 
@@ -181,3 +185,142 @@ def test_last_multiplet_is_completed():
     """Asking for 7 modes of the l = 5 level returns all 11."""
     par, model, res = run(1e3, 0.3, 7)
     assert [m["l"] for m in res.levels] == [5] * 11 and res.levels[-1]["multiplicity"] == 11
+
+
+def test_generalized_eigen_reports_too_few_converged_pairs_and_the_inertia():
+    """Too few converged pairs raise SolverError naming the count; with symmetric=True the
+    LDLᵀ inertia of A - σB counts the eigenvalues below the shift (B = I: those < σ)."""
+    from fem_shells.solvers.errors import SolverError
+
+    n = 200
+    A = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
+    B = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
+    a = 1.0 + np.arange(n) * 0.01 * (1 + 0.3 * np.sin(np.arange(n)))
+    for i in range(n):
+        A[i, i] = a[i]
+        B[i, i] = 1.0
+    A.assemble(); B.assemble()
+    with pytest.raises(SolverError, match=r"of 40 eigenpairs converged"):
+        generalized_eigen(A, B, 40, target=0.0, ncv=41, max_it=1)
+    res = generalized_eigen(A, B, 5, target=1.1, symmetric=True, same_pattern=True)
+    assert res.shift_inertia[0] == int(np.sum(a < 1.1))
+    assert np.allclose(res.values, np.sort(a[np.argsort(np.abs(a - 1.1))[:5]]), rtol=1e-10)
+    assert np.all(res.backward_errors < 1e-12)
+
+
+def test_base_state_negative_count():
+    """The negative count of the base state (MUMPS LDLᵀ inertia minus the σ block): 0 at the
+    stable rest state of the stress-free sphere, 2l+1 on the uniform branch just past its
+    first bifurcation (the whole l multiplet), where the pencil returns Δp < 0."""
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    par, model, res = run(1e2, 0.4, 5)
+    assert res.solve["negative_count"] == 0
+    p_star, l, mult = theory.uniform_bifurcation_levels(par.young, par.poisson, par.bending, nlevels=1)[0]
+    solve_equilibrium(model, volume_ratio=theory.uniform_equilibrium_stretch(
+        1.03 * p_star, par.young, par.poisson, par.bending) ** 3, steps=2)
+    past = linear_buckling(model, mult, above_pressure=0.0, target=0.0)
+    assert past.solve["negative_count"] == mult
+    assert min(m["pressure"] for m in past.levels) < past.pressure0
+
+
+@pytest.mark.parametrize("gamma, size, control", [
+    (1e3, 0.2, "pressure"),
+    pytest.param(1e3, 0.2, "volume", marks=pytest.mark.slow),
+    pytest.param(1e4, 0.1, "pressure", marks=pytest.mark.slow),
+])
+def test_path_onset_is_the_exact_bifurcation_of_the_uniform_branch(gamma, size, control):
+    """onset = "path" (re-linearised about the equilibrium at the estimate) lands on the exact
+    bifurcation p*_l of the uniform branch (theory.uniform_bifurcation_levels, det H(λ(p), p) = 0)
+    within 0.2%, with its l; the linearised onset about the rest state is theory's p_l
+    (0.2%), so the FEM shows the gap p*/p_l - 1 ≈ 2(1-ν)/√γ. The base state is stable at
+    rest, and the model is put back at it."""
+    from fem_shells.analyses.buckling import buckling_onset
+
+    par = ShellParameters.from_gamma(gamma)
+    model = ShellModel(sphere_mesh(1.0, size, 2), par)
+    (p_star, l, mult), = theory.uniform_bifurcation_levels(par.young, par.poisson, par.bending, nlevels=1)
+    (p_lin, l_lin, _), = theory.buckling_levels(par.young, par.poisson, par.bending, nlevels=1)
+    path = buckling_onset(model, mult, control=control)
+    onset = path.levels[0]
+    its = path.solve["iterations"]
+    assert onset["l"] == l == l_lin
+    assert onset["pressure"] == pytest.approx(p_star, rel=2e-3)
+    lin = its[0]["critical_pressure"]     # the first step is the linearised onset about the rest state
+    assert lin == pytest.approx(p_lin, rel=2e-3)
+    assert onset["pressure"] / lin - 1 > 0.5 * (p_star / p_lin - 1)   # the gap is there, ≈ 2(1-ν)/√γ
+    assert its[0]["negative_count"] == 0 and len(its) <= 12
+    assert abs(its[-1]["critical_pressure"] - its[-1]["pressure"]) <= 1e-4 * onset["pressure"]
+    assert float(model.pressure.value) == 0.0 and model.volume() == pytest.approx(model.reference_volume,
+                                                                                  rel=1e-12)
+
+
+def test_volume_border_keeps_the_path_derivative():
+    """Volume-controlled pencil on a non-spherical base state (conformal factor
+    ω = 0.1 P2(cos θ): prestressed, not a sphere at p = 0): the border of B̂ = -dA/dp is
+    -g', g' = V''z, and equals the central difference of dV/dw between the equilibria
+    solved at p0 ± δ; g' is not parallel to g (so the old border, 0, was not a rescaling);
+    and the lowest critical pressures equal those of the pencil built entirely from those
+    two solved equilibria (A(p0 ± δ) bordered by their own g), to 2e-7."""
+    from fem_shells.analyses import buckling as ab
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    mesh = sphere_mesh(1.0, 0.4, 2)
+    par = ShellParameters.from_gamma(1e2)
+    V = dolfinx.fem.FunctionSpace(mesh, ("Lagrange", 2))
+    omega = dolfinx.fem.Function(V)
+    omega.interpolate(lambda x: 0.1 * (1.5 * x[2] ** 2 - 0.5))
+    model = ShellModel(mesh, par, omega=omega)
+    solve_equilibrium(model, pressure=0.0, steps=1)
+    res = ab.linear_buckling(model, 4, control="volume")
+
+    # g' and the bordered B̂ as linear_buckling builds them
+    K, g = model.assemble_jacobian(), model.assemble_dvolume()
+    z = dolfinx.fem.Function(model.space)
+    ab.ldlt_solve(K, -g, z.vector)
+    B, dg = ab._dK_dp_central_difference(model, z, 1e-5)
+    A0, Bhat = ab._bordered_by_volume(K, B, g, dg)
+    e = Bhat.createVecRight()
+    e.set(0.0)
+    n = K.getSize()[0]
+    if e.getOwnershipRange()[1] == n + 1:
+        e.setValue(n, 1.0)
+    e.assemble()
+    border = Bhat.createVecLeft()
+    Bhat.mult(e, border)
+    border = _restrict_copy(border, K)
+    # the same from equilibria solved at p0 ± δ
+    delta = 1e-3 * par.critical_pressure
+    x0 = model.state.vector.copy()
+    solved = []
+    for s in (+1.0, -1.0):
+        x0.copy(model.state.vector)
+        model.state.x.scatter_forward()
+        model.pressure.value = 0.0
+        solve_equilibrium(model, pressure=s * delta, steps=1)
+        Ks, gs = model.assemble_jacobian(), model.assemble_dvolume()
+        solved.append((ab._bordered_by_volume(Ks, Ks, gs, gs)[0], gs))
+    x0.copy(model.state.vector)
+    model.state.x.scatter_forward()
+    model.pressure.value = 0.0
+    dg_fd = solved[0][1].copy()
+    dg_fd.axpy(-1.0, solved[1][1])
+    dg_fd.scale(1 / (2 * delta))
+    diff = border.copy()
+    diff.axpy(1.0, dg_fd)                     # border = -g'
+    assert diff.norm() < 1e-3 * dg_fd.norm()
+    perp = dg.copy()
+    perp.axpy(-dg.dot(g) / g.dot(g), g)
+    assert perp.norm() > 1e-2 * dg.norm()     # non-spherical: g' has a part ⊥ g
+    B_fd = solved[1][0].copy()
+    B_fd.axpy(-1.0, solved[0][0], PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+    B_fd.scale(1 / (2 * delta))               # -(A(+) - A(-))/(2δ)
+    fd = generalized_eigen(A0, B_fd, 8, target=res.levels[0]["pressure"], filter=lambda lam: lam > 0)
+    got = [m["pressure"] for m in res.levels[:2]]
+    assert got == pytest.approx(list(fd.values[:2]), rel=2e-7)
+
+
+def _restrict_copy(v, K):
+    x = K.createVecRight()
+    x.array[:] = v.getArray(readonly=True)[: x.getLocalSize()]
+    return x
