@@ -275,8 +275,9 @@ def model_shape_arrays(model):
 
 def _geometry_dofmap(mesh):
     """(cells, nodes per cell) array of local geometry node indices."""
-    adj = mesh.geometry.dofmap
-    return adj.array.reshape(-1, len(adj.links(0)))
+    from fem_shells import compat
+
+    return compat.geometry_dofmap(mesh)
 
 
 def _values_at_geometry_nodes(u, mesh):
@@ -284,13 +285,15 @@ def _values_at_geometry_nodes(u, mesh):
     import dolfinx
     import numpy as np
 
-    degree = mesh.geometry.cmap.degree
-    V = dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", degree))
+    from fem_shells import compat
+
+    degree = compat.geometry_degree(mesh)
+    V = compat.lagrange_space(mesh, degree, 3)
     w = dolfinx.fem.Function(V)
     w.interpolate(u)
     # map geometry nodes to dofs of V cell by cell (both use the same local node layout)
     gdofs = _geometry_dofmap(mesh)
-    vdofs = V.dofmap.list.array.reshape(-1, V.dofmap.dof_layout.num_dofs)
+    vdofs = compat.cell_dofs(V)
     values = np.zeros((len(mesh.geometry.x), 3))
     arr = w.x.array.reshape(-1, 3)
     values[gdofs.ravel()] = arr[vdofs.ravel()]

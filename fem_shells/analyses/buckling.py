@@ -32,6 +32,7 @@ import dolfinx
 import dolfinx.fem
 import dolfinx.fem.petsc
 
+from fem_shells import compat
 from fem_shells.analyses.modes import HarmonicProjector, group_multiplets
 from fem_shells.solvers.buckling import generalized_eigen, lowest_tangent_eigenvalues
 
@@ -71,18 +72,18 @@ def _dK_dp_central_difference(model, z, fd_strain):
     """-dK/dp by a central difference along the pre-buckling path (w0 + εz, p0 + ε)."""
     from mpi4py import MPI
 
-    x0 = model.state.vector.copy()
+    x0 = compat.petsc_vec(model.state).copy()
     p0 = float(model.pressure.value)
     zmax = model.comm.allreduce(float(np.max(np.abs(z.x.array))) if z.x.array.size else 0.0, op=MPI.MAX)
     eps = fd_strain * model.params.radius / max(zmax, 1e-300)
     mats = []
     for s in (+1.0, -1.0):
-        x0.copy(model.state.vector)
-        model.state.vector.axpy(s * eps, z.vector)
+        x0.copy(compat.petsc_vec(model.state))
+        compat.petsc_vec(model.state).axpy(s * eps, compat.petsc_vec(z))
         model.state.x.scatter_forward()
         model.pressure.value = p0 + s * eps
         mats.append(model.assemble_jacobian())
-    x0.copy(model.state.vector)
+    x0.copy(compat.petsc_vec(model.state))
     model.state.x.scatter_forward()
     model.pressure.value = p0
     x0.destroy()
@@ -198,7 +199,7 @@ def _restrict(v, K):
 def _displacement(model, vec, rigid):
     """The displacement part of a state vector, its rigid motion removed."""
     w = dolfinx.fem.Function(model.space)
-    vec.copy(w.vector)
+    vec.copy(compat.petsc_vec(w))
     w.x.scatter_forward()
     u = w.sub(0).collapse() if model.has_bending else w
     rigid(u)
@@ -260,10 +261,10 @@ def _rotate_to_pure_l(cluster, vectors, dps, displacements, powers, K, B, proj, 
 
 def _output_function(mesh, u):
     """u (P2 vector) in a vector space of the geometry degree (XDMF writes those)."""
-    deg = mesh.geometry.cmap.degree
-    if u.function_space.ufl_element().degree() == deg:
+    deg = compat.geometry_degree(mesh)
+    if compat.element_degree(u.function_space) == deg:
         return u
-    V = dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", deg), dim=3)
+    V = compat.lagrange_space(mesh, deg, 3)
     out = dolfinx.fem.Function(V, name=u.name)
     out.interpolate(u)
     return out
@@ -321,7 +322,7 @@ def linear_buckling(model, nmodes: int = 10, target: float = 0.0, lmax: int | No
     rhs = model.assemble_dvolume()
     rhs.scale(-1.0)
     lin = LinearSolver(model.comm, K, petsc_options=petsc_options, prefix="fem_shells_buckling_path_")
-    lin.solve(rhs, z.vector)
+    lin.solve(rhs, compat.petsc_vec(z))
     z.x.scatter_forward()
     lin.destroy()
     B = _dK_dp_central_difference(model, z, fd_strain)

@@ -1,6 +1,7 @@
 """Equilibrium analyses of a shell model that need a linear solver but no load path."""
 from __future__ import annotations
 
+from fem_shells import compat
 from fem_shells.solvers.linear import LinearSolver
 
 
@@ -18,7 +19,7 @@ def solve_moments(model, petsc_options=None) -> None:
     solver = LinearSolver(model.comm, A, petsc_options=petsc_options, prefix="fem_shells_moments_")
     dx = b.duplicate()
     solver.solve(b, dx)
-    model.state.vector.axpy(-1.0, dx)
+    compat.petsc_vec(model.state).axpy(-1.0, dx)
     model.state.x.scatter_forward()
     solver.destroy()
     for obj in (A, b, dx):

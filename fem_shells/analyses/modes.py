@@ -15,11 +15,13 @@ import math
 import numpy as np
 import ufl
 from mpi4py import MPI
-from scipy.special import sph_harm
 
 import dolfinx
 import dolfinx.fem
 import dolfinx.fem.petsc
+
+from fem_shells import compat
+from fem_shells.shapes.spectroscopy import sph_harm_cs
 
 __all__ = ["real_spherical_harmonics", "HarmonicProjector", "group_multiplets"]
 
@@ -35,7 +37,7 @@ def real_spherical_harmonics(lmax: int, points: np.ndarray) -> np.ndarray:
     out = np.empty((len(p), (lmax + 1) ** 2))
     for l in range(lmax + 1):
         for m in range(0, l + 1):
-            y = sph_harm(m, l, azim, polar)
+            y = sph_harm_cs(l, m, polar, azim)
             if m == 0:
                 out[:, l * l + l] = y.real
             else:
@@ -57,7 +59,7 @@ class HarmonicProjector:
     def __init__(self, mesh, lmax: int, quadrature_degree: int = 6):
         self.mesh = mesh
         self.lmax = int(lmax)
-        self.V = dolfinx.fem.FunctionSpace(mesh, ("Lagrange", 2))
+        self.V = compat.lagrange_space(mesh, 2)
         x = ufl.SpatialCoordinate(mesh)
         self._N = x / ufl.sqrt(ufl.dot(x, x))
         w, v = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
@@ -73,14 +75,14 @@ class HarmonicProjector:
         self._Mw = self.M.createVecLeft()
 
     def normal_component(self, u) -> dolfinx.fem.Function:
-        expr = dolfinx.fem.Expression(ufl.dot(u, self._N), self.V.element.interpolation_points())
+        expr = dolfinx.fem.Expression(ufl.dot(u, self._N), compat.interpolation_points(self.V))
         self._w.interpolate(expr)
         return self._w
 
     def power(self, u):
         w = self.normal_component(u)
-        self.M.mult(w.vector, self._Mw)
-        norm2 = w.vector.dot(self._Mw) / self.radius**2
+        self.M.mult(compat.petsc_vec(w), self._Mw)
+        norm2 = compat.petsc_vec(w).dot(self._Mw) / self.radius**2
         nown = self.V.dofmap.index_map.size_local
         c = self._Y.T @ self._Mw.array_r[:nown] / self.radius**2
         c = self.mesh.comm.allreduce(c, op=MPI.SUM)

@@ -302,7 +302,7 @@ class ShellModel:
 
     def __init__(self, mesh, params: ShellParameters, omega=None, quadrature_degree=None, pins="z",
                  extra_terms=None, element_degree=2):
-        geometry_degree = mesh.geometry.cmap.degree
+        geometry_degree = compat.geometry_degree(mesh)
         if element_degree not in (1, 2) or element_degree < geometry_degree:
             # k = 3 on P2 geometry assembles, but its rest state is not stress free
             # (U_s = 48 at γ = 1e3, h = 0.4): not supported until that is understood.
@@ -317,15 +317,14 @@ class ShellModel:
         md = {"quadrature_degree": q}
         self.dx = ufl.Measure("dx", domain=mesh, metadata=md)
         self.dS = ufl.Measure("dS", domain=mesh, metadata=md)
-        cell = mesh.ufl_cell()
-        Pu = ufl.VectorElement("Lagrange", cell, self.element_degree, dim=3)
+        Pu = compat.vector_element(mesh, self.element_degree)
         self.has_bending = params.bending_model == "koiter" and params.bending > 0
         if self.has_bending:
-            self.space = dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement([Pu, ufl.FiniteElement("HHJ", cell, self.element_degree - 1)]))
+            self.space = compat.function_space(mesh, compat.mixed_element([Pu, compat.hhj_element(mesh, self.element_degree - 1)]))
             Wu = self.space.sub(0)
             Vu, umap = Wu.collapse()
         else:
-            self.space = dolfinx.fem.FunctionSpace(mesh, Pu)
+            self.space = compat.function_space(mesh, Pu)
             Wu, Vu, umap = self.space, self.space, None
         self.state = dolfinx.fem.Function(self.space, name="state")
         if umap is None:
@@ -444,7 +443,7 @@ class ShellModel:
         bcs = self.bcs if bcs is None else bcs
         form = self.compiled[key]
         if b is None:
-            b = dolfinx.fem.petsc.create_vector(form)
+            b = compat.create_vector(form)
         with b.localForm() as loc:
             loc.set(0.0)
         dolfinx.fem.petsc.assemble_vector(b, form)
@@ -474,4 +473,4 @@ class ShellModel:
         """Homogeneous BCs on every displacement dof (used to solve for sigma at fixed u)."""
         Wu, Vu, umap = self.u_space
         zero = dolfinx.fem.Function(Vu)
-        return [dolfinx.fem.dirichletbc(zero, [umap.astype(np.int32), np.arange(len(umap), dtype=np.int32)], Wu)]
+        return [dolfinx.fem.dirichletbc(zero, compat.dof_pairs(umap, np.arange(len(umap))), Wu)]

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 from petsc4py import PETSc
 
+from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.linear import LinearSolver
 
@@ -64,7 +65,7 @@ class NewtonSolver:
         self.lin.destroy()
 
     def _x(self):
-        return self.p.state.vector
+        return compat.petsc_vec(self.p.state)
 
     def _set_state(self, vec):
         vec.copy(self._x())
