@@ -2,6 +2,8 @@
 #   make demo   set everything up, run the default demo
 #   make test   set everything up, run the test suite
 # Set-up is idempotent: a second run takes seconds.
+# The current FEniCSx stack (dolfinx 0.11 from PyPI, docs/stacks.md) beside it:
+#   make setup-current / make test-current   (or make setup|test STACK=current)
 
 PY       := /usr/bin/python3
 VENV     := .venv
@@ -11,10 +13,18 @@ APT_PKGS := python3-dolfinx python3-petsc4py python3-slepc4py python3-gmsh pytho
             python3-scipy python3-sympy python3-matplotlib python3-rich python3-pytest \
             python3-venv python3-pip python3-setuptools openmpi-bin libopenblas0-pthread
 STAMP    := $(VENV)/.installed
+STACK    ?= debian
 
-.PHONY: setup demo test test-all benchmarks clean
+.PHONY: setup demo test test-all benchmarks clean setup-current test-current test-all-current
 
+ifeq ($(STACK),current)
+setup: setup-current
+test: test-current
+else
 setup: $(STAMP)
+test: setup
+	$(VPY) -m pytest -q
+endif
 
 .apt-done: Makefile
 	@if ! dpkg -s $(APT_PKGS) >/dev/null 2>&1; then \
@@ -32,9 +42,6 @@ demo: setup
 	$(VENV)/bin/fem-shells run scenes/sphere_buckling.toml -o results/sphere_buckling
 	@echo "demo results: results/sphere_buckling/results.json (shape: results/sphere_buckling/shape.xdmf)"
 
-test: setup
-	$(VPY) -m pytest -q
-
 test-all: setup
 	$(VPY) -m pytest -q -m "slow or not slow"
 
@@ -43,5 +50,38 @@ benchmarks: setup
 	$(VPY) benchmarks/blas_mumps.py
 	$(VPY) benchmarks/spectroscopy_references.py
 
+# -- the current stack: .venv-current from a Python >= 3.12 (the dolfinx-solver-real wheel needs it)
+VENV_CUR  := .venv-current
+VPY_CUR   := $(VENV_CUR)/bin/python
+STAMP_CUR := $(VENV_CUR)/.installed
+# PYTHON_CURRENT=/path/to/python3.12 overrides the search: python3.12..3.14 on PATH (a pyenv
+# shim counts only if it runs), then pyenv's installed 3.12+ versions.
+FIND_PY312 := for p in $(PYTHON_CURRENT) python3.12 python3.13 python3.14 \
+	  $$(ls -d $${PYENV_ROOT:-$$HOME/.pyenv}/versions/3.1[2-9]*/bin/python3 2>/dev/null | sort -V); do \
+	  if "$$p" -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1; then \
+	    "$$p" -c 'import sys; print(sys.executable)'; break; fi; done
+
+setup-current: $(STAMP_CUR)
+
+$(STAMP_CUR): pyproject.toml constraints-current.txt requirements-current.txt
+	@test -x $(VPY_CUR) || { py=$$($(FIND_PY312)); \
+	  if [ -z "$$py" ]; then echo "make setup-current: no Python >= 3.12 found (dolfinx-solver-real needs one):" \
+	    "install one (e.g. pyenv install 3.12) or pass PYTHON_CURRENT=/path/to/python3.12" >&2; exit 1; fi; \
+	  echo "creating $(VENV_CUR) with $$py"; "$$py" -m venv $(VENV_CUR); }
+	@$(VPY_CUR) -m pip install -q -c constraints-current.txt -r requirements-current.txt
+	@$(VPY_CUR) -m pip install -q -c constraints-current.txt --no-deps --no-build-isolation -e .
+	@# the wheels' libraries need the venv's libmpi.so.12: preload it at interpreter start
+	@# (otherwise `import dolfinx` / petsc4py fails unless mpi4py.MPI was imported first)
+	@printf '%s\n' 'import ctypes, os, sys; _p = os.path.join(sys.prefix, "lib", "libmpi.so.12"); os.path.exists(_p) and ctypes.CDLL(_p, mode=ctypes.RTLD_GLOBAL)' \
+	  > "$$($(VPY_CUR) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/fem_shells_libmpi.pth"
+	@$(VPY_CUR) -c "import petsc4py, slepc4py, dolfinx, gmsh, fem_shells.compat as c; assert c.DOLFINX_VERSION >= (0, 10), c.STACK"
+	@touch $@
+
+test-current: setup-current
+	$(VPY_CUR) -m pytest -q
+
+test-all-current: setup-current
+	$(VPY_CUR) -m pytest -q -m "slow or not slow"
+
 clean:
-	rm -rf $(VENV) .apt-done results meshes/*.npz
+	rm -rf $(VENV) $(VENV_CUR) .apt-done results meshes/*.npz
