@@ -113,15 +113,19 @@ def mesh_from_arrays(comm: MPI.Comm, nodes: np.ndarray, cells: np.ndarray,
 
     Only ``comm.rank == 0`` needs to pass data; other ranks pass empty arrays.
     ``gmsh_cell_type`` is gmsh's element id (2: 3-node, 9: 6-node triangle).
-    Ghost mode shared_facet (as dolfinx 0.5's default): interior-facet integrals need it.
     """
     domain = ufl_mesh(gmsh_cell_type, gdim)
     num_nodes = cells.shape[1]
     perm = _gmshio.cell_perm_array(dolfinx.mesh.CellType.triangle, num_nodes)
-    cells = np.ascontiguousarray(cells[:, perm], dtype=np.int64)
+    return create_mesh(comm, cells[:, perm], nodes[:, :gdim], domain)
+
+
+def create_mesh(comm: MPI.Comm, cells: np.ndarray, nodes: np.ndarray, domain) -> dolfinx.mesh.Mesh:
+    """dolfinx mesh from cells in dolfinx node order, (n, gdim) nodes and a UFL domain;
+    ghost mode shared_facet (interior-facet integrals need it in parallel)."""
     partitioner = dolfinx.mesh.create_cell_partitioner(dolfinx.mesh.GhostMode.shared_facet, 2)
-    return dolfinx.mesh.create_mesh(comm, cells, domain, np.ascontiguousarray(nodes[:, :gdim]),
-                                    partitioner=partitioner)
+    return dolfinx.mesh.create_mesh(comm, np.ascontiguousarray(cells, dtype=np.int64), domain,
+                                    np.ascontiguousarray(nodes), partitioner=partitioner)
 
 
 # -- output and plotting ----------------------------------------------------------

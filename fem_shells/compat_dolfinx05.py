@@ -112,14 +112,19 @@ def mesh_from_arrays(comm: MPI.Comm, nodes: np.ndarray, cells: np.ndarray,
 
     Only ``comm.rank == 0`` needs to pass data; other ranks pass empty arrays.
     ``gmsh_cell_type`` is gmsh's element id (2: 3-node, 9: 6-node triangle).
-    Ghost mode shared_facet (dolfinx 0.5's default): interior-facet integrals need it.
     """
     domain = ufl_mesh(gmsh_cell_type, gdim)
     cell_name = str(domain.ufl_cell())
     num_nodes = cells.shape[1]
     perm = _gmshio.cell_perm_array(dolfinx.cpp.mesh.to_type(cell_name), num_nodes)
-    cells = np.ascontiguousarray(cells[:, perm], dtype=np.int64)
-    return dolfinx.mesh.create_mesh(comm, cells, nodes[:, :gdim], domain)
+    return create_mesh(comm, cells[:, perm], nodes[:, :gdim], domain)
+
+
+def create_mesh(comm: MPI.Comm, cells: np.ndarray, nodes: np.ndarray, domain) -> dolfinx.mesh.Mesh:
+    """dolfinx mesh from cells in dolfinx node order, (n, gdim) nodes and a UFL domain;
+    ghost mode shared_facet (interior-facet integrals need it in parallel)."""
+    return dolfinx.mesh.create_mesh(comm, np.ascontiguousarray(cells, dtype=np.int64), nodes, domain,
+                                    ghost_mode=dolfinx.mesh.GhostMode.shared_facet)
 
 
 # -- output and plotting ----------------------------------------------------------

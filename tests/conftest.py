@@ -12,7 +12,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def mpirun(args, n=2, timeout=900, **kw):
     """Run ``python args...`` on ``n`` MPI ranks (as root too); return the CompletedProcess."""
-    exe = shutil.which("mpirun") or shutil.which("mpiexec")
+    # the launcher of the interpreter's own MPI (the venv's mpich for the PyPI stack), else PATH's
+    here = Path(sys.executable).parent / "mpirun"
+    exe = str(here) if here.exists() else shutil.which("mpirun") or shutil.which("mpiexec")
     if exe is None:
         pytest.fail("mpirun not found: install openmpi-bin (make setup does)")
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",

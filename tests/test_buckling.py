@@ -10,6 +10,7 @@ from petsc4py import PETSc
 
 import dolfinx.fem
 
+from fem_shells import compat
 from fem_shells.physics import theory
 from fem_shells.analyses.buckling import linear_buckling, tangent_eigenvalues
 from fem_shells.mesh import sphere_mesh
@@ -144,7 +145,7 @@ def test_volume_control_keeps_the_volume_and_the_l_ge_2_levels():
     for u in bordered.raw_modes:
         x = dolfinx.fem.Function(model.space)
         x.x.array[model.u_space[2]] = u.x.array
-        assert abs(x.vector.dot(g)) < 1e-8 * g.norm() * x.vector.norm()
+        assert abs(compat.petsc_vec(x).dot(g)) < 1e-8 * g.norm() * compat.petsc_vec(x).norm()
     with pytest.raises(ValueError, match="control"):
         linear_buckling(model, 1, control="temperature")
 

@@ -10,6 +10,7 @@ import ufl
 import dolfinx
 from mpi4py import MPI
 
+from fem_shells import compat
 from fem_shells.mesh import sphere_mesh, sphere_arrays, SphereMeshSpec
 
 
@@ -44,8 +45,8 @@ def test_area_and_volume_converge_at_geometric_rate(degree, rate, radius):
 def test_every_cell_is_outward_oriented(degree):
     mesh = sphere_mesh(1.0, 0.3, degree)
     x = mesh.geometry.x
-    nodes = 3 * degree
-    cells = mesh.geometry.dofmap.array.reshape(-1, nodes)
+    cells = compat.geometry_dofmap(mesh)
+    assert cells.shape[1] == 3 * degree
     x0, x1, x2 = (x[cells[:, i]] for i in range(3))
     # the first three geometry nodes of a cell are its vertices: as many as the
     # topology has, and for P2 nodes 3, 4, 5 sit on the edges opposite vertices 0, 1, 2

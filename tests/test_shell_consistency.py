@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from petsc4py import PETSc
 
+from fem_shells import compat
 from fem_shells.mesh import sphere_mesh
 from fem_shells.physics.shell import ShellModel, ShellParameters
 from fem_shells.solvers.newton import solve_equilibrium
@@ -38,7 +39,7 @@ def test_taylor_pressure_control(mesh, bending_model):
     model = ShellModel(mesh, ShellParameters.from_gamma(1e3, bending_model=bending_model))
     rng = _random_state(model)
     model.pressure.value = 0.7
-    w0 = model.state.vector.copy()
+    w0 = compat.petsc_vec(model.state).copy()
     d = w0.duplicate()
     d.array[:] = 1e-2 * rng.standard_normal(d.array.shape)
     d.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
@@ -52,8 +53,8 @@ def test_taylor_pressure_control(mesh, bending_model):
     rem_e, rem_r = [], []
     Rt = R0.duplicate()
     for e in eps:
-        w0.copy(model.state.vector)
-        model.state.vector.axpy(e, d)
+        w0.copy(compat.petsc_vec(model.state))
+        compat.petsc_vec(model.state).axpy(e, d)
         model.state.x.scatter_forward()
         rem_e.append(abs(model.lagrangian_value() - Pi0 - e * dPi))
         model.assemble_residual(Rt, bcs=[])
@@ -73,7 +74,7 @@ def test_taylor_volume_control(mesh):
     vstar = 0.9 * model.reference_volume
     p0 = 0.4
     model.pressure.value = p0
-    w0 = model.state.vector.copy()
+    w0 = compat.petsc_vec(model.state).copy()
     d = w0.duplicate()
     d.array[:] = 1e-2 * rng.standard_normal(d.array.shape)
     d.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
@@ -90,8 +91,8 @@ def test_taylor_volume_control(mesh):
     rem = []
     Rt = R0.duplicate()
     for e in eps:
-        w0.copy(model.state.vector)
-        model.state.vector.axpy(e, d)
+        w0.copy(compat.petsc_vec(model.state))
+        compat.petsc_vec(model.state).axpy(e, d)
         model.state.x.scatter_forward()
         model.pressure.value = p0 + e * dp
         model.assemble_residual(Rt, bcs=[])

@@ -71,7 +71,7 @@ def pinch_response(gamma, core_fraction, size=0.2, amplitude=1e-8):
     assert model.comm.allreduce(len(load_dofs[1.0]) + len(load_dofs[-1.0])) == 2
 
     def load_vector():
-        f = dolfinx.fem.petsc.create_vector(model.compiled["residual"])
+        f = compat.create_vector(model.compiled["residual"])
         f.set(0.0)
         with f.localForm() as loc:
             for sign, dofs in load_dofs.items():
@@ -85,7 +85,7 @@ def pinch_response(gamma, core_fraction, size=0.2, amplitude=1e-8):
     solver = LinearSolver(model.comm, A)
     solver.solve(f, w)
     work = 0.5 * f.dot(w)
-    model.state.vector.array[:] = w.array
+    compat.petsc_vec(model.state).array[:] = w.array
     model.state.x.scatter_forward()
     x = model.state.x.array
     pinch = model.comm.allreduce(float(x[load_dofs[1.0]].sum() - x[load_dofs[-1.0]].sum()))

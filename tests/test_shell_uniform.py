@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from fem_shells import compat
 from fem_shells.mesh import sphere_mesh
 from fem_shells.analyses.equilibrium import solve_moments
 from fem_shells.physics.shell import ShellModel, ShellParameters
@@ -165,7 +166,7 @@ def test_conformal_factor_as_function():
     import dolfinx.fem
 
     mesh = sphere_mesh(size=0.4, degree=2)
-    om = dolfinx.fem.Function(dolfinx.fem.FunctionSpace(mesh, ("Lagrange", 2)))
+    om = dolfinx.fem.Function(compat.lagrange_space(mesh, 2))
     w0 = 0.1
     om.x.array[:] = w0
     model = ShellModel(mesh, ShellParameters.from_gamma(1e3, rest_mean_curvature=math.exp(-w0)), omega=om)

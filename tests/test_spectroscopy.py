@@ -70,12 +70,19 @@ def test_wigner3j_against_sympy_and_closed_forms():
     assert sp.wigner3j(2, 2, 2, 1, 1, -1) == 0.0         # m1+m2+m3 != 0
 
 
+def scipy_ylm(l, m, theta, phi):
+    """scipy's Y_lm(θ polar, φ azimuth): sph_harm_y since scipy 1.15 (sph_harm gone in 1.17)."""
+    if hasattr(scipy.special, "sph_harm_y"):
+        return scipy.special.sph_harm_y(l, m, theta, phi)
+    return scipy.special.sph_harm(m, l, phi, theta)
+
+
 def test_sph_harm_matches_scipy_and_is_orthonormal():
     rng = np.random.default_rng(RNG_SEED)
     theta, phi = np.arccos(rng.uniform(-1, 1, 50)), rng.uniform(0, 2 * np.pi, 50)
     for l in range(13):
         for m in range(-l, l + 1):
-            ref = scipy.special.sph_harm(m, l, phi, theta)      # (m, l, azimuth, polar)
+            ref = scipy_ylm(l, m, theta, phi)
             np.testing.assert_allclose(sp.sph_harm_cs(l, m, theta, phi), ref,
                                        rtol=0, atol=1e-12)
     dirs, w = sp.sphere_grid(13)                                # exact for l+l' <= 25
@@ -324,24 +331,22 @@ def test_shape_spectrum_from_dolfinx_xdmf(tmp_path, degree):
     dolfinx = pytest.importorskip("dolfinx")
     import dolfinx.fem
     import dolfinx.io
-    import dolfinx.mesh
-    import ufl
     from mpi4py import MPI
+
+    from fem_shells import compat
 
     x, cells = pl.icosphere(2, p2=degree == 2)
     if degree == 2:
         cells = cells[:, [0, 1, 2, 4, 5, 3]]          # dolfinx: edge k opposite vertex k
-    domain = ufl.Mesh(ufl.VectorElement("Lagrange", ufl.Cell("triangle", geometric_dimension=3),
-                                        degree))
-    mesh = dolfinx.mesh.create_mesh(MPI.COMM_SELF, cells, x, domain)
-    u = dolfinx.fem.Function(dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", degree)),
+    mesh = compat.create_mesh(MPI.COMM_SELF, cells, x, compat.ufl_mesh({1: 2, 2: 9}[degree]))
+    u = dolfinx.fem.Function(compat.lagrange_space(mesh, degree, 3),
                              name="displacement")
     u.interpolate(lambda X: 0.1 * X * np.sin(3 * X[0]))
     with dolfinx.io.XDMFFile(MPI.COMM_SELF, str(tmp_path / "shape.xdmf"), "w") as f:
         f.write_mesh(mesh)
         f.write_function(u, 0.0)
     expect = sp.spectrum_of_mesh(x, cells, 0.1 * x * np.sin(3 * x[:, :1]))
-    in_memory = sp.spectrum_of_mesh(mesh.geometry.x, mesh.geometry.dofmap.array.reshape(len(cells), -1),
+    in_memory = sp.spectrum_of_mesh(mesh.geometry.x, compat.geometry_dofmap(mesh),
                                     u.x.array.reshape(-1, 3))
     # node renumbering changes the summation order: rounding ~1e-16 in a_lm,
     # amplified in W_l by 1/Q_l (Q_l down to ~1e-4 here)
