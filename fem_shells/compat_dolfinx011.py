@@ -137,10 +137,12 @@ def vtk_mesh(function_space):
 
 
 def write_vtx(path, functions, comm) -> None:
-    """Functions (one Lagrange space) to an ADIOS2 VTX folder ``path`` (``.bp``) at t = 0."""
+    """Functions (one Lagrange space) to an ADIOS2 VTX folder ``path`` (``.bp``) at t = 0.
+
+    Engine BP4: ParaView 5.10 and later read it (ADIOS2VTXReader; BP5 needs ParaView >= 5.12)."""
     import dolfinx.io
 
-    with dolfinx.io.VTXWriter(comm, str(path), list(functions)) as f:
+    with dolfinx.io.VTXWriter(comm, str(path), list(functions), engine="BP4") as f:
         f.write(0.0)
 
 

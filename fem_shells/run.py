@@ -160,7 +160,7 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
             log.info("buckling: l = %d (×%d) at p = %.6g = %.4f p_c", level["l"], level["multiplicity"],
                      level["pressure"], level["pressure"] / pc)
         if scene["output"]["xdmf"] and modes:
-            io.write_xdmf(out / "modes.xdmf", model.mesh, modes, comm)
+            io.write_fields(out / "modes.xdmf", model.mesh, modes, comm)
         results.flush()
     if scene.asks("spectroscopy"):
         with _timed(timings, "spectroscopy"):
@@ -184,10 +184,11 @@ def _level_summary(modes: list) -> list:
 
 
 def _write_shape(out: Path, model) -> None:
-    """``shape.xdmf``: the reference mesh and the P2 field "displacement" (warp by it in ParaView)."""
+    """``shape.xdmf`` (+ ``shape.bp`` with ADIOS2): the reference mesh and the P2 field "displacement"
+    (warp by it in ParaView)."""
     u = model.displacement()
     u.name = "displacement"
-    io.write_xdmf(out / "shape.xdmf", model.mesh, [u], model.comm)
+    io.write_fields(out / "shape.xdmf", model.mesh, [u], model.comm)
 
 
 def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:

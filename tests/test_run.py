@@ -7,6 +7,7 @@ import json
 
 import pytest
 
+from fem_shells import compat
 from fem_shells.cli import main
 from fem_shells.run import build_model as _original_build_model
 from fem_shells.scene import load_scene
@@ -66,6 +67,8 @@ def test_membrane_run_builds_no_bending_no_eigensolver(tmp_path, monkeypatch):
     assert load_scene(out / "scene.toml").data == load_scene(_scene(tmp_path, MEMBRANE)).data
     assert (out / "log.txt").read_text().strip()
     assert (out / "shape.xdmf").exists() and (out / "shape.h5").exists()
+    index = out / "shape.bp" / "md.idx"   # VTX (ADIOS2 BP4) where dolfinx has it
+    assert index.exists() == compat.HAS_VTX and (not index.exists() or index.read_bytes().startswith(b"ADIOS-BP"))
     assert not list(out.glob(".*")), "temporary files left behind"
 
 

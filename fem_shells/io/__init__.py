@@ -1,4 +1,4 @@
-"""Output at the edges: atomic files, results.json written as it grows, XDMF shapes.
+"""Output at the edges: atomic files, results.json written as it grows, XDMF (and VTX) shapes.
 
 Every file is written to a temporary name in its folder and renamed into
 place, so a crash never leaves a half-written file. Only rank 0 writes.
@@ -90,6 +90,32 @@ def write_xdmf(path: str | Path, mesh, functions, comm: MPI.Comm = MPI.COMM_WORL
         write_text_atomic(path, text, MPI.COMM_SELF)
         tmp.unlink()
     comm.barrier()
+
+
+def write_fields(path: str | Path, mesh, functions, comm: MPI.Comm = MPI.COMM_WORLD) -> list[Path]:
+    """Fields for ParaView and for ``fem-shells spectrum --shape``: XDMF at ``path`` (always:
+    meshio reads it back) and, where dolfinx has ADIOS2, VTX in ``path`` with suffix ``.bp``
+    (a folder; keeps the P2 fields exact instead of XDMF's geometry-degree copy). Returns the
+    paths written. Both atomically: written under temporary names and renamed."""
+    import shutil
+
+    from fem_shells import compat
+
+    path = Path(path)
+    write_xdmf(path, mesh, functions, comm)
+    written = [path]
+    if compat.HAS_VTX:
+        bp = path.with_suffix(".bp")
+        tmp = bp.with_name(f".tmp-{bp.name}")
+        compat.write_vtx(tmp, functions, comm)
+        comm.barrier()
+        if comm.rank == 0:
+            if bp.exists():
+                shutil.rmtree(bp)
+            os.replace(tmp, bp)
+        comm.barrier()
+        written.append(bp)
+    return written
 
 
 def setup_logging(log_file: str | Path | None, comm: MPI.Comm = MPI.COMM_WORLD) -> logging.Logger:
