@@ -10,7 +10,7 @@ Two stacks are supported (docs/stacks.md):
 
 The stack is chosen once, from ``dolfinx.__version__``. No other module of the
 package names a version: element and space construction, PETSc vector access,
-vector creation, Dirichlet dof pairs, geometry dofmaps, mesh creation from gmsh
+vector creation, geometry dofmaps, mesh creation from gmsh
 arrays, XDMF/VTX output and the plotting mesh all go through here.
 """
 from __future__ import annotations
@@ -39,11 +39,10 @@ mixed_element = _stack.mixed_element
 function_space = _stack.function_space            # FunctionSpace / functionspace(mesh, element)
 lagrange_space = _stack.lagrange_space            # (mesh, degree, dim=None)
 element_degree = _stack.element_degree            # degree of a space's element
+collapse = _stack.collapse                        # (V_collapsed, 1-D dof map) of a subspace
 interpolation_points = _stack.interpolation_points
 petsc_vec = _stack.petsc_vec                      # f.vector / f.x.petsc_vec
 create_vector = _stack.create_vector              # PETSc Vec for a compiled linear form
-dof_pairs = _stack.dof_pairs                      # (parent, collapsed) dofs for dirichletbc
-locate_point_dofs = _stack.locate_point_dofs
 geometry_degree = _stack.geometry_degree
 geometry_dofmap = _stack.geometry_dofmap          # (cells, nodes) array
 cell_dofs = _stack.cell_dofs                      # (cells, dofs) array of a space
@@ -65,6 +64,23 @@ def import_gmsh():
     import gmsh
 
     return gmsh
+
+
+def locate_point_dofs(space, collapsed, point, tol=1e-10):
+    """Dofs of (sub)space ``space`` (with its collapsed space) located at ``point``.
+
+    ``locate_dofs_geometrical((V_sub, V_collapsed), marker)`` returns
+    ``[parent_dofs, collapsed_dofs]`` (0.5 and 0.11 alike); the parent dofs are returned.
+    """
+    import numpy as np
+    import dolfinx.fem
+
+    point = np.asarray(point, dtype=float).reshape(3, 1)
+
+    def marker(x):
+        return np.linalg.norm(x - point, axis=0) < tol
+
+    return dolfinx.fem.locate_dofs_geometrical((space, collapsed), marker)[0]
 
 
 def petsc_options(prefix: str, options: dict | None):

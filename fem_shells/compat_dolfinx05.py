@@ -45,6 +45,12 @@ def lagrange_space(mesh, degree: int, dim: int | None = None):
     return dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", degree), dim=dim)
 
 
+def collapse(subspace):
+    """(collapsed space, int32 map collapsed dof -> parent dof) of a subspace."""
+    V, dofs = subspace.collapse()
+    return V, np.asarray(dofs, dtype=np.int32)
+
+
 def element_degree(space) -> int:
     """Polynomial degree of a (non-mixed) space's element."""
     return space.ufl_element().degree()
@@ -63,26 +69,6 @@ def petsc_vec(function):
 def create_vector(form):
     """A PETSc Vec laid out like the test space of the compiled linear ``form``."""
     return dolfinx.fem.petsc.create_vector(form)
-
-
-def dof_pairs(parent_dofs, collapsed_dofs):
-    """Dofs of a subspace and of its collapsed space, as ``dirichletbc(Function, dofs, V_sub)`` takes them."""
-    return [np.asarray(parent_dofs, dtype=np.int32), np.asarray(collapsed_dofs, dtype=np.int32)]
-
-
-def locate_point_dofs(space, collapsed, point, tol=1e-10):
-    """Dofs of (sub)space ``space`` (with its collapsed space) located at ``point``.
-
-    dolfinx 0.5: ``locate_dofs_geometrical((V_sub, V_collapsed), marker)``
-    returns ``[parent_dofs, collapsed_dofs]``; the parent dofs are returned.
-    """
-    point = np.asarray(point, dtype=float).reshape(3, 1)
-
-    def marker(x):
-        return np.linalg.norm(x - point, axis=0) < tol
-
-    dofs = dolfinx.fem.locate_dofs_geometrical((space, collapsed), marker)
-    return dofs[0]
 
 
 # -- meshes ---------------------------------------------------------------------

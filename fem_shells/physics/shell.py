@@ -322,7 +322,7 @@ class ShellModel:
         if self.has_bending:
             self.space = compat.function_space(mesh, compat.mixed_element([Pu, compat.hhj_element(mesh, self.element_degree - 1)]))
             Wu = self.space.sub(0)
-            Vu, umap = Wu.collapse()
+            Vu, umap = compat.collapse(Wu)
         else:
             self.space = compat.function_space(mesh, Pu)
             Wu, Vu, umap = self.space, self.space, None
@@ -473,4 +473,4 @@ class ShellModel:
         """Homogeneous BCs on every displacement dof (used to solve for sigma at fixed u)."""
         Wu, Vu, umap = self.u_space
         zero = dolfinx.fem.Function(Vu)
-        return [dolfinx.fem.dirichletbc(zero, compat.dof_pairs(umap, np.arange(len(umap))), Wu)]
+        return [dolfinx.fem.dirichletbc(zero, [umap.astype(np.int32), np.arange(len(umap), dtype=np.int32)], Wu)]
