@@ -155,7 +155,7 @@ def markdown(rows, cones) -> str:
             "Groups found, with the classes that have them: " + "; ".join(
                 f"{g}: " + ", ".join("{%d, %d, %d}" % r["counts"] for r in rows if r["group"]["group"] == g)
                 for g in dict.fromkeys(r["group"]["group"] for r in rows)) + ".", "",
-            f"The obvious symmetric guess is not always the minimum: for {{2, 3, 0}} the D_3h bipyramid (the",
+            "The obvious symmetric guess is not always the minimum: for {{2, 3, 0}} the D_3h bipyramid (the",
             f"two q = 3 at the poles, the three q = 2 on the equator) has E = {bipyramid_energy():.8f} Y R², above",
             f"the minimum {next(r['energy'] for r in rows if r['counts'] == (2, 3, 0)):.8f} Y R².", "",
             "## Platonic and dual cone sets", "",

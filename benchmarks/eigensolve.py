@@ -27,6 +27,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx
+from fem_shells import compat
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -70,7 +71,7 @@ def main():
     rhs = model.assemble_dvolume()
     rhs.scale(-1.0)
     z = dolfinx.fem.Function(model.space)
-    ldlt_solve(K, rhs, z.vector)
+    ldlt_solve(K, rhs, compat.petsc_vec(z))
     B, dg = ab._dK_dp_central_difference(model, z, 1e-5)
     t_lu, t_ldlt = factorisation_time(K, "lu"), factorisation_time(K, "cholesky")
 

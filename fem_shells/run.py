@@ -8,7 +8,6 @@ what was built and solved, in order.
 """
 from __future__ import annotations
 
-import math
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -189,7 +188,7 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
             log.info("buckling: l = %d (×%d) at p = %.6g = %.4f p_c", level["l"], level["multiplicity"],
                      level["pressure"], level["pressure"] / pc)
         if scene["output"]["xdmf"] and modes:
-            io.write_xdmf(out / "modes.xdmf", model.mesh, modes, comm)
+            io.write_fields(out / "modes.xdmf", model.mesh, modes, comm)
         results.flush()
     if scene.asks("spectroscopy"):
         with _timed(timings, "spectroscopy"):
@@ -213,10 +212,11 @@ def _level_summary(modes: list) -> list:
 
 
 def _write_shape(out: Path, model) -> None:
-    """``shape.xdmf``: the reference mesh and the P2 field "displacement" (warp by it in ParaView)."""
+    """``shape.xdmf`` (+ ``shape.bp`` with ADIOS2): the reference mesh and the P2 field "displacement"
+    (warp by it in ParaView)."""
     u = model.displacement()
     u.name = "displacement"
-    io.write_xdmf(out / "shape.xdmf", model.mesh, [u], model.comm)
+    io.write_fields(out / "shape.xdmf", model.mesh, [u], model.comm)
 
 
 def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
@@ -395,7 +395,7 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
         for i, (before, after) in enumerate(jump_states):
             before.name, after.name = f"jump{i}_before", f"jump{i}_after"
             funcs += [before, after]
-        io.write_xdmf(out / "cycle_jumps.xdmf", model.mesh, funcs, model.comm)
+        io.write_fields(out / "cycle_jumps.xdmf", model.mesh, funcs, model.comm)
     res["points"] = tracer.points
     tracer.destroy()
     return res
@@ -438,8 +438,9 @@ def model_shape_arrays(model):
 
 def _geometry_dofmap(mesh):
     """(cells, nodes per cell) array of local geometry node indices."""
-    adj = mesh.geometry.dofmap
-    return adj.array.reshape(-1, len(adj.links(0)))
+    from fem_shells import compat
+
+    return compat.geometry_dofmap(mesh)
 
 
 def _values_at_geometry_nodes(u, mesh):
@@ -447,13 +448,15 @@ def _values_at_geometry_nodes(u, mesh):
     import dolfinx
     import numpy as np
 
-    degree = mesh.geometry.cmap.degree
-    V = dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", degree))
+    from fem_shells import compat
+
+    degree = compat.geometry_degree(mesh)
+    V = compat.lagrange_space(mesh, degree, 3)
     w = dolfinx.fem.Function(V)
     w.interpolate(u)
     # map geometry nodes to dofs of V cell by cell (both use the same local node layout)
     gdofs = _geometry_dofmap(mesh)
-    vdofs = V.dofmap.list.array.reshape(-1, V.dofmap.dof_layout.num_dofs)
+    vdofs = compat.cell_dofs(V)
     values = np.zeros((len(mesh.geometry.x), 3))
     arr = w.x.array.reshape(-1, 3)
     values[gdofs.ravel()] = arr[vdofs.ravel()]

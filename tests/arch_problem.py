@@ -32,8 +32,10 @@ class ArchProblem:
 
     def __init__(self, comm=MPI.COMM_SELF):
         self.comm = comm
-        self.state = SimpleNamespace(vector=PETSc.Vec().createSeq(2, comm=comm))
-        self.state.vector.set(0.0)
+        vec = PETSc.Vec().createSeq(2, comm=comm)
+        vec.set(0.0)
+        # the two ways a stack's compat.petsc_vec reaches a Function's Vec (dolfinx 0.5 / 0.11)
+        self.state = SimpleNamespace(vector=vec, x=SimpleNamespace(petsc_vec=vec))
         self.pressure = SimpleNamespace(value=0.0)
 
     def update_ghosts(self):

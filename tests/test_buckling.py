@@ -10,6 +10,7 @@ from petsc4py import PETSc
 
 import dolfinx.fem
 
+from fem_shells import compat
 from fem_shells.physics import theory
 from fem_shells.analyses.buckling import linear_buckling, tangent_eigenvalues
 from fem_shells.mesh import sphere_mesh
@@ -148,7 +149,7 @@ def test_volume_control_keeps_the_volume_and_the_l_ge_2_levels():
         x.x.array[model.u_space[2]] = u.x.array
         # the border keeps (g + Δp g')ᵀx = 0, the volume at the perturbed state; g' ∥ g on the
         # sphere up to the mesh, so gᵀx is ~2e-6 |g||x| (the unbordered modes: ~6e-5)
-        assert abs(x.vector.dot(g)) < 1e-5 * g.norm() * x.vector.norm()
+        assert abs(compat.petsc_vec(x).dot(g)) < 1e-5 * g.norm() * compat.petsc_vec(x).norm()
     with pytest.raises(ValueError, match="control"):
         linear_buckling(model, 1, control="temperature")
 
@@ -267,7 +268,7 @@ def test_volume_border_keeps_the_path_derivative():
 
     mesh = sphere_mesh(1.0, 0.4, 2)
     par = ShellParameters.from_gamma(1e2)
-    V = dolfinx.fem.FunctionSpace(mesh, ("Lagrange", 2))
+    V = compat.lagrange_space(mesh, 2)
     omega = dolfinx.fem.Function(V)
     omega.interpolate(lambda x: 0.1 * (1.5 * x[2] ** 2 - 0.5))
     model = ShellModel(mesh, par, omega=omega)
@@ -277,7 +278,7 @@ def test_volume_border_keeps_the_path_derivative():
     # g' and the bordered B̂ as linear_buckling builds them
     K, g = model.assemble_jacobian(), model.assemble_dvolume()
     z = dolfinx.fem.Function(model.space)
-    ab.ldlt_solve(K, -g, z.vector)
+    ab.ldlt_solve(K, -g, compat.petsc_vec(z))
     B, dg = ab._dK_dp_central_difference(model, z, 1e-5)
     A0, Bhat = ab._bordered_by_volume(K, B, g, dg)
     e = Bhat.createVecRight()
@@ -291,16 +292,16 @@ def test_volume_border_keeps_the_path_derivative():
     border = _restrict_copy(border, K)
     # the same from equilibria solved at p0 ± δ
     delta = 1e-3 * par.critical_pressure
-    x0 = model.state.vector.copy()
+    x0 = compat.petsc_vec(model.state).copy()
     solved = []
     for s in (+1.0, -1.0):
-        x0.copy(model.state.vector)
+        x0.copy(compat.petsc_vec(model.state))
         model.state.x.scatter_forward()
         model.pressure.value = 0.0
         solve_equilibrium(model, pressure=s * delta, steps=1)
         Ks, gs = model.assemble_jacobian(), model.assemble_dvolume()
         solved.append((ab._bordered_by_volume(Ks, Ks, gs, gs)[0], gs))
-    x0.copy(model.state.vector)
+    x0.copy(compat.petsc_vec(model.state))
     model.state.x.scatter_forward()
     model.pressure.value = 0.0
     dg_fd = solved[0][1].copy()

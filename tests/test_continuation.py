@@ -12,8 +12,9 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from arch_problem import FOLD_P, FOLD_W, ArchProblem, exact_pressure  # noqa: E402
+from arch_problem import FOLD_P, ArchProblem, exact_pressure  # noqa: E402
 
+from fem_shells import compat  # noqa: E402
 from fem_shells.solvers.continuation import ArcLengthContinuation  # noqa: E402
 
 W_FOLDS = (1.0 - 1.0 / math.sqrt(3.0), 1.0 + 1.0 / math.sqrt(3.0))
@@ -27,7 +28,7 @@ def trace(augmented="auto", steps=30, ds=0.1):
     for _ in range(steps):
         prev = pts[-1][0]
         pt = cont.step()
-        w = float(prob.state.vector.getArray()[0])
+        w = float(compat.petsc_vec(prob.state).getArray()[0])
         if cont.fold_indicator(prev) * cont.fold_indicator(pt) < 0:
             cp, state, tangent, tp = cont.locate("fold", tol=1e-10)
             folds.append((float(state.getArray()[0]), cp.pressure, prev.negative_pressure,
@@ -76,7 +77,7 @@ def test_arch_cutback_and_snes_options():
     cont.start()
     pt = cont.step()
     assert pt.ds < 0.2 and pt.newton_iterations == 1
-    w = float(prob.state.vector.getArray()[0])
+    w = float(compat.petsc_vec(prob.state).getArray()[0])
     assert abs(pt.pressure - exact_pressure(w)) < 1e-3
     cont.destroy()
 
@@ -108,5 +109,5 @@ def test_arch_cycle_jumps_at_both_folds():
     for j in (up, down):
         assert j["type"] == "fold" and j["negative_after"] == 0
         assert j["potential_after"] < j["potential_before"]
-    assert prob.pressure.value <= -1.0 and float(prob.state.vector.getArray()[0]) < 0
+    assert prob.pressure.value <= -1.0 and float(compat.petsc_vec(prob.state).getArray()[0]) < 0
     cont.destroy()

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from fem_shells import compat
 from fem_shells.analyses.path import PathTracer, ShellPathProblem
 from fem_shells.mesh import sphere_mesh
 from fem_shells.physics import theory
@@ -78,13 +79,13 @@ def test_inertia_matches_slepc_dense_count():
     while pts[-1].negative_pressure == 0 and len(pts) < 40:
         pts.append(cont.step())
     assert pts[0].negative_pressure == 0 and pts[-1].negative_pressure > 0
-    for pt, state in ((pts[0], None), (pts[-1], model.state.vector.copy())):
+    for pt, state in ((pts[0], None), (pts[-1], compat.petsc_vec(model.state).copy())):
         if state is None:
-            model.state.vector.set(0.0)
+            compat.petsc_vec(model.state).set(0.0)
             model.state.x.scatter_forward()
             model.pressure.value = 0.0
         else:
-            state.copy(model.state.vector)
+            state.copy(compat.petsc_vec(model.state))
             model.state.x.scatter_forward()
             model.pressure.value = pt.pressure
         neg, zero, _ = cont._inertia()

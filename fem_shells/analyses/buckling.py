@@ -32,6 +32,7 @@ import dolfinx
 import dolfinx.fem
 import dolfinx.fem.petsc
 
+from fem_shells import compat
 from fem_shells.analyses.modes import HarmonicProjector, group_multiplets
 from fem_shells.solvers.buckling import generalized_eigen, ldlt_solve, lowest_tangent_eigenvalues
 from fem_shells.solvers.errors import SolverError
@@ -74,19 +75,19 @@ def _dK_dp_central_difference(model, z, fd_strain):
     B = -[K(+) - K(-)]/(2ε) and g' = [g(+) - g(-)]/(2ε) = V''(w0) z, g = dV/dw."""
     from mpi4py import MPI
 
-    x0 = model.state.vector.copy()
+    x0 = compat.petsc_vec(model.state).copy()
     p0 = float(model.pressure.value)
     zmax = model.comm.allreduce(float(np.max(np.abs(z.x.array))) if z.x.array.size else 0.0, op=MPI.MAX)
     eps = fd_strain * model.params.radius / max(zmax, 1e-300)
     mats, dvs = [], []
     for s in (+1.0, -1.0):
-        x0.copy(model.state.vector)
-        model.state.vector.axpy(s * eps, z.vector)
+        x0.copy(compat.petsc_vec(model.state))
+        compat.petsc_vec(model.state).axpy(s * eps, compat.petsc_vec(z))
         model.state.x.scatter_forward()
         model.pressure.value = p0 + s * eps
         mats.append(model.assemble_jacobian())
         dvs.append(model.assemble_dvolume())
-    x0.copy(model.state.vector)
+    x0.copy(compat.petsc_vec(model.state))
     model.state.x.scatter_forward()
     model.pressure.value = p0
     x0.destroy()
@@ -214,7 +215,7 @@ def _restrict(v, K):
 def _displacement(model, vec, rigid):
     """The displacement part of a state vector, its rigid motion removed."""
     w = dolfinx.fem.Function(model.space)
-    vec.copy(w.vector)
+    vec.copy(compat.petsc_vec(w))
     w.x.scatter_forward()
     u = w.sub(0).collapse() if model.has_bending else w
     rigid(u)
@@ -276,10 +277,10 @@ def _rotate_to_pure_l(cluster, vectors, dps, displacements, powers, K, B, proj, 
 
 def _output_function(mesh, u):
     """u (P2 vector) in a vector space of the geometry degree (XDMF writes those)."""
-    deg = mesh.geometry.cmap.degree
-    if u.function_space.ufl_element().degree() == deg:
+    deg = compat.geometry_degree(mesh)
+    if compat.element_degree(u.function_space) == deg:
         return u
-    V = dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", deg), dim=3)
+    V = compat.lagrange_space(mesh, deg, 3)
     out = dolfinx.fem.Function(V, name=u.name)
     out.interpolate(u)
     return out
@@ -366,11 +367,11 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     K = model.assemble_jacobian()
     rhs = model.assemble_dvolume()
     rhs.scale(-1.0)
-    inertia = ldlt_solve(K, rhs, z.vector, petsc_options, prefix="fem_shells_buckling_path_")
+    inertia = ldlt_solve(K, rhs, compat.petsc_vec(z), petsc_options, prefix="fem_shells_buckling_path_")
     z.x.scatter_forward()
     n_sigma = _moment_dofs(model)
     dV = model.assemble_dvolume()
-    dV_dp = dV.dot(z.vector)           # gᵀz = dV/dp along the path
+    dV_dp = dV.dot(compat.petsc_vec(z))           # gᵀz = dV/dp along the path
     negative = inertia[0] - n_sigma     # Haynsworth: K_σσ < 0 holds n_σ of K's negative pivots
     if control == "volume":             # on gᵀx = 0: one fewer when gᵀK⁻¹g < 0, i.e. gᵀz > 0
         negative -= int(dV_dp > 0)
@@ -517,7 +518,7 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
     """
     from fem_shells.solvers.newton import solve_equilibrium
 
-    x_start = model.state.vector.copy()
+    x_start = compat.petsc_vec(model.state).copy()
     p_start = float(model.pressure.value)
     v0 = model.reference_volume
     history, points, p_fail = [], [], None
@@ -589,7 +590,7 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
                                   above_pressure=0.0, target=0.0, **kw)
     finally:
         if restore:
-            x_start.copy(model.state.vector)
+            x_start.copy(compat.petsc_vec(model.state))
             model.state.x.scatter_forward()
             model.pressure.value = p_start
         x_start.destroy()

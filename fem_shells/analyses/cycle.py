@@ -21,6 +21,7 @@ through callbacks, so tests pose it on a problem with an exact answer.
 """
 from __future__ import annotations
 
+from fem_shells import compat
 from fem_shells.solvers.descent import descend
 from fem_shells.solvers.errors import SolverError
 
@@ -39,7 +40,6 @@ def run_cycle(cont, p_max, p_min=0.0, amplitude=0.02, emit=None, on_critical=Non
     landing state); admissible(volume_ratio) -> bool refuses landings (the shell: V > 0).  Returns {"jumps": [...], "upper_jump_pressure", "lower_jump_pressure",
     "hysteresis"}."""
     prob = cont.p
-    v0 = cont.v0
     jumps = []
     steps = 0
     for leg, (direction, target) in enumerate(((+1.0, p_max), (-1.0, p_min))):
@@ -84,7 +84,7 @@ def _jump(cont, prob, cp, state, directions, amplitude, entry, petsc_options, ad
     """Perturb the critical ``state`` along each direction (± for bifurcations) and relax; the
     first landing that is stable, lowers Π and leaves the critical state is taken."""
     p = cp.pressure
-    x = prob.state.vector
+    x = compat.petsc_vec(prob.state)
     prob.pressure.value = p
     state.copy(x)
     cont._ghosts()

@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+from fem_shells import compat
 from fem_shells.solvers.continuation import ArcLengthContinuation, PathPoint
 from fem_shells.solvers.errors import SolverError
 
@@ -76,7 +77,7 @@ class ShellPathProblem:
         self.radius = model.params.radius
 
     def arc_weight(self):
-        v = self.state.vector.duplicate()
+        v = compat.petsc_vec(self.state).duplicate()
         v.set(0.0)
         v.getArray()[self.u_owned] = 1.0 / (self._nodes * self.radius**2)
         return v
@@ -90,7 +91,7 @@ class ShellPathProblem:
 
         Wu, Vu, umap = self.model.u_space
         f = dolfinx.fem.Function(self.model.space)
-        vec.copy(f.vector)
+        vec.copy(compat.petsc_vec(f))
         f.x.scatter_forward()
         g = dolfinx.fem.Function(Vu)
         g.x.array[:] = f.x.array[umap]

@@ -3,7 +3,7 @@
 The solver knows nothing of shells.  It needs a problem object like
 :mod:`fem_shells.solvers.newton`'s:
 
-    state.vector (PETSc Vec of the unknowns w), pressure (object with .value: p),
+    compat.petsc_vec(state) (PETSc Vec of the unknowns w), pressure (object with .value: p),
     assemble_residual(b), assemble_jacobian(A), assemble_dvolume(b) (= dR/dp),
     volume(), energies() (dict of floats), reference_volume, comm,
 
@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from petsc4py import PETSc
 
+from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.linear import LinearSolver
 
@@ -159,7 +160,7 @@ class ArcLengthContinuation:
         self.target_iterations, self.max_cutbacks = int(target_iterations), int(max_cutbacks)
         self.augmented = augmented
         self.saddle = int(getattr(problem, "saddle_negatives", 0))
-        x = problem.state.vector
+        x = compat.petsc_vec(problem.state)
         self.layout = _Layout(x, self.comm)
         self.J = problem.assemble_jacobian()
         self.R = problem.assemble_residual()
@@ -226,7 +227,7 @@ class ArcLengthContinuation:
         self.snes = snes
 
     def _set_point(self, X):
-        p = self.layout.split(X, self.p.state.vector)
+        p = self.layout.split(X, compat.petsc_vec(self.p.state))
         self._ghosts()
         self.p.pressure.value = p
         return p
@@ -240,7 +241,7 @@ class ArcLengthContinuation:
     def _snes_function(self, snes, X, F):
         p = self._set_point(X)
         self.p.assemble_residual(self.R)
-        self._u1.waxpy(-1.0, self.w0, self.p.state.vector)
+        self._u1.waxpy(-1.0, self.w0, compat.petsc_vec(self.p.state))
         arc = self.cw.dot(self._u1) + self.cp * (p - self.p0) - self.ds_target
         self.layout.join(self.R, arc, F)
 
@@ -422,7 +423,7 @@ class ArcLengthContinuation:
         return its
 
     def _restore_last(self):
-        self.w0.copy(self.p.state.vector)
+        self.w0.copy(compat.petsc_vec(self.p.state))
         self._ghosts()
         self.p.pressure.value = self.p0
 
@@ -430,7 +431,7 @@ class ArcLengthContinuation:
     def start(self, direction=+1.0, its=0) -> PathPoint:
         """The current state (an equilibrium) as the first point; the initial tangent is the
         one with sign(dp/ds) = ``direction``."""
-        self.p.state.vector.copy(self.w0)
+        compat.petsc_vec(self.p.state).copy(self.w0)
         self.p0 = float(self.p.pressure.value)
         self._u1.set(0.0)
         self._tangent(self._u1, direction * self.ps)
@@ -460,7 +461,7 @@ class ArcLengthContinuation:
     def _accept(self, ds, its):
         """Make the corrected state the new point: secant-oriented tangent, stability."""
         self._keep_previous()
-        x = self.p.state.vector
+        x = compat.petsc_vec(self.p.state)
         p = float(self.p.pressure.value)
         # secant direction (X - X_k)/|X - X_k| orients the new tangent
         sec_w = x.copy()
@@ -565,15 +566,15 @@ class ArcLengthContinuation:
                 if pt.negative(self.control) == n_a:
                     a, pa = m, pt
                     state_a.destroy()
-                    state_a = self.p.state.vector.copy()
+                    state_a = compat.petsc_vec(self.p.state).copy()
                 else:
                     b, best = m, (m, pt)
                     state_b.destroy()
-                    state_b = self.p.state.vector.copy()
+                    state_b = compat.petsc_vec(self.p.state).copy()
         sigma, pt = best
         if sigma != current:     # leave the state at the reported point
             _, pt = self._at(sigma)
-        state, tangent = self.p.state.vector.copy(), self.tw.copy()
+        state, tangent = compat.petsc_vec(self.p.state).copy(), self.tw.copy()
         tp = self.tp
         if kind == "bifurcation":
             # the bracket ends are regular points; the eigenvalue of J crossing 0 is linear in
@@ -601,7 +602,7 @@ class ArcLengthContinuation:
         from slepc4py import SLEPc
 
         snap = self._snapshot()
-        state.copy(self.p.state.vector)
+        state.copy(compat.petsc_vec(self.p.state))
         self._ghosts()
         self.p.assemble_jacobian(self.J)
         eps = SLEPc.EPS().create(self.comm)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 
+from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.linear import LinearSolver
 
@@ -26,7 +27,7 @@ def descend(problem, weight, tau=1e-2, max_step=0.05, atol=1e-12, max_it=400, pe
 
     ``weight``: PETSc Vec (M's diagonal); converged when ‖R‖ <= ``atol``; raises
     SolverError (state left where it stopped)."""
-    x = problem.state.vector
+    x = compat.petsc_vec(problem.state)
     ghosts = ghosts or (lambda: problem.state.x.scatter_forward())
     J = problem.assemble_jacobian()
     R = problem.assemble_residual()
