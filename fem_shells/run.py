@@ -44,13 +44,7 @@ def _refuse_unsupported(scene: Scene) -> None:
 
 
 def shell_parameters(scene: Scene):
-    from fem_shells.physics.shell import ShellParameters
-
-    s = scene["shell"]
-    return ShellParameters(radius=s["radius"], young=s["young"], poisson=s["poisson"], bending=scene.bending,
-                           rest_curvature=s["rest_curvature"],
-                           rest_mean_curvature=s["rest_mean_curvature"] or None,
-                           bending_model=s["bending_model"])
+    return scene.parameters()
 
 
 def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
@@ -60,7 +54,7 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
 
     m = scene["mesh"]
     sites = [d.position for d in scene.disclinations()]
-    mesh = sphere_mesh(scene["shell"]["radius"], m["size"], m["degree"], refine_points=sites,
+    mesh = sphere_mesh(scene["shell"]["radius"], scene.mesh_size, m["degree"], refine_points=sites,
                        core_size=scene.core_size if sites else None, comm=comm)
     return ShellModel(mesh, shell_parameters(scene), quadrature_degree=m["quadrature_degree"] or None,
                       element_degree=m["degree"])

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from fem_shells.physics import defects as _defects
+from fem_shells.physics.parameters import POISSON_RANGE, ShellParameters
 
 
 class SceneError(ValueError):
@@ -64,7 +65,8 @@ SCHEMA: dict[str, list[Field]] = {
     "shell": [
         Field("radius", NUMBER, 1.0, "length", "R, radius of the reference sphere", low=0.0),
         Field("young", NUMBER, 1.0e4, "force/length", "Y, 2D Young's modulus (Y = E h)", low=0.0),
-        Field("poisson", NUMBER, 1.0 / 3.0, "1", "ν, Poisson ratio, in (−1, 1/2)", low=-1.0, high=0.5),
+        Field("poisson", NUMBER, 1.0 / 3.0, "1", "ν, Poisson ratio, in (−1, 1/2)", low=POISSON_RANGE[0],
+              high=POISSON_RANGE[1]),
         Field("bending", NUMBER, 1.0, "energy", "κ, bending rigidity E h³/12(1−ν²); give this or fvk", low=0.0),
         Field("fvk", NUMBER, 0.0, "1", "γ = Y R²/κ, Föppl–von Kármán number; sets κ when given (0: use bending)", at_least=0),
         Field("rest_curvature", str, "sphere", "-", "rest curvature b̄: 'sphere' (stress-free) or 'flat' (b̄ = 0)",
@@ -79,7 +81,9 @@ SCHEMA: dict[str, list[Field]] = {
         Field("sites", list, [], "-", "custom layout: list of {position = [x, y, z], charge = q}"),
     ],
     "mesh": [
-        Field("size", NUMBER, 0.2, "length", "global element size h (at most R)", low=0.0),
+        Field("size", (float, str), 0.2, "length",
+              "global element size h (at most R), or \"auto\": min(R/5, λ_c/6), λ_c = 2πR γ^(−1/4) "
+              "(6 elements per critical wavelength)", low=0.0),
         Field("degree", int, 2, "1", "geometry and displacement degree k: [Pk]³ × HHJ(k−1) on Pk geometry (1 or 2)", choices=(1, 2)),
         Field("core_size", NUMBER, 0.0, "length", "element size at defect cores (0: core/2)", at_least=0),
         Field("quadrature_degree", int, 0, "1", "quadrature degree of the shell forms (0: the model's default)",
@@ -90,8 +94,11 @@ SCHEMA: dict[str, list[Field]] = {
               choices=("pressure", "volume")),
     ],
     "solver": [
-        Field("rtol", NUMBER, 1e-10, "1", "Newton: residual tolerance relative to max(‖R₀‖, |p|·‖dV/dw‖) of each load step", low=0.0),
-        Field("atol", NUMBER, 1e-12, "energy/length", "Newton: absolute residual norm", low=0.0),
+        Field("rtol", NUMBER, 1e-10, "1", "Newton: residual tolerance relative to the pressure load at the "
+              "shell's scale, max(|p|, p_c)·‖dV/du‖ (displacement rows; moment rows apart, weighted by κ/R)",
+              low=0.0),
+        Field("atol", NUMBER, 0.0, "force", "Newton: absolute floor added to the residual tolerance (0: none, "
+              "the test is scale-free)", at_least=0.0),
         Field("max_iterations", int, 30, "1", "Newton iterations per load step", low=0),
     ],
     "output": [
@@ -113,6 +120,12 @@ SCHEMA: dict[str, list[Field]] = {
               choices=("surface", "vertex")),
     ],
 }
+#: mesh.size = "auto": elements per critical wavelength λ_c = 2πR γ^(-1/4)
+AUTO_ELEMENTS_PER_WAVELENGTH = 6
+#: fewer elements per λ_c than this under [analysis.buckling] is warned about
+MIN_ELEMENTS_PER_WAVELENGTH = 4
+#: fewer elements across a defect core (a / core_size) than this is warned about
+MIN_ELEMENTS_PER_CORE = 2
 ALWAYS = ("shell", "defects", "mesh", "load", "solver", "output")
 ANALYSES = tuple(s for s in SCHEMA if s.startswith("analysis."))
 
@@ -136,22 +149,47 @@ class Scene:
         s = self.data["shell"]
         return s["young"] * s["radius"] ** 2 / s["fvk"] if s["fvk"] > 0 else s["bending"]
 
-    def derived(self) -> dict:
-        """γ, h, h/R, p_c = 4√(κY)/R², l_c with l_c(l_c+1) = √γ, H0."""
+    def parameters(self) -> ShellParameters:
+        """The shell's :class:`~fem_shells.physics.parameters.ShellParameters`."""
         s = self.data["shell"]
-        R, Y, nu, kappa = s["radius"], s["young"], s["poisson"], self.bending
-        fvk = Y * R**2 / kappa
-        h = math.sqrt(12 * (1 - nu**2) * kappa / Y)
-        return {
-            "bending": kappa,
-            "fvk": fvk,
-            "thickness": h,
-            "aspect_ratio": h / R,
-            "p_c_classical": 4 * math.sqrt(kappa * Y) / R**2,
-            "l_c": (math.sqrt(1 + 4 * math.sqrt(fvk)) - 1) / 2,
-            "rest_mean_curvature": s["rest_mean_curvature"] or 1 / R,
-            "lattice_ratio": R / self.data["defects"]["core"],
-        }
+        return ShellParameters(radius=s["radius"], young=s["young"], poisson=s["poisson"], bending=self.bending,
+                               rest_curvature=s["rest_curvature"],
+                               rest_mean_curvature=s["rest_mean_curvature"] or None,
+                               bending_model=s["bending_model"])
+
+    def derived(self) -> dict:
+        """γ, h, h/R, p_c = 4√(κY)/R², l_c with l_c(l_c+1) = √γ, H0 (from ShellParameters), R/a."""
+        return {**self.parameters().derived(),
+                "lattice_ratio": self.data["shell"]["radius"] / self.data["defects"]["core"]}
+
+    @property
+    def mesh_size(self) -> float:
+        """Global element size: mesh.size, or for "auto" min(R/5, λ_c/AUTO_ELEMENTS_PER_WAVELENGTH)."""
+        size = self.data["mesh"]["size"]
+        if size != "auto":
+            return size
+        par = self.parameters()
+        return min(par.radius / 5, par.critical_wavelength / AUTO_ELEMENTS_PER_WAVELENGTH)
+
+    def resolution_warnings(self) -> list:
+        """Why the mesh may not resolve what the scene asks (empty when it does)."""
+        out = []
+        par, h = self.parameters(), self.mesh_size
+        per_wave = par.critical_wavelength / h
+        if self.asks("buckling") and per_wave < MIN_ELEMENTS_PER_WAVELENGTH:
+            out.append(f"mesh.size = {h:.4g}: {per_wave:.2g} elements per critical wavelength "
+                       f"λ_c = 2πR γ^(-1/4) = {par.critical_wavelength:.4g} (fewer than "
+                       f"{MIN_ELEMENTS_PER_WAVELENGTH}): buckling modes near l_c = {par.critical_l:.3g} are "
+                       f"not resolved; use mesh.size <= {par.critical_wavelength / AUTO_ELEMENTS_PER_WAVELENGTH:.3g} "
+                       "or \"auto\"")
+        if self.disclinations():
+            a = self.data["defects"]["core"]
+            across = a / self.core_size
+            if across < MIN_ELEMENTS_PER_CORE:
+                out.append(f"mesh.core_size = {self.core_size:.4g}: {across:.2g} elements across a defect core "
+                           f"a = {a:.4g} (fewer than {MIN_ELEMENTS_PER_CORE}); use mesh.core_size <= "
+                           f"{a / MIN_ELEMENTS_PER_CORE:.3g}")
+        return out
 
     def disclinations(self) -> list:
         d = self.data["defects"]
@@ -159,8 +197,12 @@ class Scene:
 
     @property
     def core_size(self) -> float:
+        """mesh.core_size, or a/2 (for mesh.size = "auto" at most the global size)."""
         m = self.data["mesh"]
-        return m["core_size"] or self.data["defects"]["core"] / 2
+        if m["core_size"]:
+            return m["core_size"]
+        half_core = self.data["defects"]["core"] / 2
+        return min(half_core, self.mesh_size) if m["size"] == "auto" else half_core
 
 
 def _parse_value(text: str) -> Any:
@@ -222,7 +264,9 @@ def _check_consistency(scene: Scene, given: dict) -> None:
     shell, mesh, load = scene["shell"], scene["mesh"], scene["load"]
     if "bending" in given.get("shell", {}) and "fvk" in given.get("shell", {}):
         raise SceneError("shell.bending and shell.fvk: give one of them, not both (fvk sets κ = Y R²/γ)")
-    if mesh["size"] > shell["radius"]:
+    if isinstance(mesh["size"], str) and mesh["size"] != "auto":
+        raise SceneError(f"mesh.size: expected a number or \"auto\", got {mesh['size']!r}")
+    if scene.mesh_size > shell["radius"]:
         raise SceneError(f"mesh.size: {mesh['size']} is larger than shell.radius {shell['radius']}; "
                          "use a size of at most R (R/5 or less for accuracy)")
     _check_defects(scene, given.get("defects", {}))
@@ -269,8 +313,8 @@ def _check_defects(scene: Scene, given: dict) -> None:
         if gap < 2 * a:
             raise SceneError(f"defects.core: two defects are {gap:.4g} apart, closer than two cores "
                              f"(2a = {2 * a:.4g}); move them apart or use a smaller core")
-        if scene.core_size > scene["mesh"]["size"]:
-            raise SceneError(f"mesh.core_size: {scene.core_size:g} exceeds mesh.size {scene['mesh']['size']:g}")
+        if scene.core_size > scene.mesh_size:
+            raise SceneError(f"mesh.core_size: {scene.core_size:g} exceeds mesh.size {scene.mesh_size:g}")
 
 
 def load_scene(path: str | Path | None, overrides=()) -> Scene:

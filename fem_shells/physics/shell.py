@@ -35,6 +35,7 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 
 from fem_shells import compat
+from fem_shells.physics.parameters import ShellParameters  # noqa: F401 (re-export)
 
 compat.patch_ffcx_hessian()
 compat.patch_ufl_mixed_hessian()
@@ -46,61 +47,7 @@ DEFAULT_QUADRATURE_DEGREE = 4
 # ---------------------------------------------------------------------------
 # parameters
 # ---------------------------------------------------------------------------
-@dataclass
-class ShellParameters:
-    """Material and geometry of the shell.
-
-    radius: reference sphere radius R; young: 2D Young's modulus Y (force/length);
-    poisson: nu; bending: bending rigidity kappa = E h^3 / (12 (1 - nu^2));
-    rest_curvature: "sphere" (bbar = H0 R x discrete curvature of the
-    reference, H0 = rest_mean_curvature or 1/R) or "flat" (bbar = 0);
-    bending_model: "koiter" (HHJ mixed) or "none" (pure membrane).
-    """
-
-    radius: float = 1.0
-    young: float = 1.0
-    poisson: float = 1.0 / 3.0
-    bending: float = 1.0e-4
-    rest_curvature: str = "sphere"
-    rest_mean_curvature: float | None = None
-    bending_model: str = "koiter"
-
-    def __post_init__(self):
-        if self.rest_curvature not in ("sphere", "flat"):
-            raise ValueError(f"rest_curvature must be 'sphere' or 'flat', got {self.rest_curvature!r}")
-        if self.bending_model not in ("koiter", "none"):
-            raise ValueError(f"bending_model must be 'koiter' or 'none', got {self.bending_model!r}")
-        if not (-1.0 < self.poisson < 1.0):
-            raise ValueError(f"poisson must lie in (-1, 1), got {self.poisson}")
-        if self.radius <= 0 or self.young <= 0 or self.bending < 0:
-            raise ValueError("radius and young must be > 0, bending >= 0")
-
-    @classmethod
-    def from_gamma(cls, gamma: float, radius: float = 1.0, young: float = 1.0, **kw):
-        """Parameters with Föppl–von Kármán number gamma = Y R^2 / kappa."""
-        return cls(radius=radius, young=young, bending=young * radius**2 / gamma, **kw)
-
-    @property
-    def gamma(self) -> float:
-        return self.young * self.radius**2 / self.bending if self.bending > 0 else math.inf
-
-    @property
-    def critical_pressure(self) -> float:
-        """Classical buckling pressure p_c = 4 sqrt(kappa Y) / R^2."""
-        return 4.0 * math.sqrt(self.bending * self.young) / self.radius**2
-
-    @property
-    def thickness(self) -> float:
-        """h = sqrt(12 (1 - nu^2) kappa / Y)."""
-        return math.sqrt(12.0 * (1.0 - self.poisson**2) * self.bending / self.young)
-
-    @property
-    def curvature_factor(self) -> float:
-        """c = H0 R: bbar = c x (discrete reference curvature) for 'sphere', 0 for 'flat'."""
-        if self.rest_curvature == "flat":
-            return 0.0
-        h0 = self.rest_mean_curvature if self.rest_mean_curvature is not None else 1.0 / self.radius
-        return h0 * self.radius
+# (defined in physics/parameters.py, dolfinx-free; re-exported here)
 
 
 # ---------------------------------------------------------------------------
@@ -469,6 +416,29 @@ class ShellModel:
         dolfinx.fem.petsc.assemble_matrix(A, form, bcs)
         A.assemble()
         return A
+
+    def residual_blocks(self):
+        """Rows of the residual measured apart, each with its scale-free reference norm.
+
+        [("u", owned displacement rows, f_ref), ("sigma", owned moment rows, f_ref R²/κ)]:
+        f_ref = p_s ‖dV/du‖ (force) with p_s = max(|p|, p_c) (Y/R for a membrane) is the
+        norm of the pressure load at the shell's own pressure scale; the σ rows (units of
+        length) are weighted by the moment of the rest curvature, κ/R, so that both
+        blocks compare energies.  Independent of the units of Y, κ and R.
+        """
+        nown = self.space.dofmap.index_map.size_local * self.space.dofmap.index_map_bs
+        umap = self.u_space[2]
+        u_rows = np.sort(umap[umap < nown]).astype(np.int32)
+        g = self.assemble_dvolume()
+        p_s = max(abs(float(self.pressure.value)), self.params.pressure_scale)
+        f_ref = p_s * math.sqrt(self.comm.allreduce(float(np.sum(g.array[u_rows] ** 2)), op=MPI.SUM))
+        g.destroy()
+        blocks = [("u", u_rows, f_ref)]
+        if self.has_bending:
+            sigma_rows = np.setdiff1d(np.arange(nown, dtype=np.int32), u_rows)
+            R = self.params.radius
+            blocks.append(("sigma", sigma_rows, f_ref * R**2 / self.params.bending))
+        return blocks
 
     def u_bcs(self):
         """Homogeneous BCs on every displacement dof (used to solve for sigma at fixed u)."""

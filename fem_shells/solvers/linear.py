@@ -38,7 +38,7 @@ class LinearSolver:
         self.ksp.setOperators(A)
         self.ksp.setFromOptions()
         pc = self.ksp.getPC()
-        if pc.getType() == "lu" and pc.getFactorSolverType() == "mumps":
+        if pc.getType() in ("lu", "cholesky") and pc.getFactorSolverType() == "mumps":
             # saddle-point (HHJ) systems are indefinite: allow delayed pivoting / null pivots
             pc.setFactorSetUpSolverType()
             F = pc.getFactorMatrix()
@@ -49,11 +49,24 @@ class LinearSolver:
         self.ksp.setOperators(A)
 
     def solve(self, b, x):
+        """x = A⁻¹ b; SolverError when the KSP fails or MUMPS met null pivots (singular A)."""
         self.ksp.solve(b, x)
         reason = self.ksp.getConvergedReason()
         if reason < 0:
             raise SolverError(f"linear solve failed (KSP reason {reason})")
+        null_pivots = self.null_pivots()
+        if null_pivots:
+            raise SolverError(f"singular matrix: MUMPS found {null_pivots} null pivot(s) (INFOG(28), "
+                              "null pivot detection ICNTL(24) = 1); the tangent has a zero mode "
+                              "(a critical point, or an unpinned rigid mode)")
         return x
+
+    def null_pivots(self) -> int:
+        """MUMPS INFOG(28) of the last factorisation: null pivots found (0 for other solvers)."""
+        pc = self.ksp.getPC()
+        if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
+            return 0
+        return int(pc.getFactorMatrix().getMumpsInfog(28))
 
     def destroy(self):
         self.ksp.destroy()

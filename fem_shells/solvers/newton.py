@@ -17,7 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from petsc4py import PETSc
+import numpy as np
+from mpi4py import MPI
 
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.linear import LinearSolver
@@ -25,7 +26,8 @@ from fem_shells.solvers.linear import LinearSolver
 
 @dataclass
 class EquilibriumResult:
-    converged: bool
+    """A converged equilibrium (a failed solve raises SolverError instead)."""
+
     pressure: float
     volume: float
     volume_ratio: float
@@ -38,14 +40,22 @@ class EquilibriumResult:
 class NewtonSolver:
     """Newton iteration for one load value, pressure or volume control.
 
-    Converged when ||R|| <= atol + rtol * r_ref AND ||dw||_inf <= stol * (1 + ||w||_inf)
-    (r_ref = max(||R_0||, |p| ||dV||): the larger of the initial residual and the norm
-    of the load vector, p the prescribed pressure, or under volume control the
-    multiplier on entry, both fixed at the start of the solve);
-    backtracking line search on ||R|| (halving up to ``max_halvings`` times).
+    Scale-free convergence test (the same for any units of the problem): the residual
+    rows come in blocks (``problem.residual_blocks()``: name, owned rows, reference
+    norm f_b, fixed at the start of the solve; for a shell "u" with f_u = the norm of
+    the pressure load at the shell's pressure scale, and "sigma" measured apart), and
+
+        ‖R_b‖ <= atol + rtol f_b  for every block,  |V − V*| <= 1e-12 V0,
+        ‖dw_u‖_inf <= stol (‖w_u‖_inf + L),  L = V0^(1/3)
+
+    (the increment on the "u" rows; at iteration 0 the residual test alone).  A
+    problem without ``residual_blocks`` is one block with f = max(1, |p|) ‖dV‖.
+    Backtracking line search on Σ_b ‖R_b‖/f_b + |V − V*|/V0 (halving up to
+    ``max_halvings`` times).  History records per iteration: ``residual`` (‖R‖),
+    ``residual_<block>`` (‖R_b‖/f_b), ``volume_error``, ``pressure``, ``increment``.
     """
 
-    def __init__(self, problem, petsc_options=None, prefix=None, rtol=1e-10, atol=1e-12, stol=1e-9,
+    def __init__(self, problem, petsc_options=None, prefix=None, rtol=1e-10, atol=0.0, stol=1e-9,
                  max_it=25, max_halvings=6):
         self.p = problem
         self.rtol, self.atol, self.stol = rtol, atol, stol
@@ -66,17 +76,26 @@ class NewtonSolver:
     def _x(self):
         return self.p.state.vector
 
-    def _set_state(self, vec):
-        vec.copy(self._x())
-        self.p.state.x.scatter_forward()
+    def _blocks(self):
+        if hasattr(self.p, "residual_blocks"):
+            return self.p.residual_blocks()
+        rows = np.arange(self.b.getLocalSize(), dtype=np.int32)
+        return [("all", rows, max(1.0, abs(float(self.p.pressure.value))) * self.dV.norm())]
 
-    def _residual_norm(self, target_volume):
+    def _block_norms(self, vec, blocks):
+        a = vec.array_r
+        local = [float(np.sum(a[rows] ** 2)) for _, rows, _ in blocks]
+        return [math.sqrt(v) for v in self.p.comm.allreduce(np.array(local), op=MPI.SUM)]
+
+    def _max_on(self, vec, rows):
+        a = vec.array_r
+        return self.p.comm.allreduce(float(np.abs(a[rows]).max()) if len(rows) else 0.0, op=MPI.MAX)
+
+    def _residual_norms(self, target_volume, blocks):
         self.p.assemble_residual(self.b)
-        r = self.b.norm()
-        g = 0.0
-        if target_volume is not None:
-            g = self.p.volume() - target_volume
-        return r, g
+        norms = self._block_norms(self.b, blocks)
+        g = self.p.volume() - target_volume if target_volume is not None else 0.0
+        return norms, g
 
     def solve(self, pressure=None, target_volume=None, log=None):
         """Solve at fixed ``pressure`` (pressure control) or with V = ``target_volume``
@@ -92,22 +111,34 @@ class NewtonSolver:
             prob.pressure.value = pressure
         history = []
         prob.assemble_dvolume(self.dV)
-        r, g = self._residual_norm(target_volume)
+        blocks = self._blocks()
+        refs = [max(f, 1e-300) for _, _, f in blocks]
+        u_rows = blocks[0][1]
         vscale = max(abs(prob.reference_volume), 1e-300)
-        r_ref = max(r, abs(float(prob.pressure.value)) * self.dV.norm(), 1e-300)
+        length = vscale ** (1.0 / 3.0)
+        norms, g = self._residual_norms(target_volume, blocks)
+
+        def merit(norms, g):
+            return sum(n / f for n, f in zip(norms, refs)) + abs(g) / vscale
+
+        def residual_small(norms, g):
+            return (all(n <= self.atol + self.rtol * f for n, f in zip(norms, refs))
+                    and abs(g) <= 1e-12 * vscale)
+
         inc = math.inf
+        reason = "iteration limit reached"
         try:
             for it in range(self.max_it + 1):
-                rec = {"iteration": it, "residual": r, "volume_error": g / vscale,
-                       "pressure": float(prob.pressure.value), "increment": inc}
+                rec = {"iteration": it, "residual": math.sqrt(sum(n * n for n in norms)),
+                       "volume_error": g / vscale, "pressure": float(prob.pressure.value), "increment": inc}
+                rec.update({f"residual_{name}": n / f for (name, _, _), n, f in zip(blocks, norms, refs)})
                 history.append(rec)
                 if log:
                     log(rec)
-                if not all(math.isfinite(v) for v in (r, g)):
+                if not all(math.isfinite(v) for v in (*norms, g)):
+                    reason = "residual is not finite"
                     break
-                small_r = r <= self.atol + self.rtol * r_ref and abs(g) <= 1e-12 * vscale
-                if small_r and (it == 0 and r <= self.atol or
-                                inc <= self.stol * (1.0 + x.norm(PETSc.NormType.NORM_INFINITY))):
+                if residual_small(norms, g) and (it == 0 or inc <= self.stol * (self._max_on(x, u_rows) + length)):
                     return it, history
                 if it == self.max_it:
                     break
@@ -124,7 +155,7 @@ class NewtonSolver:
                     self.dw.axpy(dp, self.z)
                 x.copy(self.w0)
                 p0 = float(prob.pressure.value)
-                merit_old = r + abs(g) / vscale * r_ref
+                merit_old = merit(norms, g)
                 alpha = 1.0
                 for _ in range(self.max_halvings + 1):
                     self.w0.copy(x)
@@ -132,10 +163,10 @@ class NewtonSolver:
                     prob.state.x.scatter_forward()
                     if vol_ctrl:
                         prob.pressure.value = p0 + alpha * dp
-                    r_new, g_new = self._residual_norm(target_volume)
-                    merit_new = r_new + abs(g_new) / vscale * r_ref
+                    norms_new, g_new = self._residual_norms(target_volume, blocks)
+                    merit_new = merit(norms_new, g_new)
                     if math.isfinite(merit_new) and (merit_new <= (1 - 1e-4 * alpha) * merit_old
-                                                     or r_new <= self.atol + self.rtol * r_ref):
+                                                     or residual_small(norms_new, g_new)):
                         break
                     alpha *= 0.5
                 else:
@@ -146,22 +177,23 @@ class NewtonSolver:
                     prob.state.x.scatter_forward()
                     if vol_ctrl:
                         prob.pressure.value = p0 + dp
-                    r_new, g_new = self._residual_norm(target_volume)
+                    norms_new, g_new = self._residual_norms(target_volume, blocks)
                     alpha = 1.0
                 rec["step_length"] = alpha
-                inc = alpha * self.dw.norm(PETSc.NormType.NORM_INFINITY)
-                r, g = r_new, g_new
+                inc = alpha * self._max_on(self.dw, u_rows)
+                norms, g = norms_new, g_new
         except SolverError as e:
             history.append({"error": str(e)})
+            reason = str(e)
         w_entry.copy(x)
         prob.state.x.scatter_forward()
         prob.pressure.value = p_entry
         w_entry.destroy()
-        raise SolverError("Newton did not converge", history=history)
+        raise SolverError(f"Newton did not converge ({reason})", history=history)
 
 
 def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_options=None,
-                      options_prefix=None, progress=None, max_cutbacks=6, rtol=1e-10, atol=1e-12,
+                      options_prefix=None, progress=None, max_cutbacks=6, rtol=1e-10, atol=0.0,
                       stol=1e-9, max_it=25) -> EquilibriumResult:
     """Equilibrium of ``model`` under pressure control (``pressure``) or volume control
     (``volume_ratio`` = V*/V0, V0 = model.reference_volume).
@@ -225,5 +257,5 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
     finally:
         newton.destroy()
     vol = model.volume()
-    return EquilibriumResult(True, float(model.pressure.value), vol, vol / v0, model.energies(),
+    return EquilibriumResult(float(model.pressure.value), vol, vol / v0, model.energies(),
                              total_it, step, history)
