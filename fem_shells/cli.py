@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from fem_shells.scene import SceneError, load_scene, schema_markdown, to_toml
@@ -107,6 +108,12 @@ def main(argv: list[str] | None = None) -> int:
     except (SceneError, FileNotFoundError) as err:
         print(f"fem-shells: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Exception as err:  # noqa: BLE001 (a failure outside any stage: one line, no traceback)
+        if os.environ.get("FEM_SHELLS_TRACEBACK"):
+            raise
+        print(f"fem-shells: failed: {type(err).__name__}: {err} (FEM_SHELLS_TRACEBACK=1 shows the traceback)",
+              file=sys.stderr)
+        return EXIT_SOLVER_FAILED
 
 
 def _default_output(scene_path: str) -> str:

@@ -10,6 +10,7 @@ import hashlib
 import json
 import os
 import tempfile
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from mpi4py import MPI
 from fem_shells import compat
 
 #: Bump when the meshing recipe changes, so that stale cached meshes are not reused.
-MESH_RECIPE_VERSION = 2
+MESH_RECIPE_VERSION = 3  # 3: meshed on the unit sphere and scaled; content hash stored
 
 #: Growth of the element size per unit distance away from a core (dimensionless).
 SIZE_GRADING = 0.4
@@ -107,17 +108,49 @@ def _orient_outward(nodes: np.ndarray, cells: np.ndarray, degree: int) -> np.nda
     return cells
 
 
+def content_hash(nodes: np.ndarray, cells: np.ndarray) -> str:
+    """SHA-256 of the arrays' dtypes, shapes and bytes (what a cached mesh is checked against)."""
+    h = hashlib.sha256()
+    for a in (nodes, cells):
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _read_cached(path: Path):
+    """(nodes, cells) from a cache file whose stored content hash matches, else None."""
+    try:
+        with np.load(path) as data:
+            nodes, cells, stored = data["nodes"], data["cells"], str(data["sha256"])
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None
+    return (nodes, cells) if stored == content_hash(nodes, cells) else None
+
+
 def sphere_arrays(spec: SphereMeshSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Nodes and outward-oriented cells (gmsh order) of ``spec``, from cache or gmsh."""
+    """Nodes and outward-oriented cells (gmsh order) of ``spec``, from cache or gmsh.
+
+    A cache file is used only when its content hash (stored beside the arrays)
+    matches; a corrupt or stale file is rebuilt and replaced."""
     path = cache_dir() / f"sphere-{spec.key()}.npz"
     if path.exists():
-        with np.load(path) as data:
-            return data["nodes"], data["cells"]
-    nodes, cells = _generate(spec)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npz", delete=False) as tmp:
-        np.savez(tmp, nodes=nodes, cells=cells)
-    os.replace(tmp.name, path)
+        cached = _read_cached(path)
+        if cached is not None:
+            return cached
+    # gmsh meshes the unit sphere (its geometric tolerances are absolute): scale after
+    R = spec.radius
+    unit = SphereMeshSpec(1.0, spec.size / R, spec.degree, spec.refine_points,
+                          spec.core_size / R if spec.core_size is not None else None)
+    nodes, cells = _generate(unit)
+    nodes = nodes * R
+    try:  # the cache is an optimisation: a folder we cannot write to costs a remesh next time
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npz", delete=False) as tmp:
+            np.savez(tmp, nodes=nodes, cells=cells, sha256=np.array(content_hash(nodes, cells)))
+        os.replace(tmp.name, path)
+    except OSError:
+        pass
     return nodes, cells
 
 
@@ -138,9 +171,15 @@ def sphere_mesh(radius: float = 1.0, size: float = 0.2, degree: int = 2,
         raise ValueError("refine_points need a core_size")
     spec = SphereMeshSpec(float(radius), float(size), int(degree), points,
                           float(core_size) if points else None)
+    nodes = np.empty((0, 3))
+    cells = np.empty((0, 3 if degree == 1 else 6), dtype=np.int64)
+    error = None
     if comm.rank == 0:
-        nodes, cells = sphere_arrays(spec)
-    else:
-        nodes = np.empty((0, 3))
-        cells = np.empty((0, 3 if degree == 1 else 6), dtype=np.int64)
+        try:
+            nodes, cells = sphere_arrays(spec)
+        except Exception as err:  # noqa: BLE001 (raised on every rank below, not only here)
+            error = f"{type(err).__name__}: {err}"
+    error = comm.bcast(error, root=0) if comm.size > 1 else error
+    if error is not None:
+        raise RuntimeError(f"sphere mesh (size {size}, degree {degree}) failed on rank 0: {error}")
     return compat.mesh_from_arrays(comm, nodes, cells, GMSH_TRIANGLE[degree])

@@ -71,6 +71,11 @@ def check_petsc_options(options: dict) -> None:
     from fem_shells import compat
     from fem_shells.solvers.linear import DEFAULT_LU
 
+    from fem_shells.solvers.buckling import SLEPC_OPTION_PREFIXES
+
+    slepc = {k: v for k, v in options.items() if k.startswith(SLEPC_OPTION_PREFIXES)}
+    options = {k: v for k, v in options.items() if k not in slepc}
+    _check_slepc_options(slepc)
     prefix = "fem_shells_check_"
     db = PETSc.Options()
     for key, value in {**DEFAULT_LU, **options}.items():
@@ -102,6 +107,48 @@ def check_petsc_options(options: dict) -> None:
                          "the linear solver (KSP/PC/MUMPS options only); check the spelling")
 
 
+def _check_slepc_options(options: dict) -> None:
+    """Refuse SLEPc options (``-eps_*``, ``-st_*``) that an EPS like the buckling one rejects
+    or never reads (a misspelt name is one SLEPc never queried)."""
+    if not options:
+        return
+    from petsc4py import PETSc
+    from slepc4py import SLEPc
+
+    from fem_shells import compat
+
+    prefix = "fem_shells_check_eps_"
+    db = PETSc.Options()
+    for key, value in options.items():
+        db[prefix + key] = value
+    A = PETSc.Mat().createAIJ([4, 4], nnz=1, comm=MPI.COMM_SELF)
+    for i in range(4):
+        A.setValue(i, i, float(i + 1))
+    A.assemble()
+    eps = SLEPc.EPS().create(MPI.COMM_SELF)
+    try:
+        eps.setOperators(A)
+        eps.setProblemType(SLEPc.EPS.ProblemType.NHEP)
+        eps.setDimensions(nev=1, ncv=3)
+        eps.getST().setType(SLEPc.ST.Type.SINVERT)
+        eps.setOptionsPrefix(prefix)
+        eps.setFromOptions()
+        eps.solve()
+        unused = [key for key in options if not compat.petsc_option_used(prefix + key)]
+    except PETSc.Error as err:
+        given = " ".join(f"-{k} {v}".strip() for k, v in options.items())
+        raise SceneError(f"SLEPc options after '--' ({given}): rejected by SLEPc (error {err.ierr}); "
+                         "check the spelling and the value") from None
+    finally:
+        eps.destroy()
+        A.destroy()
+        for key in options:
+            db.delValue(prefix + key)
+    if unused:
+        raise SceneError(f"SLEPc options after '--': {' '.join('-' + k for k in unused)} not recognised by "
+                         "the eigensolver (EPS/ST options); check the spelling")
+
+
 def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
     """Run ``scene`` into folder ``output``; return the results dict.
 
@@ -111,11 +158,10 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     petsc_options = _petsc_dict(petsc_options)
     check_petsc_options(petsc_options)
     out = Path(output)
-    if out.exists() and not out.is_dir():
-        raise SceneError(f"-o {out}: exists and is not a folder; give a folder for the results")
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-    comm.barrier()
+    try:
+        io.prepare_output_folder(out, comm)
+    except (io.OutputFolderError, OSError) as err:
+        raise SceneError(str(err)) from None
     log = io.setup_logging(out / "log.txt" if comm.rank == 0 else None, comm)
     io.write_text_atomic(out / "scene.toml", to_toml(scene), comm)
     derived = scene.derived()
@@ -123,32 +169,31 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     computed: list = []
     results = io.Results(out / "results.json", comm,
                          parameters={**scene["shell"], **derived},
-                         timings=timings, computed=computed)
+                         timings=timings, computed=computed, warnings=[])
     log.info("γ = %.4g, h/R = %.4g, p_c = %.6g", derived["fvk"], derived["aspect_ratio"], derived["p_c_classical"])
+    for text in scene.resolution_warnings():
+        _warn(results, log, text)
+    stage = _StageGuard(results, log, out, scene)
 
-    with _timed(timings, "setup"):
+    with stage("setup"), _timed(timings, "setup"):
         model = build_model(scene, comm)
+    stage.model = model
     computed += ["mesh"] + [f"energy.{k}" for k in model.energy]
     results["mesh"] = {"cells": comm.allreduce(model.mesh.topology.index_map(2).size_local),
                        "dofs": model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs}
     log.info("mesh: %d cells, %d dofs", results["mesh"]["cells"], results["mesh"]["dofs"])
 
     if scene.asks("equilibrium"):
-        try:
-            with _timed(timings, "equilibrium"):
-                results["equilibrium"] = _equilibrium(scene, model, petsc_options, log)
-        except SolverFailure as failure:
-            results["failure"] = failure.report
-            if scene["output"]["xdmf"]:  # the last converged state, to look at or restart from
-                _write_shape(out, model)
-            log.error("%s", failure)
-            raise
+        with stage("equilibrium"), _timed(timings, "equilibrium"):
+            results["equilibrium"] = _equilibrium(scene, model, petsc_options, log)
         computed.append("equilibrium")
         results.flush()
     if scene.asks("buckling"):
-        with _timed(timings, "buckling"):
+        with stage("buckling"), _timed(timings, "buckling"):
             results["buckling"], modes = _buckling(scene, model, petsc_options)
         computed.append("buckling")
+        for text in mode_warnings(results["buckling"]["modes"]):
+            _warn(results, log, text)
         pc = derived["p_c_classical"]
         for level in _level_summary(results["buckling"]["modes"]):
             log.info("buckling: l = %d (×%d) at p = %.6g = %.4f p_c", level["l"], level["multiplicity"],
@@ -157,7 +202,7 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
             io.write_xdmf(out / "modes.xdmf", model.mesh, modes, comm)
         results.flush()
     if scene.asks("spectroscopy"):
-        with _timed(timings, "spectroscopy"):
+        with stage("spectroscopy"), _timed(timings, "spectroscopy"):
             results["spectroscopy"] = _spectroscopy(scene, model)
         computed.append("spectroscopy")
         if comm.rank == 0:
@@ -165,11 +210,90 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
             log.info("spectroscopy: largest Q_l (l > 0) = %.3g at l = %d", max(q[1:]), 1 + q[1:].index(max(q[1:])))
         results.flush()
     if scene["output"]["xdmf"]:
-        with _timed(timings, "output"):
+        with stage("output"), _timed(timings, "output"):
             _write_shape(out, model)
     results.flush()
     log.info("results in %s", out / "results.json")
     return results.data
+
+
+class _StageGuard:
+    """``with stage("name"):`` runs one stage of a run; any failure in it (a SolverError,
+    a singular matrix, a PETSc error, too few eigenpairs, a refused base state) is
+    written to ``results.json["failure"]`` (stage, reason, step, load, last converged
+    state, residual history) with the last state's shape, logged (with its traceback, in
+    log.txt only) and raised as :class:`SolverFailure` (exit status 3).  Bad input
+    (SceneError) passes through unchanged.  New stages get this by using it."""
+
+    def __init__(self, results, log, out, scene):
+        self.results, self.log, self.out, self.scene, self.model = results, log, out, scene, None
+        self.name = None
+
+    def __call__(self, name):
+        self.name = name
+        return self
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, err, tb):
+        if err is None or isinstance(err, (SceneError, SolverFailure)) or not isinstance(err, Exception):
+            return False
+        report = failure_report(self.name, err)
+        self.results["failure"] = report
+        self.log.error("%s failed: %s", self.name, report["reason"])
+        self.log.debug("traceback", exc_info=(kind, err, tb))
+        if self.model is not None and self.scene["output"]["xdmf"] and self.name != "output":
+            try:  # the last converged state, to look at or restart from
+                _write_shape(self.out, self.model)
+            except Exception as write_err:  # noqa: BLE001 (the failure report is already on disk)
+                self.log.error("could not write the last state: %s", write_err)
+        raise SolverFailure(f"{self.name}: {report['reason']}", report) from err
+
+
+def failure_report(stage: str, err: BaseException) -> dict:
+    """results.json["failure"]: stage, reason, and for a SolverError its step, load, history."""
+    from fem_shells.solvers.errors import SolverError
+
+    reason = str(err) if isinstance(err, SolverError) else f"{type(err).__name__}: {err}"
+    report = {"stage": stage, "reason": reason, "message": reason, "step": None, "load": None,
+              "last_converged": None, "history": []}
+    if isinstance(err, SolverError):
+        report.update(step=err.step, load=err.load, last_converged=err.last_good, history=err.history)
+    return report
+
+
+def _warn(results, log, text: str) -> None:
+    results.data.setdefault("warnings", []).append(text)
+    log.warning("%s", text)
+    results.flush()
+
+
+#: a buckling mode whose dominant l carries less of its normal displacement than this is warned about
+MIN_L_FRACTION = 0.9
+
+
+def mode_warnings(modes: list) -> list:
+    """Warnings for buckling modes the mesh does not resolve: a low l-fraction (the mode
+    is not one spherical harmonic degree) or a completed multiplet that is not 2l+1 fold."""
+    out = []
+    low = [m for m in modes if m["l_fraction"] < MIN_L_FRACTION]
+    if low:
+        ls = sorted({m["l"] for m in low})
+        out.append(f"buckling: {len(low)} of {len(modes)} modes have an l-fraction below {MIN_L_FRACTION} "
+                   f"(min {min(m['l_fraction'] for m in low):.2f}, l = {ls}): the mesh does not resolve "
+                   "them; refine mesh.size or use mesh.size = \"auto\"")
+    groups = {}
+    for m in modes:
+        groups.setdefault(m["group"], m)
+    last = max(groups) if groups else None
+    odd = [(m["l"], m["multiplicity"]) for g, m in groups.items()
+           if g != last and m["multiplicity"] != 2 * m["l"] + 1]
+    if odd:
+        out.append("buckling: multiplets with a multiplicity other than 2l+1 " +
+                   ", ".join(f"(l = {l}: {k})" for l, k in odd) +
+                   ": split by the mesh, or mixed levels; refine mesh.size")
+    return out
 
 
 def _level_summary(modes: list) -> list:
@@ -187,7 +311,6 @@ def _write_shape(out: Path, model) -> None:
 def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
     from rich.progress import Progress
 
-    from fem_shells.solvers.errors import SolverError
     from fem_shells.solvers.newton import solve_equilibrium
 
     eq, control = scene["analysis.equilibrium"], scene["load"]["control"]
@@ -204,14 +327,9 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
 
     with Progress(disable=model.comm.rank != 0, transient=True) as bar:
         task = bar.add_task("equilibrium", total=eq["steps"])
-        try:
-            res = solve_equilibrium(model, steps=eq["steps"], petsc_options=petsc_options,
-                                    rtol=solver["rtol"], atol=solver["atol"], max_it=solver["max_iterations"],
-                                    progress=progress, **target)
-        except SolverError as err:
-            report = {"stage": "equilibrium", "message": str(err), "step": err.step, "load": err.load,
-                      "last_converged": err.last_good, "history": err.history}
-            raise SolverFailure(str(err), report) from err
+        res = solve_equilibrium(model, steps=eq["steps"], petsc_options=petsc_options,
+                                rtol=solver["rtol"], atol=solver["atol"], max_it=solver["max_iterations"],
+                                progress=progress, **target)
     log.info("equilibrium: p = %.6g, V/V0 = %.6f, %d Newton iterations",
              res.pressure, res.volume_ratio, res.newton_iterations)
     return {"pressure": res.pressure, "volume": res.volume, "volume_ratio": res.volume_ratio,
@@ -222,13 +340,22 @@ def _buckling(scene: Scene, model, petsc_options):
     """Linear buckling about the current equilibrium; without [analysis.equilibrium] that is
     the p = 0 equilibrium (the rest state itself only for a stress-free rest curvature)."""
     from fem_shells.analyses.buckling import linear_buckling
+    from fem_shells.solvers.buckling import SLEPC_OPTION_PREFIXES, eigen_options
     from fem_shells.solvers.newton import solve_equilibrium
 
+    ksp_options = {k: v for k, v in petsc_options.items() if not k.startswith(SLEPC_OPTION_PREFIXES)}
     if not scene.asks("equilibrium"):
-        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
+        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=ksp_options)
 
-    result = linear_buckling(model, scene["analysis.buckling"]["modes"], control=scene["load"]["control"],
-                             petsc_options=petsc_options)
+    asked = scene["analysis.buckling"]["modes"]
+    with eigen_options("fem_shells_buckling_", petsc_options):  # the prefix linear_buckling's EPS uses
+        result = linear_buckling(model, asked, control=scene["load"]["control"], petsc_options=ksp_options)
+    if len(result.levels) < asked:
+        from fem_shells.solvers.errors import SolverError
+
+        raise SolverError(f"the eigensolver gave {len(result.levels)} buckling modes of the {asked} asked "
+                          "(too few converged pairs above the base pressure)", load=result.levels and
+                          result.levels[-1]["pressure"])
     return {"modes": result.levels}, result.mode_functions
 
 

@@ -1,11 +1,9 @@
 """Solver robustness: a scale-free Newton test, residual blocks, singular tangents reported."""
-import math
-
 import pytest
 from mpi4py import MPI
 
 from fem_shells.mesh import sphere_mesh
-from fem_shells.physics.shell import ShellModel, ShellParameters
+from fem_shells.physics.shell import PIN_TOLERANCE, ShellModel, ShellParameters, min_edge_length, pin_dofs
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.linear import LinearSolver
 from fem_shells.solvers.newton import solve_equilibrium
@@ -25,20 +23,40 @@ def test_stiff_shell_at_rest_is_an_equilibrium(mesh):
     assert res.newton_iterations <= 1
 
 
-@pytest.mark.parametrize("unit", [1e-6, 1e6])
-def test_convergence_test_is_scale_free(mesh, unit):
-    """Multiplying Y, κ (and so p) by one factor changes no equilibrium: same V/V0 and the
-    same Newton iterations, with the residual of each block measured against its scale."""
-    runs = []
-    for scale in (1.0, unit):
-        params = ShellParameters.from_gamma(1e3, young=scale)
-        model = ShellModel(mesh, params)
-        res = solve_equilibrium(model, pressure=0.5 * params.critical_pressure, steps=2)
-        runs.append(res)
-        last = [h for h in res.history if "residual_u" in h][-1]
-        assert last["residual_u"] <= 1e-10 and last["residual_sigma"] <= 1e-10
-    assert runs[1].volume_ratio == pytest.approx(runs[0].volume_ratio, rel=1e-9)
-    assert runs[1].newton_iterations == runs[0].newton_iterations
+@pytest.fixture(scope="module")
+def unit_run(mesh):
+    params = ShellParameters.from_gamma(1e3)
+    return solve_equilibrium(ShellModel(mesh, params), pressure=0.5 * params.critical_pressure, steps=2)
+
+
+@pytest.mark.parametrize("radius, young", [(1e-7, 1.0), (1e7, 1.0), (1.0, 1e-6), (1.0, 1e6)])
+def test_equilibrium_is_unit_free(unit_run, radius, young):
+    """Changing the units of length or force changes no equilibrium: at the same γ and
+    p/p_c, V/V0 and the Newton iterations are those of R = Y = 1.  (Before: absolute
+    tolerances failed at R = 1e-7, gmsh merged nodes of a small sphere and the pins
+    caught three nodes each; at R = 1e7 a pin missed its node.)"""
+    mesh = sphere_mesh(radius, 0.4 * radius, 2, comm=MPI.COMM_WORLD)
+    params = ShellParameters.from_gamma(1e3, radius=radius, young=young)
+    model = ShellModel(mesh, params)
+    assert all(model.comm.allreduce(len(bc.dof_indices()[0][:bc.dof_indices()[1]])) == 1 for bc in model.bcs)
+    res = solve_equilibrium(model, pressure=0.5 * params.critical_pressure, steps=2)
+    assert res.volume_ratio == pytest.approx(unit_run.volume_ratio, rel=1e-10)
+    assert res.newton_iterations == unit_run.newton_iterations
+    last = res.history[-1]
+    assert last["residual_u"] <= 1e-10 and last["residual_sigma"] <= 1e-10
+
+
+def test_a_pin_must_find_exactly_one_dof(mesh):
+    """A pin point that is no mesh node (or a tolerance that catches several) is refused."""
+    model = ShellModel(mesh, ShellParameters(bending_model="none"))
+    sub = model.u_space[0].sub(0)
+    tol = PIN_TOLERANCE * min_edge_length(mesh)
+    good = model.pin_points[0]
+    assert len(pin_dofs(model.space, sub, good, tol, "pin")) == 1
+    with pytest.raises(ValueError, match="found 0 dofs"):
+        pin_dofs(model.space, sub, good * 1.01, tol, "pin")
+    with pytest.raises(ValueError, match="exactly one expected"):
+        pin_dofs(model.space, sub, good, 10.0, "pin")
 
 
 def test_singular_tangent_is_reported_not_solved(mesh):

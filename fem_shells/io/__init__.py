@@ -15,18 +15,39 @@ from pathlib import Path
 from mpi4py import MPI
 
 
+def on_rank0(comm: MPI.Comm, action, *args):
+    """Run ``action(*args)`` on rank 0 and share its outcome: an ``OSError`` there is
+    raised on every rank (the others would otherwise wait for rank 0 forever).
+    Returns the action's result on rank 0, None elsewhere."""
+    result, error = None, None
+    if comm.rank == 0:
+        try:
+            result = action(*args)
+        except OSError as err:
+            error = f"{type(err).__name__}: {err}"
+    error = comm.bcast(error, root=0) if comm.size > 1 else error
+    if error is not None:
+        raise OSError(f"writing output failed on rank 0: {error}")
+    return result
+
+
 def write_text_atomic(path: str | Path, text: str, comm: MPI.Comm = MPI.COMM_WORLD) -> None:
-    """Write ``text`` to ``path`` on rank 0 via temp file + rename."""
-    if comm.rank != 0:
-        return
-    path = Path(path)
+    """Write ``text`` to ``path`` on rank 0 via temp file + rename (an OSError reaches every rank)."""
+    on_rank0(comm, _write_text, Path(path), text)
+
+
+def _write_text(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.", delete=False) as tmp:
         tmp.write(text)
         tmp.flush()
         os.fsync(tmp.fileno())
-    os.chmod(tmp.name, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
-    os.replace(tmp.name, path)
+    try:
+        os.chmod(tmp.name, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
+        os.replace(tmp.name, path)
+    finally:
+        if os.path.exists(tmp.name):
+            os.unlink(tmp.name)
 
 
 def _umask() -> int:
@@ -71,25 +92,88 @@ class Results:
 
 
 def write_xdmf(path: str | Path, mesh, functions, comm: MPI.Comm = MPI.COMM_WORLD) -> None:
-    """Mesh and functions (same degree as the geometry) to XDMF, atomically.
+    """Mesh and functions (same degree as the geometry) to XDMF, the .xdmf/.h5 pair replaced as a pair.
 
-    The .xdmf and its .h5 are written under temporary names and renamed.
+    The pair is written under its final names into a fresh hidden folder beside
+    ``path`` (the .xdmf names its .h5 by file name, so the reference stays right);
+    then the old .xdmf is removed, the new .h5 moved in, and the new .xdmf moved in
+    last.  A reader finding ``path`` therefore always finds the .h5 written with it
+    (a crash in between leaves no .xdmf, never a new .h5 under an old .xdmf).
     """
     import dolfinx.io
 
     path = Path(path)
-    tmp = path.with_name(f".tmp-{path.name}")
-    with dolfinx.io.XDMFFile(comm, str(tmp), "w") as f:
+    made = on_rank0(comm, lambda: tempfile.mkdtemp(prefix=f".tmp-{path.stem}-", dir=path.parent))
+    tmpdir = Path(comm.bcast(made, root=0) if comm.size > 1 else made)
+    with dolfinx.io.XDMFFile(comm, str(tmpdir / path.name), "w") as f:
         f.write_mesh(mesh)
         for fn in functions:
             f.write_function(fn, 0.0)
     comm.barrier()
-    if comm.rank == 0:
-        text = tmp.read_text().replace(tmp.with_suffix(".h5").name, path.with_suffix(".h5").name)
-        os.replace(tmp.with_suffix(".h5"), path.with_suffix(".h5"))
-        write_text_atomic(path, text, MPI.COMM_SELF)
-        tmp.unlink()
-    comm.barrier()
+    on_rank0(comm, _swap_in_pair, tmpdir, path)
+
+
+def _swap_in_pair(tmpdir: Path, path: Path) -> None:
+    h5 = path.with_suffix(".h5")
+    if path.exists():
+        path.unlink()
+    os.replace(tmpdir / h5.name, h5)
+    os.replace(tmpdir / path.name, path)
+    tmpdir.rmdir()
+
+
+#: What a fem-shells run writes into its folder (patterns, top level); a stage that
+#: writes other names adds them here so that a rerun into the folder removes them.
+OUTPUT_PATTERNS = ["results.json", "scene.toml", "log.txt", "*.xdmf", "*.h5", "*.csv", "*.png",
+                   ".tmp-*", ".results.json.*", ".scene.toml.*"]
+
+
+class OutputFolderError(ValueError):
+    """The output folder holds files that are not a previous fem-shells output."""
+
+
+def is_previous_output(folder: Path) -> bool:
+    """A folder fem-shells wrote: scene.toml and a results.json holding "computed"."""
+    try:
+        data = json.loads((folder / "results.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and "computed" in data and (folder / "scene.toml").is_file()
+
+
+def prepare_output_folder(folder: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -> None:
+    """Make ``folder`` ready for a new run, so that no file of an earlier run is mixed in.
+
+    Missing or empty: created.  A previous fem-shells output: its files
+    (``OUTPUT_PATTERNS``) are removed first.  Anything else (a non-empty folder that
+    fem-shells did not write, or one with other files besides) is refused with
+    :class:`OutputFolderError` before anything is written.
+    """
+    import fnmatch
+    import shutil
+
+    folder = Path(folder)
+
+    def prepare():
+        if folder.exists() and not folder.is_dir():
+            return f"-o {folder}: exists and is not a folder; give a folder for the results"
+        if folder.is_dir() and any(folder.iterdir()):
+            entries = sorted(folder.iterdir())
+            ours = [e for e in entries if any(fnmatch.fnmatch(e.name, pat) for pat in OUTPUT_PATTERNS)]
+            others = [e.name for e in entries if e not in ours]
+            if not is_previous_output(folder) or others:
+                shown = ", ".join(others[:5]) or ", ".join(e.name for e in entries[:5])
+                return (f"-o {folder}: the folder is not empty and is not a previous fem-shells output "
+                        f"({shown}{', ...' if len(others or entries) > 5 else ''}); give an empty or new folder")
+            for entry in ours:
+                shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+        folder.mkdir(parents=True, exist_ok=True)
+        return None
+
+    refusal = on_rank0(comm, prepare)
+    refusal = comm.bcast(refusal, root=0) if comm.size > 1 else refusal
+    if refusal:
+        raise OutputFolderError(refusal)
 
 
 def setup_logging(log_file: str | Path | None, comm: MPI.Comm = MPI.COMM_WORLD) -> logging.Logger:

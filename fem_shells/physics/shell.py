@@ -203,6 +203,33 @@ def _nearest_vertex(mesh, direction, radius):
     return np.array(min(allbest)[1])
 
 
+#: a pin finds the dofs within PIN_TOLERANCE × (shortest mesh edge) of its node
+PIN_TOLERANCE = 1e-6
+
+
+def min_edge_length(mesh) -> float:
+    """Shortest vertex-to-vertex edge of the mesh's cells (all ranks)."""
+    adj = mesh.geometry.dofmap
+    cells = adj.array.reshape(-1, len(adj.links(0)))[:, :3]
+    x = mesh.geometry.x
+    local = min((float(np.linalg.norm(x[cells[:, i]] - x[cells[:, j]], axis=1).min())
+                 for i, j in ((0, 1), (1, 2), (2, 0))), default=math.inf) if len(cells) else math.inf
+    return mesh.comm.allreduce(local, op=MPI.MIN)
+
+
+def pin_dofs(space, sub, point, tol, what):
+    """The dof of ``sub`` (a scalar subspace of ``space``) at ``point``: exactly one over all
+    ranks, found within ``tol``, else ValueError naming the pin (a missing pin leaves a
+    rigid mode free, two would constrain a node twice)."""
+    dofs = compat.locate_point_dofs(sub, sub.collapse()[0], point, tol=tol)
+    owned = space.dofmap.index_map.size_local * space.dofmap.index_map_bs
+    found = space.mesh.comm.allreduce(int(np.count_nonzero(dofs < owned)), op=MPI.SUM)
+    if found != 1:
+        raise ValueError(f"{what}: found {found} dofs within {tol:.3g} of {np.asarray(point).tolist()} "
+                         "(exactly one expected); the mesh has no node there or duplicate nodes")
+    return dofs
+
+
 class ShellModel:
     """Nonlinear Koiter shell on a sphere mesh (pressure or volume load).
 
@@ -337,13 +364,13 @@ class ShellModel:
         Wu, Vu, _ = self.u_space
         bcs = []
         self.pin_points = []
+        tol = PIN_TOLERANCE * min_edge_length(self.mesh)
         for direction, comps in PIN_CHOICES[choice]:
             point = _nearest_vertex(self.mesh, direction, self.params.radius)
             self.pin_points.append(point)
             for c in comps:
-                sub = Wu.sub(c)
-                dofs = compat.locate_point_dofs(sub, sub.collapse()[0], point)
-                bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
+                dofs = pin_dofs(self.space, Wu.sub(c), point, tol, f"pin {choice!r} at {direction}, component {c}")
+                bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0.0), dofs, Wu.sub(c)))
         return bcs
 
     # -- scalars ----------------------------------------------------------
@@ -420,11 +447,12 @@ class ShellModel:
     def residual_blocks(self):
         """Rows of the residual measured apart, each with its scale-free reference norm.
 
-        [("u", owned displacement rows, f_ref), ("sigma", owned moment rows, f_ref R²/κ)]:
+        [("u", owned displacement rows, f_ref), ("sigma", owned moment rows, s_ref)]:
         f_ref = p_s ‖dV/du‖ (force) with p_s = max(|p|, p_c) (Y/R for a membrane) is the
-        norm of the pressure load at the shell's own pressure scale; the σ rows (units of
-        length) are weighted by the moment of the rest curvature, κ/R, so that both
-        blocks compare energies.  Independent of the units of Y, κ and R.
+        norm of the pressure load at the shell's own pressure scale; the σ rows are
+        measured against the norm of the reference curvature's pairing with the σ test
+        functions, ‖⟨Hess_N x_ref, τ⟩‖ (the size of the terms that cancel in them).
+        Independent of the units of Y, κ and R.
         """
         nown = self.space.dofmap.index_map.size_local * self.space.dofmap.index_map_bs
         umap = self.u_space[2]
@@ -435,9 +463,15 @@ class ShellModel:
         g.destroy()
         blocks = [("u", u_rows, f_ref)]
         if self.has_bending:
+            if "curvature_rows" not in self.compiled:
+                _, tau = ufl.split(ufl.TestFunction(self.space))
+                self.compiled["curvature_rows"] = dolfinx.fem.form(
+                    hessian_pairing(self.kin, tau, self.dx, self.dS, deformed=False))
             sigma_rows = np.setdiff1d(np.arange(nown, dtype=np.int32), u_rows)
-            R = self.params.radius
-            blocks.append(("sigma", sigma_rows, f_ref * R**2 / self.params.bending))
+            c = self._assemble_form_vector("curvature_rows", None, [])
+            s_ref = math.sqrt(self.comm.allreduce(float(np.sum(c.array[sigma_rows] ** 2)), op=MPI.SUM))
+            c.destroy()
+            blocks.append(("sigma", sigma_rows, s_ref))
         return blocks
 
     def u_bcs(self):

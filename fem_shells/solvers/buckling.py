@@ -23,6 +23,7 @@ lowest_tangent_eigenvalues(K, nev, M=None)
 from __future__ import annotations
 
 import itertools
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,29 @@ def _lu_options(prefix):
             db[prefix + k] = v
             written.append(prefix + k)
     return written
+
+
+#: option-name prefixes that belong to SLEPc (the rest are KSP/PC/Mat options)
+SLEPC_OPTION_PREFIXES = ("eps_", "st_", "bv_", "ds_", "rg_")
+
+
+@contextmanager
+def eigen_options(prefix: str, options: dict | None):
+    """Put command-line PETSc ``options`` into the database for the eigensolvers under
+    ``prefix`` while the block runs (deleted after): SLEPc options (``eps_*``, ``st_*``,
+    ...) as given, KSP/PC/Mat options as ``st_<name>`` (the shift-and-invert solves)."""
+    db = PETSc.Options()
+    written = []
+    for key, value in (options or {}).items():
+        name = prefix + (key if key.startswith(SLEPC_OPTION_PREFIXES) else "st_" + key)
+        if not db.hasName(name):
+            db[name] = value
+            written.append(name)
+    try:
+        yield
+    finally:
+        for name in written:
+            db.delValue(name)
 
 
 def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, ncv: int | None = None,
