@@ -1,0 +1,181 @@
+"""A run that fails says where and why (exit 3), keeps its results; its files never mix.
+
+Coarse membrane scenes keep this fast; the failing stage is forced by replacing the
+analysis with one that fails as the real one would.
+"""
+import json
+import os
+
+import numpy as np
+import pytest
+from petsc4py import PETSc
+
+from fem_shells import io
+from fem_shells.cli import main
+
+MEMBRANE = """
+[shell]
+young = 1.0
+bending_model = "none"
+[mesh]
+size = 0.4
+[analysis.equilibrium]
+pressure = -0.05
+steps = 1
+"""
+
+
+def _scene(tmp_path, text, name="scene.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+class _Levels:
+    def __init__(self, levels):
+        self.levels, self.mode_functions = levels, []
+
+
+def _level(l, fraction=1.0, group=0, mult=None):
+    return {"pressure": 1.0 + l, "l": l, "l_fraction": fraction, "multiplicity": mult or 2 * l + 1, "group": group}
+
+
+FAILURES = {
+    "refused base state": lambda *a, **k: (_ for _ in ()).throw(
+        ValueError("linear_buckling: the state is not an equilibrium")),
+    "PETSc error": lambda *a, **k: (_ for _ in ()).throw(PETSc.Error(76)),
+    "singular matrix": lambda *a, **k: (_ for _ in ()).throw(
+        __import__("fem_shells.solvers.errors", fromlist=["SolverError"]).SolverError(
+            "singular matrix: MUMPS found 3 null pivot(s) (INFOG(28)...)")),
+    "too few eigenpairs": lambda model, nmodes, **k: _Levels([_level(2)] * (nmodes - 1)),
+}
+
+
+@pytest.mark.parametrize("kind", FAILURES)
+def test_a_failing_stage_exits_3_and_keeps_the_earlier_stages(tmp_path, monkeypatch, capsys, kind):
+    import fem_shells.analyses.buckling as buckling
+
+    monkeypatch.setattr(buckling, "linear_buckling", FAILURES[kind])
+    out = tmp_path / "out"
+    text = MEMBRANE + "[analysis.buckling]\nmodes = 4\n"
+    assert main(["run", str(_scene(tmp_path, text)), "-o", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "buckling" in err
+    results = json.loads((out / "results.json").read_text())
+    assert results["failure"]["stage"] == "buckling" and results["failure"]["reason"]
+    assert set(results["failure"]) >= {"stage", "reason", "step", "load", "history"}
+    assert "equilibrium" in results and results["computed"][-1] == "equilibrium"
+    assert (out / "shape.xdmf").exists() and (out / "shape.h5").exists()
+    assert "failed" in (out / "log.txt").read_text()
+
+
+def test_unresolved_modes_are_warned_about(tmp_path, monkeypatch):
+    """l-fractions 0.44–0.86 and a 2-fold and 8-fold 'multiplet' (the default shell at
+    mesh.size 0.2, modes = 10): warned in results.json and the log."""
+    import fem_shells.analyses.buckling as buckling
+
+    levels = [_level(9, 0.44, 0, 2)] * 2 + [_level(9, 0.86, 1, 8)] * 8
+    monkeypatch.setattr(buckling, "linear_buckling", lambda *a, **k: _Levels(levels))
+    out = tmp_path / "out"
+    assert main(["run", str(_scene(tmp_path, MEMBRANE + "[analysis.buckling]\nmodes = 10\n")), "-o", str(out)]) == 0
+    warnings = json.loads((out / "results.json").read_text())["warnings"]
+    assert any("l-fraction" in w and "0.44" in w for w in warnings)
+    assert any("2l+1" in w and "(l = 9: 2)" in w for w in warnings)
+    assert "l-fraction" in (out / "log.txt").read_text()
+
+
+def test_default_shell_buckling_mesh_is_warned_about():
+    """γ = 1e4 (the default shell), mesh.size 0.2: λ_c = 2π γ^(-1/4) R = 0.63, 3.1 elements
+    per wavelength: warned; mesh.size = "auto" picks λ_c/6 and is not warned about."""
+    import math
+
+    from fem_shells.scene import load_scene
+
+    scene = load_scene(None, ["analysis.buckling.modes=10"])
+    (text,) = scene.resolution_warnings()
+    assert "3.1 elements per critical wavelength" in text
+    auto = load_scene(None, ["analysis.buckling.modes=10", "mesh.size=auto"])
+    assert auto.mesh_size == pytest.approx(2 * math.pi * 1e4 ** -0.25 / 6, rel=1e-12)
+    assert auto.resolution_warnings() == []
+    soft = load_scene(None, ["mesh.size=auto", "shell.fvk=10.0"])   # λ_c/6 > R/5: R/5
+    assert soft.mesh_size == pytest.approx(0.2)
+    cores = load_scene(None, ['defects.layout="icosahedral"', "defects.core=0.1", "mesh.core_size=0.08"])
+    assert any("elements across a defect core" in w for w in cores.resolution_warnings())
+
+
+def test_rerun_into_a_previous_output_leaves_none_of_its_files(tmp_path):
+    out = tmp_path / "out"
+    scene = _scene(tmp_path, MEMBRANE)
+    assert main(["run", str(scene), "-o", str(out)]) == 0
+    for stale in ("modes.xdmf", "modes.h5", "path.csv"):
+        (out / stale).write_text("from an earlier run")
+    assert main(["run", str(scene), "-o", str(out), "--set", "output.xdmf=false"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["log.txt", "results.json", "scene.toml"]
+
+
+def test_a_foreign_folder_is_refused_untouched(tmp_path, capsys):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    assert main(["run", str(_scene(tmp_path, MEMBRANE)), "-o", str(out)]) == 2
+    assert "not a previous fem-shells output" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+
+
+def test_xdmf_pair_is_never_mixed(tmp_path, monkeypatch):
+    """A crash while the new pair moves in leaves no .xdmf (never an old .xdmf over a new .h5)."""
+    from mpi4py import MPI
+
+    from fem_shells.mesh import sphere_mesh
+    import dolfinx.fem
+
+    mesh = sphere_mesh(1.0, 0.5, 2, comm=MPI.COMM_SELF)
+    V = dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", 2))
+    u = dolfinx.fem.Function(V, name="displacement")
+    path = tmp_path / "shape.xdmf"
+    io.write_xdmf(path, mesh, [u], MPI.COMM_SELF)
+    old = path.read_text()
+    real_replace = os.replace
+
+    def crash_on_xdmf(src, dst):
+        if str(dst).endswith(".xdmf"):
+            raise OSError("disk full")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", crash_on_xdmf)
+    u.x.array[:] = 1.0
+    with pytest.raises(OSError):
+        io.write_xdmf(path, mesh, [u], MPI.COMM_SELF)
+    assert not path.exists() or path.read_text() != old
+    monkeypatch.setattr(os, "replace", real_replace)
+    io.write_xdmf(path, mesh, [u], MPI.COMM_SELF)   # the next write succeeds and cleans up
+    assert path.exists() and path.with_suffix(".h5").exists()
+
+
+def test_corrupt_mesh_cache_is_rebuilt(tmp_path, monkeypatch):
+    from fem_shells import mesh as meshmod
+
+    monkeypatch.setenv("FEM_SHELLS_MESH_CACHE", str(tmp_path))
+    spec = meshmod.SphereMeshSpec(1.0, 0.5, 2)
+    nodes, cells = meshmod.sphere_arrays(spec)
+    (path,) = tmp_path.glob("sphere-*.npz")
+    path.write_bytes(path.read_bytes()[:200])            # truncated: not a zip any more
+    again, cells2 = meshmod.sphere_arrays(spec)
+    assert np.array_equal(again, nodes) and np.array_equal(cells2, cells)
+    with np.load(path) as data:                           # rebuilt on disk, with its hash
+        assert str(data["sha256"]) == meshmod.content_hash(nodes, cells)
+        stored = dict(data)
+    stored["nodes"] = stored["nodes"] * 1.5              # valid file, wrong content
+    np.savez(path, **stored)
+    again, _ = meshmod.sphere_arrays(spec)
+    assert np.array_equal(again, nodes)
+
+
+@pytest.mark.mpi
+def test_rank0_write_error_reaches_every_rank():
+    from conftest import ROOT, mpirun
+
+    proc = mpirun([ROOT / "tests" / "scripts" / "io_rank0_failure.py"], timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = sorted(line for line in proc.stdout.splitlines() if line.startswith("rank"))
+    assert len(lines) == 2 and all("OSError" in line and "Permission denied" in line for line in lines), lines
