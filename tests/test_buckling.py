@@ -87,11 +87,17 @@ def test_minimum_at_gamma_1e4(radius):
     assert abs(p0 / par.critical_pressure - 1) < 4.5 / math.sqrt(gamma)
 
 
+#: eigenvalue error order of [P2]³ × HHJ1 on P2 geometry (docs/theory.md, "Convergence order of
+#: the buckling pressures"): O(h^(2k)) from the elements (k = 2, the square of the energy-norm
+#: order h^k) plus O(h^(k_g+1)) from the P2 geometry (k_g = 2): between 3 and 4 = 2k
+EXPECTED_RATE = (3.0, 4.0)
+
+
 def test_convergence_rate():
-    """Error of the lowest level vs h on the coarse half of the benchmark's meshes: the fitted
-    rate is the benchmark's (docs/buckling_rate.json, fitted on h = 0.4 … 0.1) within 0.4."""
-    reference = json.loads((ROOT / "docs" / "buckling_rate.json").read_text())
-    gamma, sizes = reference["gamma"], [0.4, 0.3, 0.2]
+    """Error of the lowest level (l = 5, γ = 10³) vs h = 0.4, 0.3, 0.2: the fitted rate lies
+    in the theory's range [k_g + 1, 2k] = [3, 4], with 0.3 of slack for the coarse meshes;
+    errors fall monotonically."""
+    gamma, sizes = 1e3, [0.4, 0.3, 0.2]
     errs = []
     for h in sizes:
         par, model, res = run(gamma, h, 11)
@@ -99,7 +105,8 @@ def test_convergence_rate():
         errs.append(abs(lv["pressure"] / theory_p(par, lv["l"]) - 1))
     rate = np.polyfit(np.log(sizes), np.log(errs), 1)[0]
     assert errs == sorted(errs, reverse=True)
-    assert abs(rate - reference["rate"]) < 0.4, (rate, errs)
+    low, high = EXPECTED_RATE
+    assert low - 0.3 < rate < high + 0.3, (rate, errs)
 
 
 def test_tangent_eigenvalues_positive_at_rest():

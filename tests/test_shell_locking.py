@@ -10,8 +10,8 @@ Reference (Reissner 1946; shallow-shell equations reduce locally to a plate on t
 Winkler foundation Y/R^2): the deflection under one point load on a thin sphere is
 delta_1 = P R / (8 sqrt(kappa Y)) = sqrt(3(1-nu^2)) P R / (4 E h^2), and for two
 far-apart loads delta = 2 delta_1, up to a relative correction from the global
-(membrane, log-singular at the loads) response that we measure as
-~ 0.44 gamma^(-1/2) ln(gamma) (0.6 % at gamma = 1e6; fitted over 1e3 ... 1e8).
+(membrane, log-singular at the loads) response of order (h/R) ln(R/h) (Koiter 1963;
+0.6 % at gamma = 1e6), which the test uses as a bound with coefficient 1, not a fit.
 In the same limit the energy is equipartitioned: bending/total -> 1/2.
 
 Meshes: sphere_mesh(1, 0.2, 2, refine_points=poles, core_size=c l_b) with
@@ -41,6 +41,15 @@ FRACTIONS = np.array([1 / 2, 1 / 4, 1 / 8, 1 / 16, 1 / 32])   # core size / l_b;
 def reissner_single(params, P=1.0):
     """delta_1 = P R / (8 sqrt(kappa Y)): deflection under one point load on a thin sphere."""
     return P * params.radius / (8.0 * math.sqrt(params.bending * params.young))
+
+
+def deep_shell_correction(params):
+    """(h/R) ln(R/h): the order of the relative correction to Reissner's shallow-shell
+    deflection from the global response of the closed sphere (Koiter 1963, "A spherical
+    shell under point loads at its poles"), with coefficient 1 — a bound of the right
+    order, not a fit (measured: 0.36 and 0.29 of it at γ = 1e4 and 1e6)."""
+    t = params.thickness / params.radius
+    return t * math.log(1.0 / t)
 
 
 def pinch_response(gamma, core_fraction, size=0.2, amplitude=1e-8):
@@ -165,16 +174,16 @@ def test_no_locking_same_rate(pinch_study):
 
 def test_pinch_matches_reissner(pinch_study):
     """gamma = 1e6: delta_h/(2 delta_1) = 1.0055 at core l_b/32 (1.025 already at l_b/2:
-    not stiff; a locking element would give << 1).  The deviation from Reissner is the
-    thin-shell correction ~ 0.44 gamma^(-1/2) ln gamma (4.0 % at 1e4, 0.6 % at 1e6); it
-    shrinks by 6.7 from 1e4 to 1e6 (measured 7.3)."""
+    not stiff; a locking element would give << 1).  The deviation from Reissner's closed
+    form is the deep-shell correction, positive and of order (h/R) ln(R/h) (4.0 % at 1e4,
+    0.55 % at 1e6, below 0.112 and 0.019); it shrinks by more than 4 from 1e4 to 1e6."""
     r6, r4 = pinch_study[1e6]["ratios"], pinch_study[1e4]["ratios"]
     assert abs(r6[-1] - 1.0) < 0.015, r6
     assert np.all(np.abs(r6 - 1.0) < 0.04), r6                           # every mesh, from l_b/2 on
     assert abs(r4[-1] - 1.0) < 0.06, r4
     assert abs(r6[-1] - 1.0) < abs(r4[-1] - 1.0) / 4, (r4, r6)
-    for g, r in ((1e4, r4[-1]), (1e6, r6[-1])):
-        assert r - 1.0 == pytest.approx(0.44 * math.log(g) / math.sqrt(g), rel=0.2), (g, r)
+    for g, r in ((1e4, r4[-1]), (1e6, r6[-1])):   # Reissner, to the order of the deep-shell correction
+        assert 0.0 < r - 1.0 < deep_shell_correction(ShellParameters.from_gamma(g)), (g, r)
 
 
 def test_pinch_energy_is_bending_dominated(pinch_study):

@@ -54,7 +54,7 @@ def assert_same_spectrum(s1, s2, tol=1e-10):
 # ---------------------------------------------------------------- building blocks
 
 def test_wigner3j_against_sympy_and_closed_forms():
-    wigner = pytest.importorskip("sympy.physics.wigner")
+    import sympy.physics.wigner as wigner
     rng = np.random.default_rng(RNG_SEED)
     cases = [(1, 1, 0, 0, 0, 0), (2, 2, 2, 0, 0, 0), (6, 6, 6, 0, 5, -5),
              (12, 12, 12, 3, -7, 4), (3, 3, 3, 1, 0, -1)]

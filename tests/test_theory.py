@@ -14,7 +14,7 @@ import pytest
 
 from fem_shells.physics import theory
 
-sp = pytest.importorskip("sympy")
+import sympy as sp  # a hard test dependency (python3-sympy, Makefile APT_PKGS): never skipped
 
 
 @functools.lru_cache(maxsize=None)
