@@ -102,18 +102,23 @@ def main(argv: list[str] | None = None) -> int:
         try:
             run_scene(scene, args.output or _default_output(args.scene), petsc_options=petsc_options)
         except SolverFailure as err:
-            print(f"fem-shells: solver failed: {err}", file=sys.stderr)
+            print(f"fem-shells: solver failed: {_one_line(err)}", file=sys.stderr)
             return EXIT_SOLVER_FAILED
         return 0
     except (SceneError, FileNotFoundError) as err:
-        print(f"fem-shells: error: {err}", file=sys.stderr)
+        print(f"fem-shells: error: {_one_line(err)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception as err:  # noqa: BLE001 (a failure outside any stage: one line, no traceback)
         if os.environ.get("FEM_SHELLS_TRACEBACK"):
             raise
-        print(f"fem-shells: failed: {type(err).__name__}: {err} (FEM_SHELLS_TRACEBACK=1 shows the traceback)",
+        print(f"fem-shells: failed: {type(err).__name__}: {_one_line(err)} (FEM_SHELLS_TRACEBACK=1 shows the traceback)",
               file=sys.stderr)
         return EXIT_SOLVER_FAILED
+
+
+def _one_line(err) -> str:
+    """A message on one line (names from the input may hold newlines)."""
+    return str(err).replace("\r", "\\r").replace("\n", "\\n")
 
 
 def _default_output(scene_path: str) -> str:

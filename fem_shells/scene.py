@@ -237,7 +237,7 @@ def apply_overrides(sections: dict, overrides) -> dict:
         key, text = item.split("=", 1)
         section, _, name = key.strip().rpartition(".")
         if not section:
-            raise SceneError(f"--set {key!r}: name the section too, e.g. shell.{key}")
+            raise SceneError(f"--set {key!r}: name the section too, e.g. shell.{key.strip()!r}")
         sections.setdefault(section, {})[name] = _parse_value(text.strip())
     return sections
 
@@ -262,6 +262,16 @@ def resolve(sections: dict) -> Scene:
 
 def _check_consistency(scene: Scene, given: dict) -> None:
     shell, mesh, load = scene["shell"], scene["mesh"], scene["load"]
+    given_as = f"R = {shell['radius']:g}, Y = {shell['young']:g}, κ = {shell['bending']:g}, γ = {shell['fvk']:g}"
+    try:
+        derived = scene.derived()
+    except (OverflowError, ZeroDivisionError, ValueError) as err:
+        raise SceneError(f"shell: {given_as} give no finite derived numbers ({err}); "
+                         "use magnitudes within about 1e±100") from None
+    bad = [k for k, v in derived.items() if not (math.isfinite(v) and v > 0)]
+    if bad:
+        raise SceneError(f"shell: {given_as} give {', '.join(bad)} outside (0, inf); "
+                         "use magnitudes within about 1e±100")
     if "bending" in given.get("shell", {}) and "fvk" in given.get("shell", {}):
         raise SceneError("shell.bending and shell.fvk: give one of them, not both (fvk sets κ = Y R²/γ)")
     if isinstance(mesh["size"], str) and mesh["size"] != "auto":

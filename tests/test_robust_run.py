@@ -179,3 +179,16 @@ def test_rank0_write_error_reaches_every_rank():
     assert proc.returncode == 0, proc.stderr[-2000:]
     lines = sorted(line for line in proc.stdout.splitlines() if line.startswith("rank"))
     assert len(lines) == 2 and all("OSError" in line and "Permission denied" in line for line in lines), lines
+
+
+def test_slepc_options_reach_the_eigensolver(tmp_path, capfd):
+    """`-- -eps_monitor` is accepted and the buckling EPS monitors; a misspelt -eps_ option
+    is refused before any work (exit 2)."""
+    text = "[shell]\nyoung = 1000.0\nfvk = 1000.0\n[mesh]\nsize = 0.4\n[analysis.buckling]\nmodes = 3\n"
+    scene = _scene(tmp_path, text)
+    assert main(["run", str(scene), "-o", str(tmp_path / "a"), "--set", "output.xdmf=false",
+                 "--", "-eps_monitor"]) == 0
+    assert "EPS nconv=" in capfd.readouterr().out
+    assert main(["run", str(scene), "-o", str(tmp_path / "b"), "--", "-eps_tipe", "krylovschur"]) == 2
+    assert "-eps_tipe" in capfd.readouterr().err
+    assert not (tmp_path / "b").exists()
