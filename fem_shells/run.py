@@ -258,8 +258,9 @@ def failure_report(stage: str, err: BaseException) -> dict:
     reason = str(err) if isinstance(err, SolverError) else f"{type(err).__name__}: {err}"
     report = {"stage": stage, "reason": reason, "message": reason, "step": None, "load": None,
               "last_converged": None, "history": []}
+    report.update(step=getattr(err, "step", None), load=getattr(err, "load", None))
     if isinstance(err, SolverError):
-        report.update(step=err.step, load=err.load, last_converged=err.last_good, history=err.history)
+        report.update(last_converged=err.last_good, history=err.history)
     return report
 
 
@@ -321,8 +322,11 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
         target["volume_ratio"] = eq["volume_ratio"]
     solver = scene["solver"]
 
+    guard = SurfaceGuard(model)
+
     def progress(record):
         if record.get("converged"):
+            guard.check(step=record["step"], load=record["load"])
             bar.update(task, advance=1, description=f"equilibrium, load {record['load']:.5g}")
 
     with Progress(disable=model.comm.rank != 0, transient=True) as bar:
@@ -334,6 +338,57 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
              res.pressure, res.volume_ratio, res.newton_iterations)
     return {"pressure": res.pressure, "volume": res.volume, "volume_ratio": res.volume_ratio,
             "energy": res.energy, "newton_iterations": res.newton_iterations}
+
+
+class SelfIntersectionError(RuntimeError):
+    """The deformed surface passes through itself (the model has no contact); ``step``, ``load``."""
+
+    def __init__(self, message, step=None, load=None):
+        super().__init__(message)
+        self.step, self.load = step, load
+
+
+class SurfaceGuard:
+    """Stops a run whose deformed surface intersects itself, keeping the last good state.
+
+    ``check(step, load)`` after each converged state: the P1 sub-triangulation of the
+    deformed mesh (gathered on rank 0) is tested with
+    :func:`fem_shells.shapes.intersection.self_intersections`; a clean state is
+    remembered, an intersecting one is replaced by the last clean state (state and
+    pressure) and :class:`SelfIntersectionError` says where and at which load."""
+
+    def __init__(self, model):
+        self.model = model
+        self._keep()
+
+    def _keep(self):
+        self.good = (self.model.state.x.array.copy(), float(self.model.pressure.value))
+
+    def check(self, step=None, load=None):
+        from fem_shells.shapes.intersection import p1_triangles, self_intersections
+
+        model = self.model
+        points, cells, disp = model_shape_arrays(model)
+        found = None
+        if model.comm.rank == 0:
+            tri = p1_triangles(cells, model.mesh.geometry.cmap.degree)
+            pairs = self_intersections(points + disp, tri)
+            if len(pairs):
+                where = (points + disp)[tri[pairs[0, 0]]].mean(axis=0)
+                found = (len(pairs), [round(float(c), 6) for c in where])
+        found = model.comm.bcast(found, root=0)
+        if found is None:
+            self._keep()
+            return
+        state = (float(model.pressure.value), model.volume() / model.reference_volume)
+        model.state.x.array[:] = self.good[0]
+        model.state.x.scatter_forward()
+        model.pressure.value = self.good[1]
+        raise SelfIntersectionError(
+            f"the deformed surface intersects itself at step {step}, load {load:.6g} (p = {state[0]:.6g}, "
+            f"V/V0 = {state[1]:.6g}): {found[0]} triangle pairs cross, the first near {found[1]}; the model "
+            f"has no contact, so the run stops; the last state without intersection is kept "
+            f"(p = {self.good[1]:.6g})", step=step, load=load)
 
 
 def _buckling(scene: Scene, model, petsc_options):
