@@ -21,8 +21,16 @@ EXIT_BAD_INPUT = 2
 EXIT_SOLVER_FAILED = 3
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its error on one line (arguments may hold newlines)."""
+
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {_one_line(message)}\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="fem-shells", description=__doc__.split("\n")[0])
+    parser = _Parser(prog="fem-shells", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name, text in (("check", "validate a scene and print derived numbers"),
                        ("run", "run the analyses a scene asks for")):
