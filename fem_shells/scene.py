@@ -237,7 +237,7 @@ def apply_overrides(sections: dict, overrides) -> dict:
         key, text = item.split("=", 1)
         section, _, name = key.strip().rpartition(".")
         if not section:
-            raise SceneError(f"--set {key!r}: name the section too, e.g. shell.{key.strip()!r}")
+            raise SceneError(f"--set {key!r}: name the section too, e.g. shell.{key.strip()}")
         sections.setdefault(section, {})[name] = _parse_value(text.strip())
     return sections
 
