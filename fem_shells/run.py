@@ -327,6 +327,8 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
     def progress(record):
         if record.get("converged"):
             guard.check(step=record["step"], load=record["load"])
+            log.info("equilibrium step %d: load %.6g, %d Newton iterations", record["step"], record["load"],
+                     record["newton_iterations"])
             bar.update(task, advance=1, description=f"equilibrium, load {record['load']:.5g}")
 
     with Progress(disable=model.comm.rank != 0, transient=True) as bar:

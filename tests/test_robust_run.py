@@ -192,3 +192,32 @@ def test_slepc_options_reach_the_eigensolver(tmp_path, capfd):
     assert main(["run", str(scene), "-o", str(tmp_path / "b"), "--", "-eps_tipe", "krylovschur"]) == 2
     assert "-eps_tipe" in capfd.readouterr().err
     assert not (tmp_path / "b").exists()
+
+
+def test_one_source_of_truth_for_the_derived_numbers():
+    """scene.derived() is ShellParameters' (dolfinx-free, imported without dolfinx), and both
+    accept the same ν range."""
+    import subprocess
+    import sys
+
+    from fem_shells.physics.parameters import POISSON_RANGE, ShellParameters
+    from fem_shells.scene import SceneError, load_scene
+
+    proc = subprocess.run([sys.executable, "-c", "import sys, fem_shells.scene; "
+                           "assert 'dolfinx' not in sys.modules and 'petsc4py' not in sys.modules"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    scene = load_scene(None, ["shell.young=250.0", "shell.radius=2.0", "shell.bending=0.5", "shell.poisson=0.3"])
+    par = ShellParameters(radius=2.0, young=250.0, bending=0.5, poisson=0.3)
+    derived = scene.derived()
+    assert derived["p_c_classical"] == par.critical_pressure == 4 * (0.5 * 250.0) ** 0.5 / 4.0
+    assert derived["fvk"] == par.gamma and derived["thickness"] == par.thickness
+    assert derived["l_c"] == par.critical_l
+    assert par.critical_l * (par.critical_l + 1) == pytest.approx(par.gamma ** 0.5, rel=1e-12)
+    for nu in (POISSON_RANGE[1], 0.7, POISSON_RANGE[0]):
+        with pytest.raises(ValueError):
+            ShellParameters(poisson=nu)
+        with pytest.raises(SceneError):
+            load_scene(None, [f"shell.poisson={nu}"])
+    for nu in (0.49, -0.99):
+        assert ShellParameters(poisson=nu).poisson == load_scene(None, [f"shell.poisson={nu}"])["shell"]["poisson"]
