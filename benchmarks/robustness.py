@@ -69,14 +69,6 @@ lmax = 8
 }
 
 
-def _finite(value) -> bool:
-    if isinstance(value, dict):
-        return all(_finite(v) for v in value.values())
-    if isinstance(value, list):
-        return all(_finite(v) for v in value)
-    return not (isinstance(value, float) and not math.isfinite(value)) and value is not None or value is None
-
-
 def run_case(name: str) -> dict:
     text, scene_text = CASES[name]
     scene = resolve(apply_overrides(_flatten_sections(tomllib.loads(scene_text)), []))
@@ -91,8 +83,10 @@ def run_case(name: str) -> dict:
     wall = time.perf_counter() - t0
     raw = (out / "results.json").read_text()
     row = {"case": name, "what": text, "outcome": outcome, "wall_s": round(wall, 1),
-           "dofs": results.get("mesh", {}).get("dofs"), "nan_free": "NaN" not in raw and "null" not in
-           json.dumps(results.get("equilibrium", {})) + json.dumps(results.get("buckling", {})),
+           "dofs": results.get("mesh", {}).get("dofs"),
+           # NaN/inf are written as null: none in the numbers of the stages
+           "nan_free": "NaN" not in raw and "null" not in json.dumps([results.get(k) for k in
+                                                                      ("equilibrium", "buckling", "spectroscopy")]),
            "timings": {k: round(v, 1) for k, v in results.get("timings", {}).items()},
            "warnings": results.get("warnings", [])}
     eq = results.get("equilibrium")

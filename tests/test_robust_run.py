@@ -221,3 +221,15 @@ def test_one_source_of_truth_for_the_derived_numbers():
             load_scene(None, [f"shell.poisson={nu}"])
     for nu in (0.49, -0.99):
         assert ShellParameters(poisson=nu).poisson == load_scene(None, [f"shell.poisson={nu}"])["shell"]["poisson"]
+
+
+@pytest.mark.slow
+def test_default_shell_modes_10_is_warned_about(tmp_path):
+    """The issue's reproduction, for real: the default shell (γ = 1e4, mesh.size 0.2) with
+    [analysis.buckling] modes = 10 gives poorly resolved l ≈ 9 modes, and says so."""
+    out = tmp_path / "out"
+    scene = _scene(tmp_path, "[analysis.buckling]\nmodes = 10\n[output]\nxdmf = false\n")
+    assert main(["run", str(scene), "-o", str(out)]) == 0
+    warnings = json.loads((out / "results.json").read_text())["warnings"]
+    assert any("elements per critical wavelength" in w for w in warnings)
+    assert any("l-fraction" in w or "2l+1" in w for w in warnings), warnings
