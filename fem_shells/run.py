@@ -63,15 +63,15 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
 def check_petsc_options(options: dict) -> None:
     """Refuse, before any work, PETSc options that a KSP like the run's rejects or never reads.
 
-    The options go to the linear solvers (KSP preonly + LU/MUMPS by default); a
+    The options go to the linear solvers (KSP preonly + LU/MUMPS by default) and,
+    SLEPc's (``eps_*``, ``st_*``, ...) checked on an EPS, to the eigensolver; a
     misspelt name is one that PETSc never queried (SceneError names it).
     """
     from petsc4py import PETSc
 
     from fem_shells import compat
-    from fem_shells.solvers.linear import DEFAULT_LU
-
     from fem_shells.solvers.buckling import SLEPC_OPTION_PREFIXES
+    from fem_shells.solvers.linear import DEFAULT_LU
 
     slepc = {k: v for k, v in options.items() if k.startswith(SLEPC_OPTION_PREFIXES)}
     options = {k: v for k, v in options.items() if k not in slepc}

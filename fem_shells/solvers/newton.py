@@ -5,7 +5,8 @@ The solver knows nothing of shells: it needs an object ("problem") with
     state (dolfinx Function), pressure (dolfinx Constant: the load parameter),
     assemble_residual(b), assemble_jacobian(A), assemble_dvolume(b)
     (PETSc objects, constrained rows zeroed), volume() (the constraint
-    functional) and energies() (dict of floats), reference_volume, comm.
+    functional) and energies() (dict of floats), reference_volume, comm, and
+    optionally residual_blocks() (rows and reference norms of the convergence test).
 
 Pressure control: R(w; p) = 0 at the prescribed p, stepped from the current
 value.  Volume control: p is a global unknown (Lagrange multiplier of
