@@ -242,13 +242,25 @@ class _StageGuard:
         report = failure_report(self.name, err)
         self.results["failure"] = report
         self.log.error("%s failed: %s", self.name, report["reason"])
-        self.log.debug("traceback", exc_info=(kind, err, tb))
+        _traceback_to_log_file(self.log, f"{self.name} failure", (kind, err, tb))
         if self.model is not None and self.scene["output"]["xdmf"] and self.name != "output":
             try:  # the last converged state, to look at or restart from
                 _write_shape(self.out, self.model)
             except Exception as write_err:  # noqa: BLE001 (the failure report is already on disk)
                 self.log.error("could not write the last state: %s", write_err)
         raise SolverFailure(f"{self.name}: {report['reason']}", report) from err
+
+
+def _traceback_to_log_file(log, what: str, exc_info) -> None:
+    """The traceback goes to log.txt only (for developers), never to the console."""
+    import logging
+    import traceback
+
+    text = "".join(traceback.format_exception(*exc_info))
+    for handler in log.handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.stream.write(f"traceback of the {what} (for developers):\n{text}")
+            handler.flush()
 
 
 def failure_report(stage: str, err: BaseException) -> dict:

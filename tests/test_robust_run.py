@@ -66,7 +66,8 @@ def test_a_failing_stage_exits_3_and_keeps_the_earlier_stages(tmp_path, monkeypa
     assert set(results["failure"]) >= {"stage", "reason", "step", "load", "history"}
     assert "equilibrium" in results and results["computed"][-1] == "equilibrium"
     assert (out / "shape.xdmf").exists() and (out / "shape.h5").exists()
-    assert "failed" in (out / "log.txt").read_text()
+    log = (out / "log.txt").read_text()
+    assert "failed" in log and "Traceback" in log   # the traceback is for developers, in log.txt only
 
 
 def test_unresolved_modes_are_warned_about(tmp_path, monkeypatch):
