@@ -125,8 +125,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _one_line(err) -> str:
-    """A message on one line (names from the input may hold newlines)."""
-    return str(err).replace("\r", "\\r").replace("\n", "\\n")
+    """A message on one line: characters that are not printable (newlines, and the other
+    line boundaries of str.splitlines such as \x1e) are escaped, as names from the input
+    may hold them."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(err))
 
 
 def _default_output(scene_path: str) -> str:
