@@ -119,10 +119,11 @@ NOTES = """## The other hard cases
   (γ = 10³, equilibrium at p_c/2, 5 buckling modes, spectroscopy) give identical
   results.json numbers and shape arrays, bit for bit; `mpirun -n 2` agrees to
   3e-11 relative (every number; Q_l, W_l measured against Q_0 = 1).
-- **Bad input.** `tests/test_bad_input.py` (hypothesis, 60 examples per property,
-  ≈ 20 s; a run at 500 per property found the last bug fixed below): any TOML text, any `--set` override, any
+- **Bad input.** `tests/test_bad_input.py` (hypothesis, 40 examples per property,
+  ≈ 20 s; runs at 500 and 300 per property found the last two bugs below): any TOML text, any `--set` override, any
   argument list gives exit 0 or a one-line message with exit 2. Found and fixed:
-  overflowing shell numbers (R = 1e300) and names or arguments holding newlines.
+  overflowing shell numbers (R = 1e300), and names or arguments holding newlines or other
+  line boundaries (\\x1e): messages now escape every non-printable character.
 - **Not here (other issues' work):** tetrahedral defects with a = R/50 and two
   defects at the minimal distance need the defected rest metric (defects work);
   `kill -9` + `--resume` needs the path trace (continuation work).

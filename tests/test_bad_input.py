@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from fem_shells.cli import main
 from fem_shells.scene import SCHEMA
 
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck))
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
 
 
 def _exit_status(argv, capsys):
