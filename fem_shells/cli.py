@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from fem_shells.scene import SceneError, load_scene, schema_markdown, to_toml
@@ -22,8 +23,16 @@ EXIT_BAD_INPUT = 2
 EXIT_SOLVER_FAILED = 3
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its error on one line (arguments may hold newlines)."""
+
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {_one_line(message)}\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="fem-shells", description=__doc__.split("\n")[0])
+    parser = _Parser(prog="fem-shells", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name, text in (("check", "validate a scene and print derived numbers"),
                        ("run", "run the analyses a scene asks for")):
@@ -142,12 +151,25 @@ def main(argv: list[str] | None = None) -> int:
         try:
             run_scene(scene, output, petsc_options=petsc_options, resume=bool(args.resume))
         except SolverFailure as err:
-            print(f"fem-shells: solver failed: {err}", file=sys.stderr)
+            print(f"fem-shells: solver failed: {_one_line(err)}", file=sys.stderr)
             return EXIT_SOLVER_FAILED
         return 0
     except (SceneError, FileNotFoundError) as err:
-        print(f"fem-shells: error: {err}", file=sys.stderr)
+        print(f"fem-shells: error: {_one_line(err)}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Exception as err:  # noqa: BLE001 (a failure outside any stage: one line, no traceback)
+        if os.environ.get("FEM_SHELLS_TRACEBACK"):
+            raise
+        print(f"fem-shells: failed: {type(err).__name__}: {_one_line(err)} (FEM_SHELLS_TRACEBACK=1 shows the traceback)",
+              file=sys.stderr)
+        return EXIT_SOLVER_FAILED
+
+
+def _one_line(err) -> str:
+    """A message on one line: characters that are not printable (newlines, and the other
+    line boundaries of str.splitlines such as \x1e) are escaped, as names from the input
+    may hold them."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(err))
 
 
 def _sweep(args, petsc_options) -> int:

@@ -44,13 +44,7 @@ def _refuse_unsupported(scene: Scene) -> None:
 
 
 def shell_parameters(scene: Scene):
-    from fem_shells.physics.shell import ShellParameters
-
-    s = scene["shell"]
-    return ShellParameters(radius=s["radius"], young=s["young"], poisson=s["poisson"], bending=scene.bending,
-                           rest_curvature=s["rest_curvature"],
-                           rest_mean_curvature=s["rest_mean_curvature"] or None,
-                           bending_model=s["bending_model"])
+    return scene.parameters()
 
 
 def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
@@ -60,7 +54,7 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
 
     m = scene["mesh"]
     sites = [d.position for d in scene.disclinations()]
-    mesh = sphere_mesh(scene["shell"]["radius"], m["size"], m["degree"], refine_points=sites,
+    mesh = sphere_mesh(scene["shell"]["radius"], scene.mesh_size, m["degree"], refine_points=sites,
                        core_size=scene.core_size if sites else None, comm=comm)
     return ShellModel(mesh, shell_parameters(scene), quadrature_degree=m["quadrature_degree"] or None,
                       element_degree=m["degree"])
@@ -69,14 +63,19 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
 def check_petsc_options(options: dict) -> None:
     """Refuse, before any work, PETSc options that a KSP like the run's rejects or never reads.
 
-    The options go to the linear solvers (KSP preonly + LU/MUMPS by default); a
+    The options go to the linear solvers (KSP preonly + LU/MUMPS by default) and,
+    SLEPc's (``eps_*``, ``st_*``, ...) checked on an EPS, to the eigensolver; a
     misspelt name is one that PETSc never queried (SceneError names it).
     """
     from petsc4py import PETSc
 
     from fem_shells import compat
+    from fem_shells.solvers.buckling import SLEPC_OPTION_PREFIXES
     from fem_shells.solvers.linear import DEFAULT_LU
 
+    slepc = {k: v for k, v in options.items() if k.startswith(SLEPC_OPTION_PREFIXES)}
+    options = {k: v for k, v in options.items() if k not in slepc}
+    _check_slepc_options(slepc)
     prefix = "fem_shells_check_"
     db = PETSc.Options()
     for key, value in {**DEFAULT_LU, **options}.items():
@@ -108,6 +107,48 @@ def check_petsc_options(options: dict) -> None:
                          "the linear solver (KSP/PC/MUMPS options only); check the spelling")
 
 
+def _check_slepc_options(options: dict) -> None:
+    """Refuse SLEPc options (``-eps_*``, ``-st_*``) that an EPS like the buckling one rejects
+    or never reads (a misspelt name is one SLEPc never queried)."""
+    if not options:
+        return
+    from petsc4py import PETSc
+    from slepc4py import SLEPc
+
+    from fem_shells import compat
+
+    prefix = "fem_shells_check_eps_"
+    db = PETSc.Options()
+    for key, value in options.items():
+        db[prefix + key] = value
+    A = PETSc.Mat().createAIJ([4, 4], nnz=1, comm=MPI.COMM_SELF)
+    for i in range(4):
+        A.setValue(i, i, float(i + 1))
+    A.assemble()
+    eps = SLEPc.EPS().create(MPI.COMM_SELF)
+    try:
+        eps.setOperators(A)
+        eps.setProblemType(SLEPc.EPS.ProblemType.NHEP)
+        eps.setDimensions(nev=1, ncv=3)
+        eps.getST().setType(SLEPc.ST.Type.SINVERT)
+        eps.setOptionsPrefix(prefix)
+        eps.setFromOptions()
+        eps.solve()
+        unused = [key for key in options if not compat.petsc_option_used(prefix + key)]
+    except PETSc.Error as err:
+        given = " ".join(f"-{k} {v}".strip() for k, v in options.items())
+        raise SceneError(f"SLEPc options after '--' ({given}): rejected by SLEPc (error {err.ierr}); "
+                         "check the spelling and the value") from None
+    finally:
+        eps.destroy()
+        A.destroy()
+        for key in options:
+            db.delValue(prefix + key)
+    if unused:
+        raise SceneError(f"SLEPc options after '--': {' '.join('-' + k for k in unused)} not recognised by "
+                         "the eigensolver (EPS/ST options); check the spelling")
+
+
 def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD,
               resume: bool = False) -> dict:
     """Run ``scene`` into folder ``output``; return the results dict.
@@ -120,11 +161,14 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     petsc_options = _petsc_dict(petsc_options)
     check_petsc_options({k: v for k, v in petsc_options.items() if not k.startswith("snes_")})
     out = Path(output)
-    if out.exists() and not out.is_dir():
-        raise SceneError(f"-o {out}: exists and is not a folder; give a folder for the results")
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-    comm.barrier()
+    if resume:   # the killed run's folder is kept as it is: the path continues from its checkpoint
+        if not (out / "scene.toml").is_file():
+            raise SceneError(f"--resume {out}: no scene.toml there; give the folder of a killed run")
+    else:
+        try:
+            io.prepare_output_folder(out, comm)
+        except (io.OutputFolderError, OSError) as err:
+            raise SceneError(str(err)) from None
     log = io.setup_logging(out / "log.txt" if comm.rank == 0 else None, comm)
     io.write_text_atomic(out / "scene.toml", to_toml(scene), comm)
     derived = scene.derived()
@@ -132,57 +176,41 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     computed: list = []
     results = io.Results(out / "results.json", comm,
                          parameters={**scene["shell"], **derived},
-                         timings=timings, computed=computed)
+                         timings=timings, computed=computed, warnings=[])
     log.info("γ = %.4g, h/R = %.4g, p_c = %.6g", derived["fvk"], derived["aspect_ratio"], derived["p_c_classical"])
+    for text in scene.resolution_warnings():
+        _warn(results, log, text)
+    stage = _StageGuard(results, log, out, scene)
 
-    with _timed(timings, "setup"):
+    with stage("setup"), _timed(timings, "setup"):
         model = build_model(scene, comm)
+    stage.model = model
     computed += ["mesh"] + [f"energy.{k}" for k in model.energy]
     results["mesh"] = {"cells": comm.allreduce(model.mesh.topology.index_map(2).size_local),
                        "dofs": model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs}
     log.info("mesh: %d cells, %d dofs", results["mesh"]["cells"], results["mesh"]["dofs"])
 
     if scene.asks("equilibrium"):
-        try:
-            with _timed(timings, "equilibrium"):
-                results["equilibrium"] = _equilibrium(scene, model, petsc_options, log)
-        except SolverFailure as failure:
-            results["failure"] = failure.report
-            if scene["output"]["xdmf"]:  # the last converged state, to look at or restart from
-                _write_shape(out, model)
-            log.error("%s", failure)
-            raise
+        with stage("equilibrium"), _timed(timings, "equilibrium"):
+            results["equilibrium"] = _equilibrium(scene, model, petsc_options, log)
         computed.append("equilibrium")
         results.flush()
     if scene.asks("path"):
-        try:
-            with _timed(timings, "path"):
-                _path(scene, model, out, petsc_options, results, log, resume)
-        except SolverFailure as failure:
-            results["failure"] = failure.report
-            log.error("%s", failure)
-            raise
+        with stage("path"), _timed(timings, "path"):
+            _path(scene, model, out, petsc_options, results, log, resume)
         computed.append("path")
         results.flush()
     if scene.asks("cycle"):
-        try:
-            with _timed(timings, "cycle"):
-                results["cycle"] = _cycle(scene, model, out, petsc_options, results, log)
-        except SolverFailure as failure:
-            results["failure"] = failure.report
-            log.error("%s", failure)
-            raise
+        with stage("cycle"), _timed(timings, "cycle"):
+            results["cycle"] = _cycle(scene, model, out, petsc_options, results, log)
         computed.append("cycle")
         results.flush()
     if scene.asks("buckling"):
-        try:
-            with _timed(timings, "buckling"):
-                results["buckling"], modes = _buckling(scene, model, petsc_options)
-        except SolverFailure as failure:
-            results["failure"] = failure.report
-            log.error("%s", failure)
-            raise
+        with stage("buckling"), _timed(timings, "buckling"):
+            results["buckling"], modes = _buckling(scene, model, petsc_options)
         computed.append("buckling")
+        for text in mode_warnings(results["buckling"]["modes"]):
+            _warn(results, log, text)
         pc = derived["p_c_classical"]
         for level in _level_summary(results["buckling"]["modes"]):
             log.info("buckling: l = %d (×%d) at p = %.6g = %.4f p_c", level["l"], level["multiplicity"],
@@ -191,7 +219,7 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
             io.write_fields(out / "modes.xdmf", model.mesh, modes, comm)
         results.flush()
     if scene.asks("spectroscopy"):
-        with _timed(timings, "spectroscopy"):
+        with stage("spectroscopy"), _timed(timings, "spectroscopy"):
             results["spectroscopy"] = _spectroscopy(scene, model)
         computed.append("spectroscopy")
         if comm.rank == 0:
@@ -199,11 +227,103 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
             log.info("spectroscopy: largest Q_l (l > 0) = %.3g at l = %d", max(q[1:]), 1 + q[1:].index(max(q[1:])))
         results.flush()
     if scene["output"]["xdmf"]:
-        with _timed(timings, "output"):
+        with stage("output"), _timed(timings, "output"):
             _write_shape(out, model)
     results.flush()
     log.info("results in %s", out / "results.json")
     return results.data
+
+
+class _StageGuard:
+    """``with stage("name"):`` runs one stage of a run; any failure in it (a SolverError,
+    a singular matrix, a PETSc error, too few eigenpairs, a refused base state) is
+    written to ``results.json["failure"]`` (stage, reason, step, load, last converged
+    state, residual history) with the last state's shape, logged (with its traceback, in
+    log.txt only) and raised as :class:`SolverFailure` (exit status 3).  Bad input
+    (SceneError) passes through unchanged.  New stages get this by using it."""
+
+    def __init__(self, results, log, out, scene):
+        self.results, self.log, self.out, self.scene, self.model = results, log, out, scene, None
+        self.name = None
+
+    def __call__(self, name):
+        self.name = name
+        return self
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, err, tb):
+        if err is None or isinstance(err, (SceneError, SolverFailure)) or not isinstance(err, Exception):
+            return False
+        report = failure_report(self.name, err)
+        self.results["failure"] = report
+        self.log.error("%s failed: %s", self.name, report["reason"])
+        _traceback_to_log_file(self.log, f"{self.name} failure", (kind, err, tb))
+        if self.model is not None and self.scene["output"]["xdmf"] and self.name != "output":
+            try:  # the last converged state, to look at or restart from
+                _write_shape(self.out, self.model)
+            except Exception as write_err:  # noqa: BLE001 (the failure report is already on disk)
+                self.log.error("could not write the last state: %s", write_err)
+        raise SolverFailure(f"{self.name}: {report['reason']}", report) from err
+
+
+def _traceback_to_log_file(log, what: str, exc_info) -> None:
+    """The traceback goes to log.txt only (for developers), never to the console."""
+    import logging
+    import traceback
+
+    text = "".join(traceback.format_exception(*exc_info))
+    for handler in log.handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.stream.write(f"traceback of the {what} (for developers):\n{text}")
+            handler.flush()
+
+
+def failure_report(stage: str, err: BaseException) -> dict:
+    """results.json["failure"]: stage, reason, and for a SolverError its step, load, history."""
+    from fem_shells.solvers.errors import SolverError
+
+    reason = str(err) if isinstance(err, SolverError) else f"{type(err).__name__}: {err}"
+    report = {"stage": stage, "reason": reason, "message": reason, "step": None, "load": None,
+              "last_converged": None, "history": []}
+    report.update(step=getattr(err, "step", None), load=getattr(err, "load", None))
+    if isinstance(err, SolverError):
+        report.update(last_converged=err.last_good, history=err.history)
+    return report
+
+
+def _warn(results, log, text: str) -> None:
+    results.data.setdefault("warnings", []).append(text)
+    log.warning("%s", text)
+    results.flush()
+
+
+#: a buckling mode whose dominant l carries less of its normal displacement than this is warned about
+MIN_L_FRACTION = 0.9
+
+
+def mode_warnings(modes: list) -> list:
+    """Warnings for buckling modes the mesh does not resolve: a low l-fraction (the mode
+    is not one spherical harmonic degree) or a completed multiplet that is not 2l+1 fold."""
+    out = []
+    low = [m for m in modes if m["l_fraction"] < MIN_L_FRACTION]
+    if low:
+        ls = sorted({m["l"] for m in low})
+        out.append(f"buckling: {len(low)} of {len(modes)} modes have an l-fraction below {MIN_L_FRACTION} "
+                   f"(min {min(m['l_fraction'] for m in low):.2f}, l = {ls}): the mesh does not resolve "
+                   "them; refine mesh.size or use mesh.size = \"auto\"")
+    groups = {}
+    for m in modes:
+        groups.setdefault(m["group"], m)
+    last = max(groups) if groups else None
+    odd = [(m["l"], m["multiplicity"]) for g, m in groups.items()
+           if g != last and m["multiplicity"] != 2 * m["l"] + 1]
+    if odd:
+        out.append("buckling: multiplets with a multiplicity other than 2l+1 " +
+                   ", ".join(f"(l = {l}: {k})" for l, k in odd) +
+                   ": split by the mesh, or mixed levels; refine mesh.size")
+    return out
 
 
 def _level_summary(modes: list) -> list:
@@ -222,7 +342,6 @@ def _write_shape(out: Path, model) -> None:
 def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
     from rich.progress import Progress
 
-    from fem_shells.solvers.errors import SolverError
     from fem_shells.solvers.newton import solve_equilibrium
 
     eq, control = scene["analysis.equilibrium"], scene["load"]["control"]
@@ -233,24 +352,75 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
         target["volume_ratio"] = eq["volume_ratio"]
     solver = scene["solver"]
 
+    guard = SurfaceGuard(model)
+
     def progress(record):
         if record.get("converged"):
+            guard.check(step=record["step"], load=record["load"])
+            log.info("equilibrium step %d: load %.6g, %d Newton iterations", record["step"], record["load"],
+                     record["newton_iterations"])
             bar.update(task, advance=1, description=f"equilibrium, load {record['load']:.5g}")
 
     with Progress(disable=model.comm.rank != 0, transient=True) as bar:
         task = bar.add_task("equilibrium", total=eq["steps"])
-        try:
-            res = solve_equilibrium(model, steps=eq["steps"], petsc_options=petsc_options,
-                                    rtol=solver["rtol"], atol=solver["atol"], max_it=solver["max_iterations"],
-                                    progress=progress, **target)
-        except SolverError as err:
-            report = {"stage": "equilibrium", "message": str(err), "step": err.step, "load": err.load,
-                      "last_converged": err.last_good, "history": err.history}
-            raise SolverFailure(str(err), report) from err
+        res = solve_equilibrium(model, steps=eq["steps"], petsc_options=petsc_options,
+                                rtol=solver["rtol"], atol=solver["atol"], max_it=solver["max_iterations"],
+                                progress=progress, **target)
     log.info("equilibrium: p = %.6g, V/V0 = %.6f, %d Newton iterations",
              res.pressure, res.volume_ratio, res.newton_iterations)
     return {"pressure": res.pressure, "volume": res.volume, "volume_ratio": res.volume_ratio,
             "energy": res.energy, "newton_iterations": res.newton_iterations}
+
+
+class SelfIntersectionError(RuntimeError):
+    """The deformed surface passes through itself (the model has no contact); ``step``, ``load``."""
+
+    def __init__(self, message, step=None, load=None):
+        super().__init__(message)
+        self.step, self.load = step, load
+
+
+class SurfaceGuard:
+    """Stops a run whose deformed surface intersects itself, keeping the last good state.
+
+    ``check(step, load)`` after each converged state: the P1 sub-triangulation of the
+    deformed mesh (gathered on rank 0) is tested with
+    :func:`fem_shells.shapes.intersection.self_intersections`; a clean state is
+    remembered, an intersecting one is replaced by the last clean state (state and
+    pressure) and :class:`SelfIntersectionError` says where and at which load."""
+
+    def __init__(self, model):
+        self.model = model
+        self._keep()
+
+    def _keep(self):
+        self.good = (self.model.state.x.array.copy(), float(self.model.pressure.value))
+
+    def check(self, step=None, load=None):
+        from fem_shells.shapes.intersection import p1_triangles, self_intersections
+
+        model = self.model
+        points, cells, disp = model_shape_arrays(model)
+        found = None
+        if model.comm.rank == 0:
+            tri = p1_triangles(cells, model.mesh.geometry.cmap.degree)
+            pairs = self_intersections(points + disp, tri)
+            if len(pairs):
+                where = (points + disp)[tri[pairs[0, 0]]].mean(axis=0)
+                found = (len(pairs), [round(float(c), 6) for c in where])
+        found = model.comm.bcast(found, root=0)
+        if found is None:
+            self._keep()
+            return
+        state = (float(model.pressure.value), model.volume() / model.reference_volume)
+        model.state.x.array[:] = self.good[0]
+        model.state.x.scatter_forward()
+        model.pressure.value = self.good[1]
+        raise SelfIntersectionError(
+            f"the deformed surface intersects itself at step {step}, load {load:.6g} (p = {state[0]:.6g}, "
+            f"V/V0 = {state[1]:.6g}): {found[0]} triangle pairs cross, the first near {found[1]}; the model "
+            f"has no contact, so the run stops; the last state without intersection is kept "
+            f"(p = {self.good[1]:.6g})", step=step, load=load)
 
 
 def _buckling(scene: Scene, model, petsc_options):
@@ -259,23 +429,25 @@ def _buckling(scene: Scene, model, petsc_options):
     ``onset = "path"``: re-linearised about the path until the level stops moving (the
     model is put back at its base state after)."""
     from fem_shells.analyses.buckling import buckling_onset, linear_buckling
+    from fem_shells.solvers.buckling import SLEPC_OPTION_PREFIXES, eigen_options
     from fem_shells.solvers.errors import SolverError
     from fem_shells.solvers.newton import solve_equilibrium
 
+    ksp_options = {k: v for k, v in petsc_options.items() if not k.startswith(SLEPC_OPTION_PREFIXES)}
     if not scene.asks("equilibrium"):
-        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
+        solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=ksp_options)
 
     b, control = scene["analysis.buckling"], scene["load"]["control"]
-    try:
+    with eigen_options("fem_shells_buckling_", petsc_options):  # the prefix linear_buckling's EPS uses
         if b["onset"] == "path":
             result = buckling_onset(model, b["modes"], control=control, rtol=b["onset_rtol"],
-                                    max_iterations=b["onset_iterations"], petsc_options=petsc_options)
+                                    max_iterations=b["onset_iterations"], petsc_options=ksp_options)
         else:
-            result = linear_buckling(model, b["modes"], control=control, petsc_options=petsc_options)
-    except SolverError as err:
-        report = {"stage": "buckling", "message": str(err), "step": err.step, "load": err.load,
-                  "last_converged": err.last_good, "history": err.history}
-        raise SolverFailure(str(err), report) from err
+            result = linear_buckling(model, b["modes"], control=control, petsc_options=ksp_options)
+    if len(result.levels) < b["modes"]:
+        raise SolverError(f"the eigensolver gave {len(result.levels)} buckling modes of the {b['modes']} asked "
+                          "(too few converged pairs above the base pressure)",
+                          load=result.levels[-1]["pressure"] if result.levels else None)
     solve = result.solve
     out = {"modes": result.levels, "onset": b["onset"], "base_pressure": result.pressure0,
            "negative_count": solve["negative_count"], "negative_count_from": solve["negative_count_from"],
@@ -315,9 +487,7 @@ def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: b
         try:
             summary = tracer.run(resume=resume)
         except SolverError as err:
-            report = {"stage": "path", "message": str(err), "step": err.step, "load": err.load,
-                      "last_converged": err.last_good, "history": err.history}
-            raise SolverFailure(str(err), report) from err
+            raise SolverFailure(str(err), failure_report("path", err)) from err
         finally:
             if model.comm.rank == 0 and tracer.points:
                 plot_path(tracer.points, tracer.critical, out / "path.png", pressure_scale=tracer.pc)
@@ -374,8 +544,7 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
                         locate_tol=settings["locate_tol"], petsc_options=petsc_options,
                         admissible=lambda v: v > 0)   # no self-contact: V <= 0 went through itself
     except SolverError as err:
-        report = {"stage": "cycle", "message": str(err), "step": err.step, "load": err.load,
-                  "last_converged": err.last_good, "points": len(tracer.points)}
+        report = dict(failure_report("cycle", err), points=len(tracer.points))
         raise SolverFailure(str(err), report) from err
     finally:
         if tracer._xdmf_file is not None:

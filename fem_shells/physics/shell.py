@@ -35,6 +35,7 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 
 from fem_shells import compat
+from fem_shells.physics.parameters import ShellParameters  # noqa: F401 (re-export)
 
 compat.patch_ffcx_hessian()
 compat.patch_ufl_mixed_hessian()
@@ -46,61 +47,7 @@ DEFAULT_QUADRATURE_DEGREE = 4
 # ---------------------------------------------------------------------------
 # parameters
 # ---------------------------------------------------------------------------
-@dataclass
-class ShellParameters:
-    """Material and geometry of the shell.
-
-    radius: reference sphere radius R; young: 2D Young's modulus Y (force/length);
-    poisson: nu; bending: bending rigidity kappa = E h^3 / (12 (1 - nu^2));
-    rest_curvature: "sphere" (bbar = H0 R x discrete curvature of the
-    reference, H0 = rest_mean_curvature or 1/R) or "flat" (bbar = 0);
-    bending_model: "koiter" (HHJ mixed) or "none" (pure membrane).
-    """
-
-    radius: float = 1.0
-    young: float = 1.0
-    poisson: float = 1.0 / 3.0
-    bending: float = 1.0e-4
-    rest_curvature: str = "sphere"
-    rest_mean_curvature: float | None = None
-    bending_model: str = "koiter"
-
-    def __post_init__(self):
-        if self.rest_curvature not in ("sphere", "flat"):
-            raise ValueError(f"rest_curvature must be 'sphere' or 'flat', got {self.rest_curvature!r}")
-        if self.bending_model not in ("koiter", "none"):
-            raise ValueError(f"bending_model must be 'koiter' or 'none', got {self.bending_model!r}")
-        if not (-1.0 < self.poisson < 1.0):
-            raise ValueError(f"poisson must lie in (-1, 1), got {self.poisson}")
-        if self.radius <= 0 or self.young <= 0 or self.bending < 0:
-            raise ValueError("radius and young must be > 0, bending >= 0")
-
-    @classmethod
-    def from_gamma(cls, gamma: float, radius: float = 1.0, young: float = 1.0, **kw):
-        """Parameters with Föppl–von Kármán number gamma = Y R^2 / kappa."""
-        return cls(radius=radius, young=young, bending=young * radius**2 / gamma, **kw)
-
-    @property
-    def gamma(self) -> float:
-        return self.young * self.radius**2 / self.bending if self.bending > 0 else math.inf
-
-    @property
-    def critical_pressure(self) -> float:
-        """Classical buckling pressure p_c = 4 sqrt(kappa Y) / R^2."""
-        return 4.0 * math.sqrt(self.bending * self.young) / self.radius**2
-
-    @property
-    def thickness(self) -> float:
-        """h = sqrt(12 (1 - nu^2) kappa / Y)."""
-        return math.sqrt(12.0 * (1.0 - self.poisson**2) * self.bending / self.young)
-
-    @property
-    def curvature_factor(self) -> float:
-        """c = H0 R: bbar = c x (discrete reference curvature) for 'sphere', 0 for 'flat'."""
-        if self.rest_curvature == "flat":
-            return 0.0
-        h0 = self.rest_mean_curvature if self.rest_mean_curvature is not None else 1.0 / self.radius
-        return h0 * self.radius
+# (defined in physics/parameters.py, dolfinx-free; re-exported here)
 
 
 # ---------------------------------------------------------------------------
@@ -256,6 +203,33 @@ def _nearest_vertex(mesh, direction, radius):
     return np.array(min(allbest)[1])
 
 
+#: a pin finds the dofs within PIN_TOLERANCE × (shortest mesh edge) of its node
+PIN_TOLERANCE = 1e-6
+
+
+def min_edge_length(mesh) -> float:
+    """Shortest vertex-to-vertex edge of the mesh's cells (all ranks)."""
+    adj = mesh.geometry.dofmap
+    cells = adj.array.reshape(-1, len(adj.links(0)))[:, :3]
+    x = mesh.geometry.x
+    local = min((float(np.linalg.norm(x[cells[:, i]] - x[cells[:, j]], axis=1).min())
+                 for i, j in ((0, 1), (1, 2), (2, 0))), default=math.inf) if len(cells) else math.inf
+    return mesh.comm.allreduce(local, op=MPI.MIN)
+
+
+def pin_dofs(space, sub, point, tol, what):
+    """The dof of ``sub`` (a scalar subspace of ``space``) at ``point``: exactly one over all
+    ranks, found within ``tol``, else ValueError naming the pin (a missing pin leaves a
+    rigid mode free, two would constrain a node twice)."""
+    dofs = compat.locate_point_dofs(sub, sub.collapse()[0], point, tol=tol)
+    owned = space.dofmap.index_map.size_local * space.dofmap.index_map_bs
+    found = space.mesh.comm.allreduce(int(np.count_nonzero(dofs < owned)), op=MPI.SUM)
+    if found != 1:
+        raise ValueError(f"{what}: found {found} dofs within {tol:.3g} of {np.asarray(point).tolist()} "
+                         "(exactly one expected); the mesh has no node there or duplicate nodes")
+    return dofs
+
+
 class ShellModel:
     """Nonlinear Koiter shell on a sphere mesh (pressure or volume load).
 
@@ -389,13 +363,13 @@ class ShellModel:
         Wu, Vu, _ = self.u_space
         bcs = []
         self.pin_points = []
+        tol = PIN_TOLERANCE * min_edge_length(self.mesh)
         for direction, comps in PIN_CHOICES[choice]:
             point = _nearest_vertex(self.mesh, direction, self.params.radius)
             self.pin_points.append(point)
             for c in comps:
-                sub = Wu.sub(c)
-                dofs = compat.locate_point_dofs(sub, sub.collapse()[0], point)
-                bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
+                dofs = pin_dofs(self.space, Wu.sub(c), point, tol, f"pin {choice!r} at {direction}, component {c}")
+                bcs.append(dolfinx.fem.dirichletbc(PETSc.ScalarType(0.0), dofs, Wu.sub(c)))
         return bcs
 
     # -- scalars ----------------------------------------------------------
@@ -468,6 +442,36 @@ class ShellModel:
         dolfinx.fem.petsc.assemble_matrix(A, form, bcs)
         A.assemble()
         return A
+
+    def residual_blocks(self):
+        """Rows of the residual measured apart, each with its scale-free reference norm.
+
+        [("u", owned displacement rows, f_ref), ("sigma", owned moment rows, s_ref)]:
+        f_ref = p_s ‖dV/du‖ (force) with p_s = max(|p|, p_c) (Y/R for a membrane) is the
+        norm of the pressure load at the shell's own pressure scale; the σ rows are
+        measured against the norm of the reference curvature's pairing with the σ test
+        functions, ‖⟨Hess_N x_ref, τ⟩‖ (the size of the terms that cancel in them).
+        Independent of the units of Y, κ and R.
+        """
+        nown = self.space.dofmap.index_map.size_local * self.space.dofmap.index_map_bs
+        umap = self.u_space[2]
+        u_rows = np.sort(umap[umap < nown]).astype(np.int32)
+        g = self.assemble_dvolume()
+        p_s = max(abs(float(self.pressure.value)), self.params.pressure_scale)
+        f_ref = p_s * math.sqrt(self.comm.allreduce(float(np.sum(g.array[u_rows] ** 2)), op=MPI.SUM))
+        g.destroy()
+        blocks = [("u", u_rows, f_ref)]
+        if self.has_bending:
+            if "curvature_rows" not in self.compiled:
+                _, tau = ufl.split(ufl.TestFunction(self.space))
+                self.compiled["curvature_rows"] = dolfinx.fem.form(
+                    hessian_pairing(self.kin, tau, self.dx, self.dS, deformed=False))
+            sigma_rows = np.setdiff1d(np.arange(nown, dtype=np.int32), u_rows)
+            c = self._assemble_form_vector("curvature_rows", None, [])
+            s_ref = math.sqrt(self.comm.allreduce(float(np.sum(c.array[sigma_rows] ** 2)), op=MPI.SUM))
+            c.destroy()
+            blocks.append(("sigma", sigma_rows, s_ref))
+        return blocks
 
     def u_bcs(self):
         """Homogeneous BCs on every displacement dof (used to solve for sigma at fixed u)."""

@@ -1,0 +1,179 @@
+"""Hard cases that must finish without NaN, stalls or silent garbage; writes docs/robustness.md.
+
+    .venv/bin/python benchmarks/robustness.py [case ...]
+
+Each case is a scene run by ``fem_shells.run.run_scene`` into results/robustness/<case>
+(serial); the table gives the outcome, the numbers that say it is sane, and the wall time.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fem_shells.run import SolverFailure, run_scene  # noqa: E402
+from fem_shells.scene import resolve, apply_overrides, _flatten_sections  # noqa: E402
+
+import tomllib  # noqa: E402
+
+CASES = {
+    "gamma_1e5": ("γ = 10⁵ (Y = 10⁵, κ = 1), mesh.size = auto (λ_c/6 = 0.059): equilibrium at p_c/2, "
+                  "then 8 buckling modes", """
+[shell]
+young = 1e5
+fvk = 1e5
+[mesh]
+size = "auto"
+[analysis.equilibrium]
+pressure_ratio = 0.5
+steps = 2
+[analysis.buckling]
+modes = 8
+[output]
+xdmf = false
+"""),
+    "gamma_1e6": ("γ = 10⁶ (Y = 10⁶, κ = 1), mesh.size = λ_c/4 = 0.05: equilibrium at p_c/2, "
+                  "then 8 buckling modes", """
+[shell]
+young = 1e6
+fvk = 1e6
+[mesh]
+size = 0.05
+[analysis.equilibrium]
+pressure_ratio = 0.5
+steps = 2
+[analysis.buckling]
+modes = 8
+[output]
+xdmf = false
+"""),
+    "deflation_0.5": ("γ = 10³ stress-free sphere, volume control to V/V0 = 0.5 in 25 steps, h = 0.15", """
+[shell]
+young = 1e3
+fvk = 1e3
+[mesh]
+size = 0.15
+[load]
+control = "volume"
+[analysis.equilibrium]
+volume_ratio = 0.5
+steps = 25
+[analysis.spectroscopy]
+lmax = 8
+"""),
+}
+
+
+def run_case(name: str) -> dict:
+    text, scene_text = CASES[name]
+    scene = resolve(apply_overrides(_flatten_sections(tomllib.loads(scene_text)), []))
+    out = ROOT / "results" / "robustness" / name
+    t0 = time.perf_counter()
+    try:
+        results = run_scene(scene, out)
+        outcome = "finished"
+    except SolverFailure as err:
+        results = json.loads((out / "results.json").read_text())
+        outcome = f"failed: {err}"
+    wall = time.perf_counter() - t0
+    raw = (out / "results.json").read_text()
+    row = {"case": name, "what": text, "outcome": outcome, "wall_s": round(wall, 1),
+           "dofs": results.get("mesh", {}).get("dofs"),
+           # NaN/inf are written as null: none in the numbers of the stages
+           "nan_free": "NaN" not in raw and "null" not in json.dumps([results.get(k) for k in
+                                                                      ("equilibrium", "buckling", "spectroscopy")]),
+           "timings": {k: round(v, 1) for k, v in results.get("timings", {}).items()},
+           "warnings": results.get("warnings", [])}
+    eq = results.get("equilibrium")
+    if eq:
+        row["equilibrium"] = {"pressure": eq["pressure"], "p/p_c": eq["pressure"] / results["parameters"]["p_c_classical"],
+                              "V/V0": eq["volume_ratio"], "newton_iterations": eq["newton_iterations"]}
+    b = results.get("buckling")
+    if b:
+        pc = results["parameters"]["p_c_classical"]
+        row["buckling"] = [{"l": m["l"], "p/p_c": m["pressure"] / pc, "multiplicity": m["multiplicity"],
+                            "l_fraction": m["l_fraction"]} for m in b["modes"]]
+    sp = results.get("spectroscopy")
+    if sp:
+        row["Q"] = sp["Q"]
+    return row
+
+
+NOTES = """## The other hard cases
+
+- **Self-intersection.** There is no contact model: after every converged
+  equilibrium step the deformed surface (P1 sub-triangulation of the P2 mesh) is
+  tested for self-intersection (`fem_shells/shapes/intersection.py`: a uniform
+  bounding-volume grid, then segment–triangle tests); a crossing stops the run
+  (exit 3) with a message naming the step, load and place, and the last state
+  without intersection is kept (state, pressure, shape.xdmf). Cost: 0.1 s for
+  1.4k triangles, ~1 s for 12k, ~3 s for 48k on this (loaded) machine.
+  Tests: `tests/test_intersection.py` (two triangles; a sphere whose cap is pushed
+  through the opposite cap; a run stopped at a forced crossing).
+- **Determinism.** `tests/test_determinism.py`: two serial runs of the same scene
+  (γ = 10³, equilibrium at p_c/2, 5 buckling modes, spectroscopy) give identical
+  results.json numbers and shape arrays, bit for bit; `mpirun -n 2` agrees to
+  3e-11 relative (every number; Q_l, W_l measured against Q_0 = 1).
+- **Bad input.** `tests/test_bad_input.py` (hypothesis, 40 examples per property,
+  ≈ 20 s; runs at 500 and 300 per property found the last two bugs below): any TOML text, any `--set` override, any
+  argument list gives exit 0 or a one-line message with exit 2. Found and fixed:
+  overflowing shell numbers (R = 1e300), and names or arguments holding newlines or other
+  line boundaries (\\x1e): messages now escape every non-printable character.
+- **Not here (other issues' work):** tetrahedral defects with a = R/50 and two
+  defects at the minimal distance need the defected rest metric (defects work);
+  `kill -9` + `--resume` needs the path trace (continuation work).
+"""
+
+
+def write_markdown(rows: list, path: Path) -> None:
+    lines = ["# Robustness: hard cases", "",
+             "Generated by `benchmarks/robustness.py` (serial, this machine: 2 cores shared with other jobs, so",
+             "wall times are upper bounds). Each case is a scene run through `run_scene`; \"NaN-free\" checks",
+             "results.json. Rerun one case: `.venv/bin/python benchmarks/robustness.py gamma_1e5`.", "",
+             "| case | scene | outcome | dofs | NaN-free | wall (s) | stage times (s) |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| `{r['case']}` | {r['what']} | {r['outcome']} | {r['dofs']} | {r['nan_free']} | "
+                     f"{r['wall_s']} | {', '.join(f'{k} {v}' for k, v in r['timings'].items())} |")
+    lines.append("")
+    for r in rows:
+        lines.append(f"## `{r['case']}`")
+        lines.append("")
+        if "equilibrium" in r:
+            e = r["equilibrium"]
+            lines.append(f"Equilibrium: p = {e['pressure']:.6g} ({e['p/p_c']:.4f} p_c), V/V0 = {e['V/V0']:.6f}, "
+                         f"{e['newton_iterations']} Newton iterations.")
+        if "buckling" in r:
+            lines.append("Buckling levels: " + ", ".join(
+                f"l = {m['l']} at {m['p/p_c']:.4f} p_c (×{m['multiplicity']}, l-fraction {m['l_fraction']:.2f})"
+                for i, m in enumerate(r["buckling"]) if i == 0 or m["l"] != r["buckling"][i - 1]["l"]) + ".")
+        if "Q" in r:
+            lines.append("Q_l (l = 0…8): " + ", ".join(f"{q:.3g}" for q in r["Q"]) + ".")
+        for w in r["warnings"]:
+            lines.append(f"Warning: {w}")
+        lines.append("")
+    path.write_text("\n".join(lines) + "\n" + NOTES)
+
+
+def main(names):
+    store = ROOT / "docs" / "robustness.json"
+    rows = json.loads(store.read_text()) if store.exists() else []
+    if names == ["--markdown"]:   # rewrite docs/robustness.md from the stored rows
+        write_markdown(rows, ROOT / "docs" / "robustness.md")
+        return
+    for name in names or list(CASES):
+        print(f"running {name} ...", flush=True)
+        row = run_case(name)
+        print(json.dumps(row)[:400], flush=True)
+        rows = [r for r in rows if r["case"] != name] + [row]
+        rows.sort(key=lambda r: list(CASES).index(r["case"]))
+        store.write_text(json.dumps(rows, indent=1) + "\n")
+        write_markdown(rows, ROOT / "docs" / "robustness.md")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
