@@ -56,7 +56,24 @@ def _check(args) -> int:
     print("# derived")
     for key, value in scene.derived().items():
         print(f"# {key} = {value:.6g}")
+    _print_sites(scene)
     return 0
+
+
+def _print_sites(scene) -> None:
+    """The layout's disclinations: position, charge q and angle deficit s = qπ/3."""
+    import math
+
+    sites = scene.disclinations()
+    if not sites:
+        return
+    total = sum(d.angle_deficit for d in sites)
+    print(f"# defects: {len(sites)} sites ({scene['defects']['layout']}), total deficit {total:.6g} = "
+          f"{total / math.pi:.6g} π")
+    for i, d in enumerate(sites):
+        x, y, z = d.position
+        print(f"# site {i}: position ({x:+.6f}, {y:+.6f}, {z:+.6f}), charge {d.angle_deficit * 3 / math.pi:.6g}, "
+              f"deficit {d.angle_deficit:.6g}")
 
 
 def _spectrum(args) -> int:

@@ -39,9 +39,12 @@ class SphereMeshSpec:
     degree: int = 2
     refine_points: tuple = ()
     core_size: float | None = None
+    node_points: bool = False   # the refine points are mesh nodes (embedded in the gmsh surface)
 
     def key(self) -> str:
         data = asdict(self) | {"recipe": MESH_RECIPE_VERSION}
+        if not self.node_points:   # keys of meshes without embedded points are unchanged
+            del data["node_points"]
         data["refine_points"] = [[round(c, 12) for c in p] for p in self.refine_points]
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -62,7 +65,13 @@ def _generate(spec: SphereMeshSpec) -> tuple[np.ndarray, np.ndarray]:
         gmsh.model.occ.addSphere(0.0, 0.0, 0.0, spec.radius)
         point_tags = [gmsh.model.occ.addPoint(*(spec.radius * np.asarray(p) / np.linalg.norm(p)))
                       for p in spec.refine_points]
+        if spec.node_points and point_tags:
+            # the points become vertices of the surface, hence mesh nodes (also on its seam or poles)
+            gmsh.model.occ.fragment(gmsh.model.occ.getEntities(2), [(0, t) for t in point_tags])
+            gmsh.model.occ.remove(gmsh.model.occ.getEntities(3))
         gmsh.model.occ.synchronize()
+        if spec.node_points and point_tags:
+            point_tags = _point_tags_at(gmsh, spec)
         surfaces = [tag for dim, tag in gmsh.model.getEntities(2)]
         gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
         gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
@@ -98,6 +107,17 @@ def _generate(spec: SphereMeshSpec) -> tuple[np.ndarray, np.ndarray]:
     return nodes, _orient_outward(nodes, cells, spec.degree)
 
 
+def _point_tags_at(gmsh, spec: SphereMeshSpec) -> list:
+    """Tags of the model points at spec.refine_points (after the fragment renumbered them)."""
+    tags = []
+    for p in spec.refine_points:
+        target = spec.radius * np.asarray(p) / np.linalg.norm(p)
+        best = min(gmsh.model.getEntities(0),
+                   key=lambda e: np.linalg.norm(np.asarray(gmsh.model.getValue(0, e[1], [])) - target))
+        tags.append(best[1])
+    return tags
+
+
 def _orient_outward(nodes: np.ndarray, cells: np.ndarray, degree: int) -> np.ndarray:
     """Order each triangle's vertices so that (x1-x0)×(x2-x0) points away from the centre."""
     x0, x1, x2 = (nodes[cells[:, i]] for i in range(3))
@@ -123,13 +143,14 @@ def sphere_arrays(spec: SphereMeshSpec) -> tuple[np.ndarray, np.ndarray]:
 
 def sphere_mesh(radius: float = 1.0, size: float = 0.2, degree: int = 2,
                 refine_points=(), core_size: float | None = None,
-                comm: MPI.Comm = MPI.COMM_WORLD):
+                comm: MPI.Comm = MPI.COMM_WORLD, node_points: bool = False):
     """Triangulated sphere of ``radius`` (tdim 2, gdim 3), outward oriented.
 
     ``size`` is the global element size, ``degree`` the geometry degree (1 or 2);
     elements shrink to ``core_size`` within ``2 core_size`` of each of
     ``refine_points`` (projected onto the sphere) and grow back with slope
-    ``SIZE_GRADING``. Built on rank 0, distributed over ``comm``.
+    ``SIZE_GRADING``; ``node_points``: the refine points are mesh nodes (a
+    defect core then centred on a node). Built on rank 0, distributed over ``comm``.
     """
     if degree not in GMSH_TRIANGLE:
         raise ValueError(f"mesh degree must be 1 or 2, got {degree}")
@@ -137,7 +158,7 @@ def sphere_mesh(radius: float = 1.0, size: float = 0.2, degree: int = 2,
     if points and core_size is None:
         raise ValueError("refine_points need a core_size")
     spec = SphereMeshSpec(float(radius), float(size), int(degree), points,
-                          float(core_size) if points else None)
+                          float(core_size) if points else None, bool(node_points and points))
     if comm.rank == 0:
         nodes, cells = sphere_arrays(spec)
     else:

@@ -36,13 +36,6 @@ def _timed(timings: dict, key: str):
     timings[key] = time.perf_counter() - start
 
 
-def _refuse_unsupported(scene: Scene) -> None:
-    """Scenes that validate but ask for physics this version does not have yet."""
-    if scene["defects"]["layout"] != "none":
-        raise SceneError("defects.layout: a defected rest metric (disclinations as Gaussian-curvature "
-                         "sources) is not implemented in this version; use layout = 'none'")
-
-
 def shell_parameters(scene: Scene):
     from fem_shells.physics.shell import ShellParameters
 
@@ -59,11 +52,19 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
     from fem_shells.physics.shell import ShellModel
 
     m = scene["mesh"]
-    sites = [d.position for d in scene.disclinations()]
+    disclinations = scene.disclinations()
+    sites = [d.position for d in disclinations]
     mesh = sphere_mesh(scene["shell"]["radius"], m["size"], m["degree"], refine_points=sites,
-                       core_size=scene.core_size if sites else None, comm=comm)
-    return ShellModel(mesh, shell_parameters(scene), quadrature_degree=m["quadrature_degree"] or None,
-                      element_degree=m["degree"])
+                       core_size=scene.core_size if sites else None, comm=comm, node_points=bool(sites))
+    omega = None
+    if disclinations:
+        from fem_shells.analyses.metric import rest_conformal_factor
+
+        d = scene["defects"]
+        omega = rest_conformal_factor(mesh, disclinations, d["core"], scene["shell"]["radius"], d["metric"],
+                                      d["rest_area_ratio"])
+    return ShellModel(mesh, shell_parameters(scene), omega=omega,
+                      quadrature_degree=m["quadrature_degree"] or None, element_degree=m["degree"])
 
 
 def check_petsc_options(options: dict) -> None:
@@ -113,7 +114,6 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
 
     ``petsc_options``: the command-line words after ``--`` (``["-ksp_type", "preonly"]``).
     """
-    _refuse_unsupported(scene)
     petsc_options = _petsc_dict(petsc_options)
     check_petsc_options(petsc_options)
     out = Path(output)
@@ -139,6 +139,22 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
                        "dofs": model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs}
     log.info("mesh: %d cells, %d dofs", results["mesh"]["cells"], results["mesh"]["dofs"])
 
+    disclinations = scene.disclinations()
+    if disclinations:
+        results["defects"] = defect_sites(scene, model, disclinations)
+        results.flush()
+        try:
+            with _timed(timings, "rest_metric"):
+                results["defects"]["ramp"] = _ramp(scene, model, disclinations, petsc_options, log)
+        except SolverFailure as failure:
+            results["failure"] = failure.report
+            if scene["output"]["xdmf"]:
+                _write_shape(out, model)
+            log.error("%s", failure)
+            raise
+        computed.append("rest_metric")
+        results["defects"]["branch"] = _branch(model, disclinations)
+        results.flush()
     if scene.asks("equilibrium"):
         try:
             with _timed(timings, "equilibrium"):
@@ -150,6 +166,8 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
             log.error("%s", failure)
             raise
         computed.append("equilibrium")
+        if disclinations:
+            results["defects"]["branch"] = _branch(model, disclinations)
         results.flush()
     if scene.asks("buckling"):
         with _timed(timings, "buckling"):
@@ -222,6 +240,59 @@ def _equilibrium(scene: Scene, model, petsc_options, log) -> dict:
              res.pressure, res.volume_ratio, res.newton_iterations)
     return {"pressure": res.pressure, "volume": res.volume, "volume_ratio": res.volume_ratio,
             "energy": res.energy, "newton_iterations": res.newton_iterations}
+
+
+def defect_sites(scene: Scene, model, disclinations) -> dict:
+    """results.json["defects"]: each site's position, charge, prescribed and measured deficit
+    (Gauss–Bonnet on the discrete rest metric, see analyses.metric.measured_deficits)."""
+    import math
+
+    from fem_shells.analyses.metric import measured_deficits
+
+    measured = measured_deficits(model.omega, disclinations, scene["defects"]["core"], scene["shell"]["radius"])
+    sites = [{"position": [float(c) for c in d.position], "charge": float(d.angle_deficit * 3 / math.pi),
+              "deficit": float(d.angle_deficit), "measured_deficit": float(m)}
+             for d, m in zip(disclinations, measured)]
+    return {"layout": scene["defects"]["layout"], "metric": scene["defects"]["metric"], "sites": sites,
+            "total_deficit": float(sum(measured))}
+
+
+def _ramp(scene: Scene, model, disclinations, petsc_options, log) -> dict:
+    """Metric ramp ω → tω at p = 0 (see analyses.defects); the steps taken."""
+    from rich.progress import Progress
+
+    from fem_shells.analyses.defects import ramp_rest_metric
+    from fem_shells.solvers.errors import SolverError
+
+    d, solver = scene["defects"], scene["solver"]
+
+    def progress(record):
+        if record.get("converged"):
+            bar.update(task, completed=record["parameter"], description=f"rest metric, t = {record['parameter']:.4g}")
+
+    with Progress(disable=model.comm.rank != 0, transient=True) as bar:
+        task = bar.add_task("rest metric", total=1.0)
+        try:
+            res = ramp_rest_metric(model, disclinations, d["ramp_steps"], d["branch"], d["seed_amplitude"],
+                                   petsc_options=petsc_options, progress=progress, rtol=solver["rtol"],
+                                   atol=solver["atol"], max_it=solver["max_iterations"])
+        except SolverError as err:
+            report = {"stage": "rest_metric", "message": str(err), "step": err.step, "parameter": err.load,
+                      "last_converged": err.last_good, "history": err.history}
+            raise SolverFailure(str(err), report) from err
+    energy = model.energies()
+    log.info("rest metric: t = 1 in %d steps (%d cutbacks, %d Newton iterations), energy %.6g",
+             len(res.steps), res.cutbacks, res.newton_iterations, energy["total"])
+    return {"steps": res.steps, "cutbacks": res.cutbacks, "newton_iterations": res.newton_iterations,
+            "energy": energy}
+
+
+def _branch(model, disclinations) -> dict:
+    """Which way the defects went: the radial displacement at them minus its mean (> 0: outward)."""
+    from fem_shells.analyses.defects import branch_indicator
+
+    value = branch_indicator(model, disclinations)
+    return {"radial_excess": value, "side": "outward" if value > 0 else "inward"}
 
 
 def _buckling(scene: Scene, model, petsc_options):

@@ -77,6 +77,13 @@ SCHEMA: dict[str, list[Field]] = {
         Field("layout", str, "none", "-", "disclination layout", choices=_defects.LAYOUTS),
         Field("core", NUMBER, 0.1, "length", "a, defect core size (lattice spacing)", low=0.0),
         Field("sites", list, [], "-", "custom layout: list of {position = [x, y, z], charge = q}"),
+        Field("metric", str, "fem", "-", "conformal factor ω of the rest metric: 'fem' (P2 Poisson solve) or "
+              "'closed_form' (regularised point sources)", choices=("fem", "closed_form")),
+        Field("rest_area_ratio", NUMBER, 1.0, "1", "rest area ∫e^{2ω}dA / 4πR² (sets the constant of ω)", low=0.0),
+        Field("ramp_steps", int, 10, "1", "steps of the metric ramp ω → tω, t = 0 → 1 (halved on failure)", low=0),
+        Field("branch", str, "outward", "-", "'outward' (cones), 'inward' (dimples): the sign of the seed "
+              "±seed_amplitude·R·ψ·x̂ added each ramp step; 'none': no seed", choices=("outward", "inward", "none")),
+        Field("seed_amplitude", NUMBER, 0.01, "1", "seed displacement at a defect, in units of R", at_least=0),
     ],
     "mesh": [
         Field("size", NUMBER, 0.2, "length", "global element size h (at most R)", low=0.0),

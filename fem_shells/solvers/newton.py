@@ -227,3 +227,71 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
     vol = model.volume()
     return EquilibriumResult(True, float(model.pressure.value), vol, vol / v0, model.energies(),
                              total_it, step, history)
+
+
+@dataclass
+class ParameterPathResult:
+    """Steps of :func:`solve_parameter_path`: one dict per converged step (t, Newton iterations)."""
+
+    steps: list
+    cutbacks: int
+    newton_iterations: int
+
+
+def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, petsc_options=None,
+                         options_prefix=None, progress=None, max_cutbacks=6, rtol=1e-10, atol=1e-12,
+                         stol=1e-9, max_it=25) -> ParameterPathResult:
+    """Follow the equilibria of ``problem`` at its current pressure while a parameter t of its
+    energy goes from 0 to 1 in ``steps`` equal increments.
+
+    ``set_parameter(t)`` changes the problem (e.g. scales a coefficient Function);
+    ``before_step(t)`` (optional) may change the initial guess of each step. A failed
+    step is halved (up to ``max_cutbacks`` times in a row; the parameter and state go
+    back to the last converged t), then :class:`SolverError` names the step, t and the
+    residuals. ``progress(record)`` is called per Newton iteration and converged step.
+    """
+    steps = max(int(steps), 1)
+    newton = NewtonSolver(problem, petsc_options, options_prefix, rtol=rtol, atol=atol, stol=stol,
+                          max_it=max_it)
+    pressure = float(problem.pressure.value)
+    saved = problem.state.vector.copy()
+    records, total_it, cuts_total = [], 0, 0
+    t, dt, cut, step = 0.0, 1.0 / steps, 0, 0
+    try:
+        while t < 1.0 - 1e-14:
+            dt = min(dt, 1.0 - t)
+            t_new = t + dt
+            set_parameter(t_new)
+            problem.state.vector.copy(saved)
+            if before_step:
+                before_step(t_new)
+
+            def log(rec, step=step, t_new=t_new):
+                if progress:
+                    progress(dict(rec, step=step, parameter=t_new))
+            try:
+                its, _ = newton.solve(pressure=pressure, log=log)
+            except SolverError as e:
+                set_parameter(t)
+                saved.copy(problem.state.vector)
+                problem.state.x.scatter_forward()
+                cut += 1
+                cuts_total += 1
+                if cut > max_cutbacks:
+                    raise SolverError(
+                        f"Newton failed at parameter step {step}, t = {t_new:.6g}, after {max_cutbacks} "
+                        f"cutbacks; state kept at t = {t:.6g}; residuals of the last attempt: "
+                        f"{[h.get('residual') for h in e.history if 'residual' in h]}",
+                        step=step, load=t_new, history=e.history, last_good={"parameter": t}) from None
+                dt *= 0.5
+                continue
+            t, step, cut = t_new, step + 1, 0
+            total_it += its
+            records.append({"parameter": t, "newton_iterations": its})
+            dt = min(2.0 * dt, 1.0 / steps)
+            if progress:
+                progress({"step": step, "parameter": t, "converged": True, "newton_iterations": its})
+    finally:
+        newton.destroy()
+        saved.destroy()
+    return ParameterPathResult(records, cuts_total, total_it)
