@@ -92,13 +92,6 @@ def test_solver_failure_exits_3_and_keeps_results(tmp_path, capsys):
     assert (out / "shape.xdmf").exists()
 
 
-def test_defected_scene_is_refused_until_the_metric_exists(tmp_path, capsys):
-    text = MEMBRANE + '[defects]\nlayout = "tetrahedral"\n'
-    assert main(["run", str(_scene(tmp_path, text)), "-o", str(tmp_path / "out")]) == 2
-    assert "defects.layout" in capsys.readouterr().err
-    assert not (tmp_path / "out").exists()
-
-
 def test_spectroscopy_of_the_final_state(tmp_path):
     """A uniformly inflated membrane stays round: its spectrum is that of the mesh itself,
     so every W_l (l > 0) is undefined, and the CLI reads the same spectrum back from disk."""

@@ -1,0 +1,97 @@
+"""`fem-shells run` of defected scenes: the rest-metric stage, results["defects"], failures, MPI.
+
+A tetrahedral shell (4 × q = 3, cores a = 0.3, γ = 10³, flat rest curvature)
+on a coarse P2 mesh: what is asserted is fixed by geometry (deficits qπ/3,
+total 4π, the ramp reaching t = 1, cones pointing outward for the outward
+seed) or by the serial run (MPI).
+"""
+import json
+import math
+
+import pytest
+
+from fem_shells.cli import main
+
+TETRAHEDRAL = """
+[shell]
+young = 1.0
+fvk = 1000.0
+rest_curvature = "flat"
+[defects]
+layout = "tetrahedral"
+core = 0.3
+ramp_steps = 4
+[mesh]
+size = 0.35
+[output]
+xdmf = false
+[analysis.equilibrium]
+pressure = 0.0
+steps = 1
+"""
+
+
+def _run(tmp_path, text, name="out", extra=()):
+    scene = tmp_path / f"{name}.toml"
+    scene.write_text(text)
+    code = main(["run", str(scene), "-o", str(tmp_path / name), *extra])
+    return code, tmp_path / name
+
+
+def test_defected_run_reports_sites_ramp_and_branch(tmp_path):
+    code, out = _run(tmp_path, TETRAHEDRAL)
+    assert code == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["computed"][-2:] == ["rest_metric", "equilibrium"]
+    d = results["defects"]
+    assert len(d["sites"]) == 4
+    for site in d["sites"]:
+        assert set(site) == {"position", "charge", "deficit", "measured_deficit"}
+        assert site["charge"] == pytest.approx(3.0) and site["deficit"] == pytest.approx(math.pi)
+        assert site["measured_deficit"] == pytest.approx(math.pi, rel=0.01)
+    assert d["total_deficit"] == pytest.approx(4 * math.pi, rel=0.01)
+    assert d["ramp"]["steps"][-1]["parameter"] == pytest.approx(1.0)
+    assert all(s["newton_iterations"] > 0 for s in d["ramp"]["steps"])
+    # four π cones on a flat-curvature shell at γ = 10³: strongly faceted, the vertices out
+    assert d["branch"]["side"] == "outward" and d["branch"]["radial_excess"] > 0.1
+    assert results["equilibrium"]["energy"]["total"] > 0
+
+
+def test_ramp_failure_exits_3_and_names_the_stage(tmp_path, capsys):
+    code, out = _run(tmp_path, TETRAHEDRAL + "[solver]\nmax_iterations = 1\n")
+    assert code == 3
+    assert "parameter step" in capsys.readouterr().err
+    results = json.loads((out / "results.json").read_text())
+    assert results["failure"]["stage"] == "rest_metric"
+    assert results["failure"]["last_converged"] == {"parameter": 0.0}
+    assert len(results["defects"]["sites"]) == 4 and "equilibrium" not in results
+
+
+def test_check_prints_the_sites(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    scene.write_text(TETRAHEDRAL)
+    assert main(["check", str(scene)]) == 0
+    text = capsys.readouterr().out
+    assert "# defects: 4 sites (tetrahedral), total deficit 12.5664 = 4 π" in text
+    assert text.count("# site ") == 4 and "charge 3, deficit 3.14159" in text
+
+
+@pytest.mark.mpi
+def test_defected_run_on_two_ranks_matches_serial(tmp_path):
+    from conftest import mpirun
+
+    scene = tmp_path / "s.toml"
+    scene.write_text(TETRAHEDRAL)
+    assert main(["run", str(scene), "-o", str(tmp_path / "serial")]) == 0
+    proc = mpirun(["-m", "fem_shells.cli", "run", str(scene), "-o", str(tmp_path / "parallel")])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    serial, parallel = (json.loads((tmp_path / d / "results.json").read_text()) for d in ("serial", "parallel"))
+    for a, b in zip(serial["defects"]["sites"], parallel["defects"]["sites"]):
+        assert b["measured_deficit"] == pytest.approx(a["measured_deficit"], rel=1e-10)
+    assert [s["parameter"] for s in parallel["defects"]["ramp"]["steps"]] == \
+        [s["parameter"] for s in serial["defects"]["ramp"]["steps"]]
+    for key in ("stretching", "bending", "total"):
+        assert parallel["equilibrium"]["energy"][key] == pytest.approx(serial["equilibrium"]["energy"][key], rel=1e-8)
+    assert parallel["equilibrium"]["volume"] == pytest.approx(serial["equilibrium"]["volume"], rel=1e-10)
+    assert parallel["defects"]["branch"]["radial_excess"] == pytest.approx(
+        serial["defects"]["branch"]["radial_excess"], rel=1e-8)
