@@ -1,0 +1,125 @@
+"""Every Platonic shape from its defects: which defect set and branch gives which solid.
+
+Flat rest curvature, p = 0, R = Y = 1, γ raised from 20 to ``--gamma`` (log κ
+continuation from the ramped state at γ = 20). Cases:
+
+* icosahedral / octahedral / tetrahedral layouts (12 × π/3, 6 × 2π/3, 4 × π),
+  outward branch → icosahedron / octahedron / tetrahedron?
+* the same 12 (6) defects on the inward branch → dodecahedron (cube)?
+* the duals' own cone sets as custom sites: 20 × π/5 at the dodecahedron's
+  vertices (q = 3/5), 8 × π/2 at the cube's (q = 3/2).
+
+Judge: W_l of the lowest even l at which the ideal solid's Q_l is non-zero
+(surface estimator, fem_shells.shapes.platonic.solid_spectrum), against each
+of the five solids; the closest solid is reported, "within 10 %" marked.
+
+Run:  .venv/bin/python benchmarks/platonic_from_defects.py [--size 0.15] [--gamma 5000]
+Writes docs/platonic_from_defects.md (rewritten after every case).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+SOLIDS = ("tetrahedron", "cube", "octahedron", "dodecahedron", "icosahedron")
+
+
+class Site:
+    def __init__(self, position, deficit):
+        self.position, self.angle_deficit = tuple(position), deficit
+
+
+def cone_set(solid):
+    """Sites at the vertices of ``solid`` carrying 4π/n each."""
+    from fem_shells.shapes.platonic import vertices
+
+    v = np.asarray(vertices(solid), float)
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    return [Site(p, 4 * math.pi / len(v)) for p in v]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--size", type=float, default=0.15)
+    ap.add_argument("--gamma", type=float, default=5000.0)
+    ap.add_argument("--cases", default="all")
+    args = ap.parse_args()
+
+    from fem_shells.analyses import metric as am
+    from fem_shells.analyses.defects import ramp_rest_metric
+    from fem_shells.mesh import sphere_mesh
+    from fem_shells.physics.defects import layout_disclinations
+    from fem_shells.physics.shell import ShellModel, ShellParameters
+    from fem_shells.shapes.platonic import solid_spectrum
+    from fem_shells.solvers.newton import solve_parameter_path
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from defects_crossover import shape_measures
+
+    ideal = {s: solid_spectrum(s, "surface", lmax=12) for s in SOLIDS}
+    cases = [("icosahedral", "outward", lambda: layout_disclinations("icosahedral"), "icosahedron"),
+             ("octahedral", "outward", lambda: layout_disclinations("octahedral"), "octahedron"),
+             ("tetrahedral", "outward", lambda: layout_disclinations("tetrahedral"), "tetrahedron"),
+             ("icosahedral", "inward", lambda: layout_disclinations("icosahedral"), "dodecahedron"),
+             ("octahedral", "inward", lambda: layout_disclinations("octahedral"), "cube"),
+             ("20 × π/5 cones", "outward", lambda: cone_set("dodecahedron"), "dodecahedron"),
+             ("8 × π/2 cones", "outward", lambda: cone_set("cube"), "cube")]
+    if args.cases != "all":
+        keep = [int(i) for i in args.cases.split(",")]
+        cases = [c for i, c in enumerate(cases) if i in keep]
+    rows = []
+    for name, branch, sites_of, target in cases:
+        start = time.perf_counter()
+        d = sites_of()
+        x = np.array([s.position for s in d])
+        cos = x @ x.T
+        np.fill_diagonal(cos, -1)
+        gap = float(np.arccos(cos.max()))
+        core = min(0.1, gap / 3)
+        mesh = sphere_mesh(1.0, args.size, 2, refine_points=[s.position for s in d], core_size=core / 2,
+                           node_points=True)
+        omega = am.rest_conformal_factor(mesh, d, core, 1.0, "fem")
+        model = ShellModel(mesh, ShellParameters.from_gamma(20.0, rest_curvature="flat"), omega=omega)
+        status = "ok"
+        try:
+            ramp_rest_metric(model, d, steps=4, branch=branch, seed_amplitude=0.02)
+            kappa = model.constants["bending"]
+            k0, k1 = 1 / 20.0, 1 / args.gamma
+            solve_parameter_path(model, lambda t: setattr(kappa, "value", k0 ** (1 - t) * k1 ** t), steps=8)
+        except Exception as err:   # noqa: BLE001 - a benchmark reports the failure and goes on
+            status = f"failed: {str(err)[:80]}"
+        from fem_shells.analyses.defects import branch_indicator
+        side = branch_indicator(model, d)
+        asph, sp = shape_measures(model, lmax=12)
+        l = min(l for l in range(2, 13, 2) if ideal[target]["Q"][l] > 1e-3)
+        w = sp["W"][l]
+        dist = {s: abs(w - ideal[s]["W"][l]) / abs(ideal[s]["W"][l]) if w is not None and ideal[s]["W"][l] else math.inf
+                for s in SOLIDS}
+        closest = min(dist, key=dist.get)
+        rows.append((name, branch, len(d), core, target, l, w, ideal[target]["W"][l], dist[target], closest,
+                     side, asph, time.perf_counter() - start, status))
+        _write(args, rows)
+        print(rows[-1], flush=True)
+
+
+def _write(args, rows):
+    lines = ["# Every Platonic shape from its defects", "",
+             f"Generated by `benchmarks/platonic_from_defects.py` (mesh size {args.size:g}, flat rest curvature, "
+             f"p = 0, γ = 20 → {args.gamma:g}). W_l at the lowest even l of the target solid's spectrum "
+             "(surface estimator); 'closest' is the solid whose W_l is nearest.", "",
+             "| defects | branch | n | core | target | l | W_l | W_l target | rel. diff | closest | "
+             "radial excess | asphericity | wall (s) | status |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        w = "—" if r[6] is None else f"{r[6]:.4f}"
+        lines.append(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.3g} | {r[4]} | {r[5]} | {w} | {r[7]:.4f} | "
+                     f"{r[8]:.3f}{' ✓' if r[8] < 0.1 else ''} | {r[9]} | {r[10]:+.4f} | {r[11]:.3e} | {r[12]:.0f} | {r[13]} |")
+    (DOCS / "platonic_from_defects.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
