@@ -75,3 +75,24 @@ def test_icosahedral_shell_is_round_at_gamma_20_and_an_icosahedron_at_gamma_5000
     q = np.array(facet_sp["Q"])
     assert q[6] > 10 * max(q[1], q[2], q[3], q[4], q[5], q[7], q[8], q[9])   # icosahedral: l = 6, 10, ...
     assert facet_sp["W"][6] == pytest.approx(ideal["W"][6], abs=0.01)
+
+
+@pytest.mark.parametrize("branch, sign", [("outward", 1.0), ("inward", -1.0)])
+def test_seed_is_radial_at_the_defects_and_the_indicator_reads_its_sign(branch, sign):
+    """The seed ±εRψx̂ is ±εR x̂ at each defect, zero half-way to the next one; the branch
+    indicator of a model displaced by it has its sign and magnitude εR(1 − mean ψ)."""
+    from fem_shells.analyses.defects import branch_indicator, seed_displacement, seed_radius
+
+    d = layout_disclinations("octahedral")
+    eps, R = 0.01, 1.0
+    seed = seed_displacement(d, R, sign * eps)
+    sites = np.array([x.position for x in d]).T
+    assert np.allclose(seed(sites), sign * eps * sites, atol=1e-14)
+    assert seed_radius(d, R) == pytest.approx(math.pi / 4)
+    mid = np.array([[1.0], [1.0], [0.0]]) / math.sqrt(2)         # between two vertices
+    assert np.allclose(seed(mid), 0.0)
+    mesh = sphere_mesh(R, 0.35, 2, refine_points=[x.position for x in d], core_size=0.1, node_points=True)
+    model = ShellModel(mesh, ShellParameters(bending_model="none"))
+    model.set_displacement(seed)
+    value = branch_indicator(model, d)
+    assert sign * value > 0.5 * eps and sign * value < eps
