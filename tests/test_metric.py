@@ -104,3 +104,29 @@ def test_defect_points_are_mesh_nodes_of_a_closed_mesh_and_the_cache_is_determin
     assert np.array_equal(again[0], nodes) and np.array_equal(again[1], cells)
     # without embedded points the key (and the mesh) of existing caches is unchanged
     assert SphereMeshSpec(1.0, 0.4, 1, points, 0.1).key() != spec.key()
+
+
+@pytest.mark.slow
+def test_fem_omega_converges_to_the_point_source_form_as_h_and_a_shrink():
+    """Icosahedral, a = 4h, cores refined to h: away from the cores (r > 0.5 R) the FEM ω
+    tends to the point-source closed form (up to a constant). Measured: 2.5e-5, 2.6e-6,
+    6.9e-7 at h = 0.05, 0.025, 0.0125 (rate ≈ 2.6)."""
+    d = layout_disclinations("icosahedral")
+    sites = [x.position for x in d]
+    hs, errors = (0.05, 0.025, 0.0125), []
+    for h in hs:
+        mesh = sphere_mesh(1.0, 4 * h, 2, refine_points=sites, core_size=h, node_points=True)
+        V = am.scalar_space(mesh)
+        fem = am.fem_omega(V, d, 4 * h, 1.0)
+        point = am.closed_form_omega(V, d, 0.0, 1.0)
+        x = ufl.SpatialCoordinate(mesh)
+        xhat = x / ufl.sqrt(ufl.dot(x, x))
+        far = 1.0
+        for s in sites:
+            far = far * ufl.conditional(ufl.lt(ufl.dot(xhat, ufl.as_vector(np.asarray(s))), math.cos(0.5)), 1.0, 0.0)
+        dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 8})
+        area = _integral(far * dx)
+        shift = _integral(far * (fem - point) * dx) / area
+        errors.append(math.sqrt(_integral(far * (fem - point - shift) ** 2 * dx) / area))
+    rate = np.polyfit(np.log(hs), np.log(errors), 1)[0]
+    assert rate > 1.8, (errors, rate)
