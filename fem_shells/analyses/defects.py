@@ -89,11 +89,28 @@ def branch_indicator(model, disclinations) -> float:
     return float(np.mean(radial_at_sites) - mean)
 
 
+def _start_from_uniform_equilibrium(model) -> None:
+    """From the rest state, move to the t = 0 equilibrium φ = λX (closed form, theory.
+    uniform_equilibrium_stretch): for flat rest curvature at small γ it is far from X
+    (λ² = 1 − 2(1−ν²)/γ at p = 0), too far for Newton from X."""
+    from fem_shells.physics.theory import uniform_equilibrium_stretch
+
+    p = model.params
+    if model.state.x.array.any() or (p.rest_curvature == "sphere" and p.rest_mean_curvature is not None):
+        return
+    kappa = float(model.constants["bending"].value) if model.has_bending else 0.0
+    lam = uniform_equilibrium_stretch(float(model.pressure.value), p.young, p.poisson, kappa, p.radius,
+                                      p.rest_curvature)
+    if lam != 1.0:
+        model.set_displacement(lambda x: (lam - 1.0) * x)
+
+
 def ramp_rest_metric(model, disclinations, steps: int = 10, branch: str = "outward", seed_amplitude: float = 0.01,
                      petsc_options=None, progress=None, **newton):
     """Equilibria of ``model`` at its current pressure with ω → tω, t = 0 → 1 (ω: the model's
     conformal factor Function, holding the full ω on entry and again on return).
 
+    A model at its rest state first moves to the uniform (t = 0) equilibrium φ = λX.
     ``branch`` "outward"/"inward" nudges every step by ±seed_amplitude R ψ x̂ (module
     docstring), "none" does not. Returns the :class:`ParameterPathResult` (steps taken).
     """
@@ -115,6 +132,7 @@ def ramp_rest_metric(model, disclinations, steps: int = 10, branch: str = "outwa
         model.state.x.scatter_forward()
 
     set_parameter(0.0)
+    _start_from_uniform_equilibrium(model)
     # on failure ω stays at the last converged t, with the state of that t
     return solve_parameter_path(model, set_parameter, steps,
                                 before_step=nudge if branch != "none" and seed_amplitude > 0 else None,
