@@ -36,13 +36,6 @@ def _timed(timings: dict, key: str):
     timings[key] = time.perf_counter() - start
 
 
-def _refuse_unsupported(scene: Scene) -> None:
-    """Scenes that validate but ask for physics this version does not have yet."""
-    if scene["defects"]["layout"] != "none":
-        raise SceneError("defects.layout: a defected rest metric (disclinations as Gaussian-curvature "
-                         "sources) is not implemented in this version; use layout = 'none'")
-
-
 def shell_parameters(scene: Scene):
     return scene.parameters()
 
@@ -53,11 +46,19 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
     from fem_shells.physics.shell import ShellModel
 
     m = scene["mesh"]
-    sites = [d.position for d in scene.disclinations()]
+    disclinations = scene.disclinations()
+    sites = [d.position for d in disclinations]
     mesh = sphere_mesh(scene["shell"]["radius"], scene.mesh_size, m["degree"], refine_points=sites,
-                       core_size=scene.core_size if sites else None, comm=comm)
-    return ShellModel(mesh, shell_parameters(scene), quadrature_degree=m["quadrature_degree"] or None,
-                      element_degree=m["degree"])
+                       core_size=scene.core_size if sites else None, comm=comm, node_points=bool(sites))
+    omega = None
+    if disclinations:
+        from fem_shells.analyses.metric import rest_conformal_factor
+
+        d = scene["defects"]
+        omega = rest_conformal_factor(mesh, disclinations, d["core"], scene["shell"]["radius"], d["metric"],
+                                      d["rest_area_ratio"])
+    return ShellModel(mesh, shell_parameters(scene), omega=omega,
+                      quadrature_degree=m["quadrature_degree"] or None, element_degree=m["degree"])
 
 
 def check_petsc_options(options: dict) -> None:
@@ -157,7 +158,6 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     ``-snes_*`` options go to the continuation's corrector).  ``resume``: continue the
     path of a killed run in ``output`` from its last checkpoint.
     """
-    _refuse_unsupported(scene)
     petsc_options = _petsc_dict(petsc_options)
     check_petsc_options({k: v for k, v in petsc_options.items() if not k.startswith("snes_")})
     out = Path(output)
@@ -190,10 +190,21 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
                        "dofs": model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs}
     log.info("mesh: %d cells, %d dofs", results["mesh"]["cells"], results["mesh"]["dofs"])
 
+    disclinations = scene.disclinations()
+    if disclinations:
+        results["defects"] = defect_sites(scene, model, disclinations)
+        results.flush()
+        with stage("rest_metric"), _timed(timings, "rest_metric"):
+            results["defects"]["ramp"] = _ramp(scene, model, disclinations, petsc_options, log)
+        computed.append("rest_metric")
+        results["defects"]["branch"] = _branch(model, disclinations)
+        results.flush()
     if scene.asks("equilibrium"):
         with stage("equilibrium"), _timed(timings, "equilibrium"):
             results["equilibrium"] = _equilibrium(scene, model, petsc_options, log)
         computed.append("equilibrium")
+        if disclinations:
+            results["defects"]["branch"] = _branch(model, disclinations)
         results.flush()
     if scene.asks("path"):
         with stage("path"), _timed(timings, "path"):
@@ -254,9 +265,12 @@ class _StageGuard:
         return self
 
     def __exit__(self, kind, err, tb):
-        if err is None or isinstance(err, (SceneError, SolverFailure)) or not isinstance(err, Exception):
+        if err is None or isinstance(err, SceneError) or not isinstance(err, Exception):
             return False
-        report = failure_report(self.name, err)
+        # a stage that made its own report (SolverFailure) keeps it; anything else gets one here
+        report = err.report if isinstance(err, SolverFailure) else failure_report(self.name, err)
+        report.setdefault("stage", self.name)
+        report.setdefault("reason", report.get("message", str(err)))
         self.results["failure"] = report
         self.log.error("%s failed: %s", self.name, report["reason"])
         _traceback_to_log_file(self.log, f"{self.name} failure", (kind, err, tb))
@@ -265,6 +279,8 @@ class _StageGuard:
                 _write_shape(self.out, self.model)
             except Exception as write_err:  # noqa: BLE001 (the failure report is already on disk)
                 self.log.error("could not write the last state: %s", write_err)
+        if isinstance(err, SolverFailure):
+            return False
         raise SolverFailure(f"{self.name}: {report['reason']}", report) from err
 
 
@@ -397,13 +413,14 @@ class SurfaceGuard:
         self.good = (self.model.state.x.array.copy(), float(self.model.pressure.value))
 
     def check(self, step=None, load=None):
+        from fem_shells import compat
         from fem_shells.shapes.intersection import p1_triangles, self_intersections
 
         model = self.model
         points, cells, disp = model_shape_arrays(model)
         found = None
         if model.comm.rank == 0:
-            tri = p1_triangles(cells, model.mesh.geometry.cmap.degree)
+            tri = p1_triangles(cells, compat.geometry_degree(model.mesh))
             pairs = self_intersections(points + disp, tri)
             if len(pairs):
                 where = (points + disp)[tri[pairs[0, 0]]].mean(axis=0)
@@ -421,6 +438,58 @@ class SurfaceGuard:
             f"V/V0 = {state[1]:.6g}): {found[0]} triangle pairs cross, the first near {found[1]}; the model "
             f"has no contact, so the run stops; the last state without intersection is kept "
             f"(p = {self.good[1]:.6g})", step=step, load=load)
+
+
+def defect_sites(scene: Scene, model, disclinations) -> dict:
+    """results.json["defects"]: each site's position, charge, prescribed and measured deficit
+    (Gauss–Bonnet on the discrete rest metric, see analyses.metric.measured_deficits)."""
+    import math
+
+    from fem_shells.analyses.metric import measured_deficits
+
+    measured = measured_deficits(model.omega, disclinations, scene["defects"]["core"], scene["shell"]["radius"])
+    sites = [{"position": [float(c) for c in d.position], "charge": float(d.angle_deficit * 3 / math.pi),
+              "deficit": float(d.angle_deficit), "measured_deficit": float(m)}
+             for d, m in zip(disclinations, measured)]
+    return {"layout": scene["defects"]["layout"], "metric": scene["defects"]["metric"], "sites": sites,
+            "total_deficit": float(sum(measured))}
+
+
+def _ramp(scene: Scene, model, disclinations, petsc_options, log) -> dict:
+    """Metric ramp ω → tω at p = 0 (see analyses.defects); the steps taken."""
+    from rich.progress import Progress
+
+    from fem_shells.analyses.defects import ramp_rest_metric
+    from fem_shells.solvers.errors import SolverError
+
+    d, solver = scene["defects"], scene["solver"]
+
+    def progress(record):
+        if record.get("converged"):
+            bar.update(task, completed=record["parameter"], description=f"rest metric, t = {record['parameter']:.4g}")
+
+    with Progress(disable=model.comm.rank != 0, transient=True) as bar:
+        task = bar.add_task("rest metric", total=1.0)
+        try:
+            res = ramp_rest_metric(model, disclinations, d["ramp_steps"], d["branch"], d["seed_amplitude"],
+                                   petsc_options=petsc_options, progress=progress, rtol=solver["rtol"],
+                                   atol=solver["atol"], max_it=solver["max_iterations"])
+        except SolverError as err:
+            report = dict(failure_report("rest_metric", err), parameter=err.load)
+            raise SolverFailure(str(err), report) from err
+    energy = model.energies()
+    log.info("rest metric: t = 1 in %d steps (%d cutbacks, %d Newton iterations), energy %.6g",
+             len(res.steps), res.cutbacks, res.newton_iterations, energy["total"])
+    return {"steps": res.steps, "cutbacks": res.cutbacks, "newton_iterations": res.newton_iterations,
+            "energy": energy}
+
+
+def _branch(model, disclinations) -> dict:
+    """Which way the defects went: the radial displacement at them minus its mean (> 0: outward)."""
+    from fem_shells.analyses.defects import branch_indicator
+
+    value = branch_indicator(model, disclinations)
+    return {"radial_excess": value, "side": "outward" if value > 0 else "inward"}
 
 
 def _buckling(scene: Scene, model, petsc_options):
