@@ -161,7 +161,7 @@ def sphere_arrays(spec: SphereMeshSpec) -> tuple[np.ndarray, np.ndarray]:
     # gmsh meshes the unit sphere (its geometric tolerances are absolute): scale after
     R = spec.radius
     unit = SphereMeshSpec(1.0, spec.size / R, spec.degree, spec.refine_points,
-                          spec.core_size / R if spec.core_size is not None else None)
+                          spec.core_size / R if spec.core_size is not None else None, spec.node_points)
     nodes, cells = _generate(unit)
     nodes = nodes * R
     try:  # the cache is an optimisation: a folder we cannot write to costs a remesh next time

@@ -25,11 +25,12 @@ lmax = 6
 
 
 def _numbers(results):
-    """Every number of results.json except timings, flattened in a fixed order."""
+    """Every number of results.json except timings and round-off diagnostics (the eigensolver's
+    largest backward error, ~1e-16 relative, is no result), flattened in a fixed order."""
     out = []
 
     def walk(v, key=""):
-        if key.startswith("timings"):
+        if key.startswith("timings") or key.endswith("max_backward_error"):
             return
         if isinstance(v, dict):
             for k in sorted(v):
