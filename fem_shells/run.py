@@ -513,7 +513,7 @@ def _buckling(scene: Scene, model, petsc_options):
                                     max_iterations=b["onset_iterations"], petsc_options=ksp_options)
         else:
             result = linear_buckling(model, b["modes"], control=control, petsc_options=ksp_options)
-    if len(result.levels) < b["modes"]:
+    if b["onset"] == "linearised" and len(result.levels) < b["modes"]:   # a path onset keeps its last multiplet
         raise SolverError(f"the eigensolver gave {len(result.levels)} buckling modes of the {b['modes']} asked "
                           "(too few converged pairs above the base pressure)",
                           load=result.levels[-1]["pressure"] if result.levels else None)

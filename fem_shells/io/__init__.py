@@ -129,6 +129,10 @@ OUTPUT_PATTERNS = ["results.json", "scene.toml", "log.txt", "*.xdmf", "*.h5", "*
                    ".tmp-*", ".results.json.*", ".scene.toml.*"]
 
 
+#: a sweep's own files in a point's folder (fem_shells.sweep): left alone, neither refused nor removed
+SWEEP_POINT_FILES = ("console.txt", "point.json", "error.txt")
+
+
 class OutputFolderError(ValueError):
     """The output folder holds files that are not a previous fem-shells output."""
 
@@ -158,8 +162,8 @@ def prepare_output_folder(folder: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -
     def prepare():
         if folder.exists() and not folder.is_dir():
             return f"-o {folder}: exists and is not a folder; give a folder for the results"
-        if folder.is_dir() and any(folder.iterdir()):
-            entries = sorted(folder.iterdir())
+        entries = sorted(e for e in folder.iterdir() if e.name not in SWEEP_POINT_FILES) if folder.is_dir() else []
+        if entries:
             ours = [e for e in entries if any(fnmatch.fnmatch(e.name, pat) for pat in OUTPUT_PATTERNS)]
             others = [e.name for e in entries if e not in ours]
             if not is_previous_output(folder) or others:
