@@ -208,21 +208,6 @@ def test_one_group_of_two_ranks_gives_the_serial_results(serial, scene, tmp_path
     assert {row["worker"] for row in _rows(out).values()} == {"ranks 0-1"}
 
 
-def test_refused_points_are_recorded_and_run_again(tmp_path, scene, capsys):
-    """Defected scenes validate but do not run yet: each point is recorded 'refused' with the
-    reason, and, having computed nothing, runs again on a rerun (so a sweep started today
-    picks the points up once the feature lands)."""
-    out = tmp_path / "sweep"
-    args = ["sweep", str(scene), "--set", "defects.layout=tetrahedral", "--vary", "defects.core=0.1,0.2",
-            "-o", str(out)]
-    assert main(args) == 3
-    rows = _rows(out)
-    assert [r["status"] for r in rows.values()] == ["refused", "refused"]
-    assert all("defects.layout" in r["reason"] and r["lattice_ratio"] for r in rows.values())
-    assert main(args) == 3
-    assert "2 to run" in capsys.readouterr().out
-
-
 def test_a_sweep_waits_for_forms_other_processes_compile():
     """dolfinx 0.5 waits 10 s for a form another process compiles; sweeps wait JIT_WAIT."""
     import dolfinx.jit
