@@ -18,6 +18,8 @@ try:
     outcome = "no error"
 except OSError as err:
     outcome = f"OSError: {err}"
-comm.barrier()   # without the broadcast rank 1 would be here alone, rank 0 gone
-print(f"rank {comm.rank}: {outcome}", flush=True)
+outcomes = comm.gather(outcome)   # without the broadcast rank 1 would wait here alone, rank 0 gone
+if comm.rank == 0:                  # one writer: mpirun may join lines printed by two ranks
+    for rank, text in enumerate(outcomes):
+        print(f"rank {rank}: {text}", flush=True)
 sys.exit(0)
