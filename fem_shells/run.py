@@ -164,6 +164,7 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     if resume:   # the killed run's folder is kept as it is: the path continues from its checkpoint
         if not (out / "scene.toml").is_file():
             raise SceneError(f"--resume {out}: no scene.toml there; give the folder of a killed run")
+        io.remove_temporaries(out, comm)   # atomic writes the kill cut short
     else:
         try:
             io.prepare_output_folder(out, comm)
@@ -585,7 +586,6 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
                 "locate_tol": 1e-3 * ds}
     tracer = PathTracer(model, settings, out, control="pressure", pressure_scale=pc, petsc_options=petsc_options,
                         xdmf=scene["output"]["xdmf"], log=log, name="cycle")
-    tracer._resumed = False
     tracer._write_csv([], "w")
     jump_states = []
 
@@ -616,9 +616,6 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
         report = dict(failure_report("cycle", err), points=len(tracer.points))
         raise SolverFailure(str(err), report) from err
     finally:
-        if tracer._xdmf_file is not None:
-            tracer._xdmf_file.close()
-            tracer._xdmf_file = None
         if model.comm.rank == 0 and tracer.points:
             plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc)
     for j in res["jumps"]:

@@ -145,7 +145,6 @@ class PathTracer:
         from fem_shells.analyses.modes import HarmonicProjector
 
         self.projector = HarmonicProjector(model.mesh, max(12, lmax_q or 0))
-        self._xdmf_file = None
 
     # -- records ---------------------------------------------------------
     def _record(self, pt: PathPoint) -> dict:
@@ -188,20 +187,16 @@ class PathTracer:
                 f.flush()
                 os.fsync(f.fileno())
 
-    def _write_xdmf(self, step):
+    def _write_xdmf(self):
+        """The current state as step len(points) - 1 of NAME.xdmf (io.append_series_step: a
+        kill -9 at any moment leaves a readable series of the steps committed)."""
         if not self.xdmf:
             return
-        import dolfinx.io
+        from fem_shells import io
 
-        if self._xdmf_file is None:
-            path = self.out / f"{self.name}.xdmf"
-            mode = "a" if path.exists() and self._resumed else "w"
-            self._xdmf_file = dolfinx.io.XDMFFile(self.comm, str(path), mode)
-            if mode == "w":
-                self._xdmf_file.write_mesh(self.model.mesh)
         u = self.model.displacement()
         u.name = "displacement"
-        self._xdmf_file.write_function(u, float(len(self.points) - 1))   # t = index of the point
+        io.append_series_step(self.out / f"{self.name}.xdmf", self.model.mesh, u, len(self.points) - 1, self.comm)
 
     def _checkpoint(self):
         arrays = self.cont.state_arrays()
@@ -235,14 +230,23 @@ class PathTracer:
         self.points, self.critical = meta["points"], meta["critical_points"]
         self.branch, self.switched = meta["branch"], meta["switched"]
         self._write_csv(self.points, "w")    # drop rows written after the checkpoint
+        if self.xdmf:   # killed between the checkpoint and its XDMF step: write that step now
+            from fem_shells import io
+
+            have = self.comm.bcast(io.series_steps(self.out / f"{self.name}.xdmf") if self.comm.rank == 0 else None)
+            if have == len(self.points) - 1:
+                self._write_xdmf()
+            elif have != len(self.points):
+                raise SolverError(f"--resume: {self.name}.xdmf holds {have} steps, the checkpoint "
+                                  f"{len(self.points)} points; rerun without --resume")
         return pt
 
     def _emit(self, pt):
         rec = self._record(pt)
         self.points.append(rec)
         self._write_csv([rec], "a")
-        self._write_xdmf(pt.step)
-        self._checkpoint()
+        self._checkpoint()     # the commit point of a path point; its XDMF step follows (see _resume)
+        self._write_xdmf()
         if self.progress:
             self.progress(rec)
         return rec
@@ -292,7 +296,6 @@ class PathTracer:
 
     # -- the loop --------------------------------------------------------
     def run(self, resume=False, direction=None):
-        self._resumed = resume
         s = self.s
         direction = direction if direction is not None else (1.0 if s["direction"] == "increasing" else -1.0)
         if resume and (self.out / f"{self.name}-checkpoint.json").exists():
@@ -330,10 +333,6 @@ class PathTracer:
             self._flush()
             raise SolverError(str(err), step=self.cont.step_index + 1, load=self.cont.p0,
                               last_good={"pressure": self.cont.p0, "volume_ratio": pt.volume_ratio}) from None
-        finally:
-            if self._xdmf_file is not None:
-                self._xdmf_file.close()
-                self._xdmf_file = None
         out = self.summary()
         out["stop"] = reason or "max_steps"
         if self.results is not None:

@@ -9,6 +9,7 @@ import json
 import logging
 import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -120,6 +121,88 @@ def _swap_in_pair(tmpdir: Path, path: Path) -> None:
     os.replace(tmpdir / h5.name, h5)
     os.replace(tmpdir / path.name, path)
     tmpdir.rmdir()
+
+
+def append_series_step(path: str | Path, mesh, function, index: int, comm: MPI.Comm = MPI.COMM_WORLD) -> None:
+    """Time step ``index`` (t = index) of ``function`` into the XDMF time series ``path``, crash-safe.
+
+    An HDF5 file open for writing is corrupt after a kill -9 (its metadata is
+    cached), so the series is never appended in place: the committed pair is
+    copied into a fresh hidden folder, the step appended there to a .h5 of its own
+    name (``<stem>-<index>.h5``, which the copied .xdmf is made to name), the .h5
+    moved in beside the old one, and moving the .xdmf in is the commit; the old .h5
+    is removed after.  So at every moment ``path`` names a complete .h5 holding
+    exactly its steps (:func:`series_steps` of them).  Index 0 starts a new series.
+    """
+    import dolfinx.io
+
+    path = Path(path)
+    stem = f"{path.stem}-{index:05d}"
+    made = on_rank0(comm, lambda: _copy_series(path, stem, index))
+    tmpdir, old_h5 = comm.bcast(made, root=0) if comm.size > 1 else made
+    tmp = Path(tmpdir) / f"{stem}.xdmf"
+    with dolfinx.io.XDMFFile(comm, str(tmp), "a" if index > 0 else "w") as f:
+        if index == 0:
+            f.write_mesh(mesh)
+        f.write_function(function, float(index))
+    comm.barrier()
+    on_rank0(comm, _commit_series, Path(tmpdir), path, stem, old_h5)
+
+
+def _series_h5(path: Path) -> str | None:
+    """The .h5 file name that the series ``path`` names (None: no series)."""
+    import re
+
+    if not path.exists():
+        return None
+    found = re.search(r"([^\s>]+\.h5):", path.read_text())
+    return found.group(1) if found else None
+
+
+def series_steps(path: str | Path) -> int:
+    """Number of committed time steps of the XDMF series ``path`` (0 when there is none)."""
+    path = Path(path)
+    return path.read_text().count("<Time Value") if path.exists() else 0
+
+
+def _copy_series(path: Path, stem: str, index: int):
+    tmpdir = Path(tempfile.mkdtemp(prefix=f".tmp-{path.stem}-", dir=path.parent))
+    old_h5 = _series_h5(path) if index > 0 else None
+    if index > 0:
+        if old_h5 is None:
+            raise OSError(f"{path}: no committed time series to append step {index} to")
+        shutil.copyfile(path.parent / old_h5, tmpdir / f"{stem}.h5")
+        (tmpdir / f"{stem}.xdmf").write_text(path.read_text().replace(f"{old_h5}:", f"{stem}.h5:"))
+    return str(tmpdir), old_h5
+
+
+def _commit_series(tmpdir: Path, path: Path, stem: str, old_h5: str | None) -> None:
+    os.replace(tmpdir / f"{stem}.h5", path.parent / f"{stem}.h5")
+    _fsync_dir(path.parent)
+    os.replace(tmpdir / f"{stem}.xdmf", path)          # the commit
+    _fsync_dir(path.parent)
+    tmpdir.rmdir()
+    for h5 in path.parent.glob(f"{path.stem}-*.h5"):   # older steps' files (and one a kill left)
+        if h5.name != f"{stem}.h5":
+            h5.unlink()
+
+
+def _fsync_dir(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def remove_temporaries(folder: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -> None:
+    """Remove the hidden temporary files and folders that a killed run left in ``folder``
+    (the names of atomic writes not yet renamed: never a committed file)."""
+    def remove():
+        for pattern in (p for p in OUTPUT_PATTERNS if p.startswith(".")):
+            for item in Path(folder).glob(pattern):
+                shutil.rmtree(item) if item.is_dir() else item.unlink()
+    on_rank0(comm, remove)
 
 
 #: What a fem-shells run writes into its folder (patterns, top level); a stage that
