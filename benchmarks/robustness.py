@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -21,37 +23,89 @@ from fem_shells.scene import resolve, apply_overrides, _flatten_sections  # noqa
 
 import tomllib  # noqa: E402
 
+def _gamma_scene(gamma: float, size) -> str:
+    """Y = γ, κ = 1 (R = 1): equilibrium at p_c/2 in 2 steps, then 8 buckling modes."""
+    size = f'"{size}"' if isinstance(size, str) else size
+    return f"""
+[shell]
+young = {gamma:g}
+fvk = {gamma:g}
+[mesh]
+size = {size}
+[analysis.equilibrium]
+pressure_ratio = 0.5
+steps = 2
+[analysis.buckling]
+modes = 8
+[output]
+xdmf = false
+"""
+
+
+def _pair_scene(a: float) -> str:
+    """Twelve +1 disclinations at the icosahedron's vertices (γ = 10³, flat rest curvature) but
+    vertex 1 moved along the great circle to vertex 0 until they are 2a apart: the nearest
+    pair the scene allows (the cores, caps of geodesic radius a, touch)."""
+    from fem_shells.physics.defects import layout_disclinations
+
+    x = np.array([d.position for d in layout_disclinations("icosahedral", [], [], [0.0, 0.0, 0.0])])
+    p0 = x[0] / np.linalg.norm(x[0])
+    t = x[1] - (x[1] @ p0) * p0
+    t /= np.linalg.norm(t)
+    theta = 2 * a * (1 + 1e-9)
+    x[1] = math.cos(theta) * p0 + math.sin(theta) * t
+    sites = ",\n".join(f"  {{position = [{v[0]:.15g}, {v[1]:.15g}, {v[2]:.15g}], charge = 1.0}}" for v in x)
+    return f"""
+[shell]
+young = 1.0
+fvk = 1000.0
+rest_curvature = "flat"
+[defects]
+layout = "custom"
+core = {a:g}
+ramp_steps = 12
+sites = [
+{sites}
+]
+[mesh]
+size = 0.15
+[analysis.equilibrium]
+pressure = 0.0
+steps = 1
+[analysis.spectroscopy]
+lmax = 8
+[output]
+xdmf = false
+"""
+
+
+TETRA = """
+[shell]
+young = 1.0
+fvk = 5000.0
+rest_curvature = "flat"
+[defects]
+layout = "tetrahedral"
+core = 0.02
+ramp_steps = 12
+branch = "outward"
+[mesh]
+size = 0.15
+core_size = 0.01
+[analysis.equilibrium]
+pressure = 0.0
+steps = 1
+[analysis.spectroscopy]
+lmax = 8
+[output]
+xdmf = false
+"""
+
 CASES = {
     "gamma_1e5": ("γ = 10⁵ (Y = 10⁵, κ = 1), mesh.size = auto (λ_c/6 = 0.059): equilibrium at p_c/2, "
-                  "then 8 buckling modes", """
-[shell]
-young = 1e5
-fvk = 1e5
-[mesh]
-size = "auto"
-[analysis.equilibrium]
-pressure_ratio = 0.5
-steps = 2
-[analysis.buckling]
-modes = 8
-[output]
-xdmf = false
-"""),
+                  "then 8 buckling modes", _gamma_scene(1e5, "auto")),
     "gamma_1e6": ("γ = 10⁶ (Y = 10⁶, κ = 1), mesh.size = λ_c/4 = 0.05: equilibrium at p_c/2, "
-                  "then 8 buckling modes", """
-[shell]
-young = 1e6
-fvk = 1e6
-[mesh]
-size = 0.05
-[analysis.equilibrium]
-pressure_ratio = 0.5
-steps = 2
-[analysis.buckling]
-modes = 8
-[output]
-xdmf = false
-"""),
+                  "then 8 buckling modes", _gamma_scene(1e6, 0.05)),
     "deflation_0.5": ("γ = 10³ stress-free sphere, volume control to V/V0 = 0.5 in 25 steps, h = 0.15", """
 [shell]
 young = 1e3
@@ -66,6 +120,10 @@ steps = 25
 [analysis.spectroscopy]
 lmax = 8
 """),
+    "tetra_a_R50": ("four +3 disclinations (tetrahedral, the sharpest cones), core a = R/50, mesh.core_size = a/2, "
+                    "γ = 5000, flat rest curvature: rest-metric ramp, equilibrium at p = 0", TETRA),
+    "pair_2a": ("twelve +1 disclinations, two of them at the minimal allowed distance 2a (a = 0.1: the cores "
+                "touch), γ = 10³, flat rest curvature: rest-metric ramp, equilibrium at p = 0", _pair_scene(0.1)),
 }
 
 
@@ -169,6 +227,7 @@ def main(names):
         print(f"running {name} ...", flush=True)
         row = run_case(name)
         print(json.dumps(row)[:400], flush=True)
+        rows = json.loads(store.read_text()) if store.exists() else []   # other cases may have ended meanwhile
         rows = [r for r in rows if r["case"] != name] + [row]
         rows.sort(key=lambda r: list(CASES).index(r["case"]))
         store.write_text(json.dumps(rows, indent=1) + "\n")

@@ -5,6 +5,8 @@ Imported by :mod:`fem_shells.compat` only; the same names exist in
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from mpi4py import MPI
 
@@ -145,9 +147,19 @@ def petsc_option_used(name: str) -> bool:
 
 
 # -- patches only this stack needs (applied by fem_shells.compat at import) -------
-_FFCX_HESSIAN_PATCHED = False
+def _once(patch):
+    """``patch`` applied at most once per process (a second call does nothing)."""
+    done = []
+
+    @functools.wraps(patch)
+    def apply() -> None:
+        if not done:
+            patch()
+            done.append(True)
+    return apply
 
 
+@_once
 def patch_ffcx_hessian() -> None:
     """Let ffcx 0.5 compile second derivatives on a surface mesh (tdim 2, gdim 3).
 
@@ -158,9 +170,6 @@ def patch_ffcx_hessian() -> None:
     The replacement below is the ffcx 0.5.0 function with that one count
     changed to the topological dimension.  Idempotent.
     """
-    global _FFCX_HESSIAN_PATCHED
-    if _FFCX_HESSIAN_PATCHED:
-        return
     import ufl
     import ffcx.ir.elementtables as et
 
@@ -201,12 +210,9 @@ def patch_ffcx_hessian() -> None:
         return et.ModifiedTerminalElement(element, mt.averaged, local_derivatives, fc)
 
     et.get_modified_terminal_element = get_modified_terminal_element
-    _FFCX_HESSIAN_PATCHED = True
 
 
-_UFL_GRAD_PATCHED = False
-
-
+@_once
 def patch_ufl_mixed_hessian() -> None:
     """Let UFL 2022.2 take a second derivative of a component of a mixed Function
     whose other components have a Jacobian-dependent (Piola) mapping, e.g.
@@ -220,9 +226,6 @@ def patch_ufl_mixed_hessian() -> None:
     geometry map; ffcx, with :func:`patch_ffcx_hessian`, tabulates them), so
     the operand check is widened to admit the Jacobian.  Idempotent.
     """
-    global _UFL_GRAD_PATCHED
-    if _UFL_GRAD_PATCHED:
-        return
     import ufl
     from ufl.algorithms import apply_derivatives as ad
     from ufl.classes import Jacobian, JacobianInverse, SpatialCoordinate
@@ -236,7 +239,6 @@ def patch_ufl_mixed_hessian() -> None:
         return ad.grad_to_reference_grad(o, K)
 
     ad.GradRuleset.reference_grad = reference_grad
-    _UFL_GRAD_PATCHED = True
 
 
 def wait_for_concurrent_jit(seconds: int) -> None:

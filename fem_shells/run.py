@@ -62,92 +62,87 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
 
 
 def check_petsc_options(options: dict) -> None:
-    """Refuse, before any work, PETSc options that a KSP like the run's rejects or never reads.
+    """Refuse, before any work, PETSc options that a solver like the run's rejects or never reads.
 
-    The options go to the linear solvers (KSP preonly + LU/MUMPS by default) and,
-    SLEPc's (``eps_*``, ``st_*``, ...) checked on an EPS, to the eigensolver; a
+    KSP/PC/MUMPS options are tried on a KSP like the linear solvers' (preonly + LU/MUMPS
+    by default), SLEPc's (``eps_*``, ``st_*``, ...) on an EPS like the buckling one; a
     misspelt name is one that PETSc never queried (SceneError names it).
     """
-    from petsc4py import PETSc
-
-    from fem_shells import compat
     from fem_shells.solvers.buckling import SLEPC_OPTION_PREFIXES
     from fem_shells.solvers.linear import DEFAULT_LU
 
     slepc = {k: v for k, v in options.items() if k.startswith(SLEPC_OPTION_PREFIXES)}
-    options = {k: v for k, v in options.items() if k not in slepc}
-    _check_slepc_options(slepc)
-    prefix = "fem_shells_check_"
-    db = PETSc.Options()
-    for key, value in {**DEFAULT_LU, **options}.items():
-        db[prefix + key] = value
+    ksp = {k: v for k, v in options.items() if k not in slepc}
+    _check_options(ksp, DEFAULT_LU, _trial_ksp, "PETSc", "the linear solver (KSP/PC/MUMPS options only)")
+    if slepc:
+        _check_options(slepc, {}, _trial_eps, "SLEPc", "the eigensolver (EPS/ST options)")
+
+
+def _trial_ksp(prefix: str):
+    """A 2×2 KSP solve under ``prefix`` (the options' first reader); returns what to destroy."""
+    from petsc4py import PETSc
+
     A = PETSc.Mat().createAIJ([2, 2], nnz=1, comm=MPI.COMM_SELF)
     A.setValue(0, 0, 1.0)
     A.setValue(1, 1, 1.0)
     A.assemble()
     ksp = PETSc.KSP().create(MPI.COMM_SELF)
-    try:
-        ksp.setOptionsPrefix(prefix)
-        ksp.setOperators(A)
-        ksp.setFromOptions()
-        b, x = A.createVecs()
-        b.set(1.0)
-        ksp.solve(b, x)
-        unused = [key for key in options if not compat.petsc_option_used(prefix + key)]
-    except PETSc.Error as err:
-        given = " ".join(f"-{k} {v}".strip() for k, v in options.items())
-        raise SceneError(f"PETSc options after '--' ({given}): rejected by PETSc (error {err.ierr}); "
-                         "check the spelling and the value") from None
-    finally:
-        ksp.destroy()
-        A.destroy()
-        for key in {**DEFAULT_LU, **options}:
-            db.delValue(prefix + key)
-    if unused:
-        raise SceneError(f"PETSc options after '--': {' '.join('-' + k for k in unused)} not recognised by "
-                         "the linear solver (KSP/PC/MUMPS options only); check the spelling")
+    ksp.setOptionsPrefix(prefix)
+    ksp.setOperators(A)
+    ksp.setFromOptions()
+    b, x = A.createVecs()
+    b.set(1.0)
+    ksp.solve(b, x)
+    return [ksp, A, b, x]
 
 
-def _check_slepc_options(options: dict) -> None:
-    """Refuse SLEPc options (``-eps_*``, ``-st_*``) that an EPS like the buckling one rejects
-    or never reads (a misspelt name is one SLEPc never queried)."""
-    if not options:
-        return
+def _trial_eps(prefix: str):
+    """A 4×4 shift-and-invert EPS solve under ``prefix``; returns what to destroy."""
     from petsc4py import PETSc
     from slepc4py import SLEPc
 
-    from fem_shells import compat
-
-    prefix = "fem_shells_check_eps_"
-    db = PETSc.Options()
-    for key, value in options.items():
-        db[prefix + key] = value
     A = PETSc.Mat().createAIJ([4, 4], nnz=1, comm=MPI.COMM_SELF)
     for i in range(4):
         A.setValue(i, i, float(i + 1))
     A.assemble()
     eps = SLEPc.EPS().create(MPI.COMM_SELF)
+    eps.setOperators(A)
+    eps.setProblemType(SLEPc.EPS.ProblemType.NHEP)
+    eps.setDimensions(nev=1, ncv=3)
+    eps.getST().setType(SLEPc.ST.Type.SINVERT)
+    eps.setOptionsPrefix(prefix)
+    eps.setFromOptions()
+    eps.solve()
+    return [eps, A]
+
+
+def _check_options(options: dict, defaults: dict, trial, library: str, reader: str) -> None:
+    """Put ``options`` (over ``defaults``) under a scratch prefix, run ``trial(prefix)`` (a
+    small solve by the solver that reads them) and refuse the options it rejects or never read."""
+    from petsc4py import PETSc
+
+    from fem_shells import compat
+
+    prefix = "fem_shells_check_"
+    db = PETSc.Options()
+    for key, value in {**defaults, **options}.items():
+        db[prefix + key] = value
+    made = []
     try:
-        eps.setOperators(A)
-        eps.setProblemType(SLEPc.EPS.ProblemType.NHEP)
-        eps.setDimensions(nev=1, ncv=3)
-        eps.getST().setType(SLEPc.ST.Type.SINVERT)
-        eps.setOptionsPrefix(prefix)
-        eps.setFromOptions()
-        eps.solve()
+        made = trial(prefix)
         unused = [key for key in options if not compat.petsc_option_used(prefix + key)]
     except PETSc.Error as err:
         given = " ".join(f"-{k} {v}".strip() for k, v in options.items())
-        raise SceneError(f"SLEPc options after '--' ({given}): rejected by SLEPc (error {err.ierr}); "
+        raise SceneError(f"{library} options after '--' ({given}): rejected by {library} (error {err.ierr}); "
                          "check the spelling and the value") from None
     finally:
-        eps.destroy()
-        A.destroy()
-        for key in options:
+        for obj in made:
+            obj.destroy()
+        for key in {**defaults, **options}:
             db.delValue(prefix + key)
     if unused:
-        raise SceneError(f"SLEPc options after '--': {' '.join('-' + k for k in unused)} not recognised by "
-                         "the eigensolver (EPS/ST options); check the spelling")
+        raise SceneError(f"{library} options after '--': {' '.join('-' + k for k in unused)} not recognised by "
+                         f"{reader}; check the spelling")
 
 
 def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD,
@@ -297,8 +292,9 @@ def _traceback_to_log_file(log, what: str, exc_info) -> None:
             handler.flush()
 
 
-def failure_report(stage: str, err: BaseException) -> dict:
-    """results.json["failure"]: stage, reason, and for a SolverError its step, load, history."""
+def failure_report(stage: str, err: BaseException, **extra) -> dict:
+    """results.json["failure"]: stage, reason, and for a SolverError its step, load, history;
+    ``extra`` fields (e.g. ``parameter``, ``points``) are added."""
     from fem_shells.solvers.errors import SolverError
 
     reason = str(err) if isinstance(err, SolverError) else f"{type(err).__name__}: {err}"
@@ -307,6 +303,7 @@ def failure_report(stage: str, err: BaseException) -> dict:
     report.update(step=getattr(err, "step", None), load=getattr(err, "load", None))
     if isinstance(err, SolverError):
         report.update(last_converged=err.last_good, history=err.history)
+    report.update(extra)
     return report
 
 
@@ -476,8 +473,7 @@ def _ramp(scene: Scene, model, disclinations, petsc_options, log) -> dict:
                                    petsc_options=petsc_options, progress=progress, rtol=solver["rtol"],
                                    atol=solver["atol"], max_it=solver["max_iterations"])
         except SolverError as err:
-            report = dict(failure_report("rest_metric", err), parameter=err.load)
-            raise SolverFailure(str(err), report) from err
+            raise SolverFailure(str(err), failure_report("rest_metric", err, parameter=err.load)) from err
     energy = model.energies()
     log.info("rest metric: t = 1 in %d steps (%d cutbacks, %d Newton iterations), energy %.6g",
              len(res.steps), res.cutbacks, res.newton_iterations, energy["total"])
@@ -536,7 +532,6 @@ def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: b
 
     from fem_shells.analyses.path import PathTracer
     from fem_shells.io.plots import plot_path
-    from fem_shells.solvers.errors import SolverError
     from fem_shells.solvers.newton import solve_equilibrium
 
     if not scene.asks("equilibrium") and not resume:
@@ -554,10 +549,8 @@ def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: b
                             pressure_scale=scene.derived()["p_c_classical"], petsc_options=petsc_options,
                             lmax_q=lmax_q, xdmf=scene["output"]["xdmf"], results=results, log=log,
                             progress=progress)
-        try:
+        try:   # a SolverError becomes the stage guard's failure report
             summary = tracer.run(resume=resume)
-        except SolverError as err:
-            raise SolverFailure(str(err), failure_report("path", err)) from err
         finally:
             if model.comm.rank == 0 and tracer.points:
                 plot_path(tracer.points, tracer.critical, out / "path.png", pressure_scale=tracer.pc)
@@ -613,8 +606,7 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
                         locate_tol=settings["locate_tol"], petsc_options=petsc_options,
                         admissible=lambda v: v > 0)   # no self-contact: V <= 0 went through itself
     except SolverError as err:
-        report = dict(failure_report("cycle", err), points=len(tracer.points))
-        raise SolverFailure(str(err), report) from err
+        raise SolverFailure(str(err), failure_report("cycle", err, points=len(tracer.points))) from err
     finally:
         if model.comm.rank == 0 and tracer.points:
             plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc)

@@ -1,4 +1,4 @@
-"""Shared test helpers: running a script or a test file under ``mpirun -n 2``."""
+"""Shared test helpers: running a script or a test file under ``mpirun -n 2``; the membrane scene."""
 import os
 import shutil
 import subprocess
@@ -8,6 +8,19 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+#: a coarse membrane sphere inflated by p < 0 (uniform stretch: theory.uniform_equilibrium_stretch);
+#: the fast scene of the run and sweep tests
+MEMBRANE = """
+[shell]
+young = 1.0
+bending_model = "none"
+[mesh]
+size = 0.35
+[analysis.equilibrium]
+pressure = -0.05
+steps = 2
+"""
 
 
 def mpirun(args, n=2, timeout=900, **kw):

@@ -97,20 +97,24 @@ def test_inertia_matches_slepc_dense_count():
     cont.destroy()
 
 
-@pytest.fixture(scope="module")
-def sphere_path(tmp_path_factory):
+def _sphere_tracer(out, max_steps, switch, stop=None):
+    """The stress-free sphere at γ = GAMMA (h = 0.3) and a PathTracer from p = 0 in steps of 0.15 p_c."""
     mesh = sphere_mesh(size=0.3, degree=2)
     params = ShellParameters.from_gamma(GAMMA)
     model = ShellModel(mesh, params)
-    pc = params.critical_pressure
-    settings = dict(ds=0.15, ds_min=1e-6, ds_max=0.15, target_iterations=4, max_steps=30, until_pressure=0.0,
-                    until_volume_ratio=0.0, direction="increasing", switch=False, switch_ds=0.02, locate_tol=1e-3)
-    out = tmp_path_factory.mktemp("sphere_path")
+    settings = dict(ds=0.15, ds_min=1e-6, ds_max=0.15, target_iterations=4, max_steps=max_steps,
+                    until_pressure=0.0, until_volume_ratio=0.0, direction="increasing", switch=switch,
+                    switch_ds=0.02, locate_tol=1e-3)
+    tracer = PathTracer(model, settings, out, pressure_scale=params.critical_pressure, xdmf=False, stop=stop)
+    return model, params, tracer
 
+
+@pytest.fixture(scope="module")
+def sphere_path(tmp_path_factory):
     def first_critical(pt):
         return "critical" if tracer.critical else None
 
-    tracer = PathTracer(model, settings, out, pressure_scale=pc, xdmf=False, stop=first_critical)
+    model, params, tracer = _sphere_tracer(tmp_path_factory.mktemp("sphere_path"), 30, False, first_critical)
     summary = tracer.run()
     tracer.destroy()
     return model, params, summary
@@ -152,13 +156,7 @@ def test_first_critical_point_is_the_uniform_branch_bifurcation(sphere_path):
 def test_switching_at_the_bifurcation_follows_the_unstable_buckled_branch(tmp_path):
     """After switching along the first critical mode the pressure falls, the branch is unstable
     under pressure control and encloses less volume than the uniform state at the same p."""
-    mesh = sphere_mesh(size=0.3, degree=2)
-    params = ShellParameters.from_gamma(GAMMA)
-    model = ShellModel(mesh, params)
-    pc = params.critical_pressure
-    settings = dict(ds=0.15, ds_min=1e-6, ds_max=0.15, target_iterations=4, max_steps=12, until_pressure=0.0,
-                    until_volume_ratio=0.0, direction="increasing", switch=True, switch_ds=0.02, locate_tol=1e-3)
-    tracer = PathTracer(model, settings, tmp_path, pressure_scale=pc, xdmf=False)
+    model, params, tracer = _sphere_tracer(tmp_path, 12, True)
     summary = tracer.run()
     tracer.destroy()
     crit = summary["critical_points"][0]

@@ -12,16 +12,7 @@ from fem_shells.cli import main
 from fem_shells.run import build_model as _original_build_model
 from fem_shells.scene import load_scene
 
-MEMBRANE = """
-[shell]
-young = 1.0
-bending_model = "none"
-[mesh]
-size = 0.35
-[analysis.equilibrium]
-pressure = -0.05
-steps = 2
-"""
+from conftest import MEMBRANE
 
 
 def _scene(tmp_path, text):

@@ -15,16 +15,8 @@ from fem_shells.physics import theory
 from fem_shells.scene import SceneError
 from fem_shells.sweep import expand, parse_vary
 
-MEMBRANE = """
-[shell]
-young = 1.0
-bending_model = "none"
-[mesh]
-size = 0.35
-[analysis.equilibrium]
-pressure = -0.05
-steps = 2
-"""
+from conftest import MEMBRANE
+
 PRESSURES = ["--vary", "analysis.equilibrium.pressure=-0.05,-0.1"]
 
 

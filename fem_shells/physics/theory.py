@@ -100,6 +100,7 @@ __all__ = [
     "uniform_hessian_determinant",
     "uniform_bifurcation_pressure",
     "uniform_bifurcation_levels",
+    "pole_pinch_deflection",
 ]
 
 _REST = {"sphere": 1.0, "flat": 0.0}
@@ -362,3 +363,31 @@ def uniform_bifurcation_levels(young: float, poisson: float, bending: float, rad
                l, 2 * l + 1) for l in range(2, lmax + 1)]
     levels.sort()
     return levels[:nlevels]
+
+
+def pole_pinch_deflection(force: float, young: float, poisson: float, bending: float, radius: float = 1.0,
+                          lmax: int = 4000) -> float:
+    r"""Exact linear pinch δ = u_z(N) − u_z(S) of the stress-free sphere pulled outward by
+    point forces ±P e_z at its poles (the energy above, about φ = X, p = 0).
+
+    The load does work only on the zonal normal amplitudes a_l (∇Y_l0 vanishes at the
+    poles, and the force is normal there): F_l = P (1 + (-1)^l) sqrt((2l+1)/4π), so
+    with H_l of :func:`harmonic_energy_matrix` (λ = 1, p = 0; l = 0: a alone)
+
+        δ/R = Σ_{l even} (H_l⁻¹)_aa (2l+1) P/π    (R = 1 units, then δ ∝ P R/√(κY)).
+
+    The terms fall as 2/(πκ l³) (κ in R = 1 units); the tail beyond ``lmax`` is added as
+    1/(2πκ lmax²) (relative error of the sum O(lmax⁻³)).  Far from the thin limit
+    this is Reissner's 2·P R/(8√(κY)) times 1 + O(γ^{-1/2} ln γ) (the closed sphere's
+    global response); the code's FEM pinch converges to it.
+    """
+    gamma = young * radius**2 / bending
+    Y, k = 1.0, 1.0 / gamma                   # R = 1 units: δ̃ for P = 1
+    total = 0.0
+    for l in range(0, int(lmax) + 1, 2):
+        H = harmonic_energy_matrix(l, Y, poisson, k, 1.0, 0.0, 1.0)
+        haa = 1.0 / H[0, 0] if l == 0 else float(np.linalg.inv(H)[0, 0])
+        total += haa * (2 * l + 1) / math.pi
+    total += 1.0 / (2 * math.pi * k * lmax**2)
+    # δ̃ √(k̃ Ỹ) is dimensionless: δ = δ̃ √(k̃Ỹ) · P R / √(κY)
+    return total * math.sqrt(k * Y) * force * radius / math.sqrt(bending * young)
