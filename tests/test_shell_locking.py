@@ -6,12 +6,15 @@ pins are the "x" set, a quarter circle away).  Linear response at the rest state
 K w = f, K = model.assemble_jacobian(), solved with MUMPS.  The pinch
 delta = u_z(0,0,1) - u_z(0,0,-1).
 
-Reference (Reissner 1946; shallow-shell equations reduce locally to a plate on the
-Winkler foundation Y/R^2): the deflection under one point load on a thin sphere is
-delta_1 = P R / (8 sqrt(kappa Y)) = sqrt(3(1-nu^2)) P R / (4 E h^2), and for two
-far-apart loads delta = 2 delta_1, up to a relative correction from the global
-(membrane, log-singular at the loads) response of order (h/R) ln(R/h) (Koiter 1963;
-0.6 % at gamma = 1e6), which the test uses as a bound with coefficient 1, not a fit.
+Reference: the exact linear pinch of this model's closed sphere,
+theory.pole_pinch_deflection — a Legendre series over the zonal harmonics with the
+per-l second-variation matrices of theory.harmonic_energy_matrix (which tests/test_theory.py
+checks against a sympy expansion of the nonlinear energy), independent of the FEM.
+Its thin limit is Reissner's (1946) shallow-shell point-load deflection
+delta_1 = P R / (8 sqrt(kappa Y)) = sqrt(3(1-nu^2)) P R / (4 E h^2), delta -> 2 delta_1, with
+a relative excess (r - 1) = 0.43 ln(gamma)/sqrt(gamma) (1 + o(1)) (the closed sphere's
+global response; order (h/R) ln(R/h), as Koiter's deep-shell correction; shown by the
+series itself in tests/test_theory.py): 4.04 % at gamma = 1e4, 0.60 % at 1e6.
 In the same limit the energy is equipartitioned: bending/total -> 1/2.
 
 Meshes: sphere_mesh(1, 0.2, 2, refine_points=poles, core_size=c l_b) with
@@ -31,6 +34,7 @@ import dolfinx.fem.petsc
 
 from fem_shells import compat
 from fem_shells.mesh import sphere_mesh
+from fem_shells.physics import theory
 from fem_shells.physics.shell import ShellModel, ShellParameters, _nearest_vertex
 from fem_shells.solvers.linear import LinearSolver
 
@@ -43,13 +47,10 @@ def reissner_single(params, P=1.0):
     return P * params.radius / (8.0 * math.sqrt(params.bending * params.young))
 
 
-def deep_shell_correction(params):
-    """(h/R) ln(R/h): the order of the relative correction to Reissner's shallow-shell
-    deflection from the global response of the closed sphere (Koiter 1963, "A spherical
-    shell under point loads at its poles"), with coefficient 1 — a bound of the right
-    order, not a fit (measured: 0.36 and 0.29 of it at γ = 1e4 and 1e6)."""
-    t = params.thickness / params.radius
-    return t * math.log(1.0 / t)
+def exact_ratio(params):
+    """delta/(2 delta_1) of the exact linear solution (theory.pole_pinch_deflection)."""
+    return theory.pole_pinch_deflection(1.0, params.young, params.poisson, params.bending,
+                                        params.radius) / (2 * reissner_single(params))
 
 
 def pinch_response(gamma, core_fraction, size=0.2, amplitude=1e-8):
@@ -172,18 +173,17 @@ def test_no_locking_same_rate(pinch_study):
     assert np.all(e6[:3] < 2.0 * e4[:3]), (e4, e6)       # measured e6/e4 = 0.82, 1.18, 0.68
 
 
-def test_pinch_matches_reissner(pinch_study):
-    """gamma = 1e6: delta_h/(2 delta_1) = 1.0055 at core l_b/32 (1.025 already at l_b/2:
-    not stiff; a locking element would give << 1).  The deviation from Reissner's closed
-    form is the deep-shell correction, positive and of order (h/R) ln(R/h) (4.0 % at 1e4,
-    0.55 % at 1e6, below 0.112 and 0.019); it shrinks by more than 4 from 1e4 to 1e6."""
-    r6, r4 = pinch_study[1e6]["ratios"], pinch_study[1e4]["ratios"]
-    assert abs(r6[-1] - 1.0) < 0.015, r6
-    assert np.all(np.abs(r6 - 1.0) < 0.04), r6                           # every mesh, from l_b/2 on
-    assert abs(r4[-1] - 1.0) < 0.06, r4
-    assert abs(r6[-1] - 1.0) < abs(r4[-1] - 1.0) / 4, (r4, r6)
-    for g, r in ((1e4, r4[-1]), (1e6, r6[-1])):   # Reissner, to the order of the deep-shell correction
-        assert 0.0 < r - 1.0 < deep_shell_correction(ShellParameters.from_gamma(g)), (g, r)
+def test_pinch_matches_the_exact_series(pinch_study):
+    """delta_h/(2 delta_1) at core l_b/32 equals the exact series to 1e-3 at every gamma
+    (measured: 1.21802 vs 1.21780 at 1e2, 1.04027 vs 1.04045 at 1e4, 1.00549 vs 1.00600 at
+    1e6: 2e-4, 2e-4, 5e-4; the core sequence's own Richardson step is 1e-4, the rest is the
+    global h = 0.2), and every core converges towards it: the error shrinks from l_b/2
+    (4e-2 at 1e4, 2e-2 at 1e6) by more than 10.  A locking element would give << 1."""
+    for g, s in pinch_study.items():
+        exact = exact_ratio(ShellParameters.from_gamma(g))
+        errors = np.abs(s["ratios"] - exact)
+        assert errors[-1] < 1e-3, (g, s["ratios"], exact)
+        assert errors[-1] < errors[0] / 10, (g, errors)
 
 
 def test_pinch_energy_is_bending_dominated(pinch_study):
@@ -199,12 +199,12 @@ def test_pinch_energy_is_bending_dominated(pinch_study):
 @pytest.mark.slow
 def test_no_locking_pinch_gamma_1e8():
     """gamma = 1e8 (l_b = 0.01 R), cores l_b/2 ... l_b/64: same rate as at 1e4; within
-    0.2 % of Reissner; bending fraction 1/2 to 1e-3.  (Measured, cores to l_b/32 with the
-    finer grading of docs/theory.md: ratio 1.0008.)"""
+    1e-3 of the exact series (1.000795); bending fraction 1/2 to 1e-3.  (Measured, cores to
+    l_b/32 with the finer grading of docs/theory.md: ratio 1.0008.)"""
     fractions = np.append(FRACTIONS, 1 / 64)
     s = _study((1e4, 1e8), fractions)
     assert abs(s[1e8]["rate"] - s[1e4]["rate"]) < 0.4, {g: v["rate"] for g, v in s.items()}
     assert 1.6 < s[1e8]["rate"] < 2.6
-    assert abs(s[1e8]["ratios"][-1] - 1.0) < 2e-3
+    assert abs(s[1e8]["ratios"][-1] - exact_ratio(ShellParameters.from_gamma(1e8))) < 1e-3
     last = s[1e8]["rows"][-1]
     assert abs(last["bending"] / last["work"] - 0.5) < 1e-3

@@ -210,3 +210,24 @@ def test_uniform_bifurcation_lies_above_the_linearised_onset_by_2_1_minus_nu_ove
         assert l_star == l_lin
         gap = p_star / p_lin - 1
         assert gap == pytest.approx(2 * (1 - nu) / math.sqrt(g), rel=tol)
+
+
+def test_pole_pinch_series_has_reissners_thin_limit():
+    """The exact pinch of the closed sphere (Legendre series) tends to Reissner's shallow-shell
+    2·P R/(8√(κY)) with an excess (r − 1) √γ / ln γ that settles (0.439, 0.434, 0.432, 0.430 at
+    γ = 10⁴ … 10¹⁰: the order (h/R) ln(R/h) of the closed sphere's global response); it
+    scales as P R/√(κY) and its truncation is converged."""
+    excess = []
+    for g in (1e4, 1e6, 1e8, 1e10):
+        k = 1.0 / g
+        r = theory.pole_pinch_deflection(1.0, 1.0, 1 / 3, k, 1.0, lmax=int(max(4000, 40 * g**0.25))) * 4 * math.sqrt(k)
+        excess.append((r - 1) * math.sqrt(g) / math.log(g))
+    assert all(0.42 < e < 0.45 for e in excess), excess
+    assert all(b < a for a, b in zip(excess, excess[1:])) and excess[0] - excess[-1] < 0.02, excess
+    # P R/√(κY) scaling at fixed γ (Y = 2, R = 3, P = 1.5 against the R = Y = P = 1 sphere)
+    Y, R, g = 2.0, 3.0, 1e4
+    scaled = theory.pole_pinch_deflection(1.5, Y, 1 / 3, Y * R**2 / g, R) / (1.5 * R / math.sqrt(Y * R**2 / g * Y))
+    assert scaled == pytest.approx(theory.pole_pinch_deflection(1.0, 1.0, 1 / 3, 1 / g, 1.0) * math.sqrt(1 / g),
+                                   rel=1e-12)
+    assert theory.pole_pinch_deflection(1.0, 1.0, 1 / 3, 1e-6, 1.0, lmax=8000) == pytest.approx(
+        theory.pole_pinch_deflection(1.0, 1.0, 1 / 3, 1e-6, 1.0), rel=1e-7)
