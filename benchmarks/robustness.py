@@ -104,8 +104,8 @@ xdmf = false
 CASES = {
     "gamma_1e5": ("γ = 10⁵ (Y = 10⁵, κ = 1), mesh.size = auto (λ_c/6 = 0.059): equilibrium at p_c/2, "
                   "then 8 buckling modes", _gamma_scene(1e5, "auto")),
-    "gamma_1e6": ("γ = 10⁶ (Y = 10⁶, κ = 1), mesh.size = λ_c/4 = 0.05: equilibrium at p_c/2, "
-                  "then 8 buckling modes", _gamma_scene(1e6, 0.05)),
+    "gamma_1e6": ("γ = 10⁶ (Y = 10⁶, κ = 1), mesh.size = auto (λ_c/6 = 0.033): equilibrium at p_c/2, "
+                  "then 8 buckling modes", _gamma_scene(1e6, "auto")),
     "deflation_0.5": ("γ = 10³ stress-free sphere, volume control to V/V0 = 0.5 in 25 steps, h = 0.15", """
 [shell]
 young = 1e3
@@ -162,6 +162,46 @@ def run_case(name: str) -> dict:
     return row
 
 
+def probe(name: str) -> dict:
+    """What one Newton iteration of case ``name`` costs: the mesh (dofs), one tangent assembly,
+    one MUMPS LDLᵀ factorisation (time, MUMPS's own memory INFOG(22) in MB, peak RSS).  For a
+    case too large to run here, these give what the whole run would take."""
+    import resource
+
+    from petsc4py import PETSc
+
+    from fem_shells.run import build_model
+
+    text, scene_text = CASES[name]
+    scene = resolve(apply_overrides(_flatten_sections(tomllib.loads(scene_text)), []))
+    t0 = time.perf_counter()
+    model = build_model(scene)
+    t_setup = time.perf_counter() - t0
+    dofs = model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs
+    print(f"{name}: {dofs} dofs, setup {t_setup:.1f} s", flush=True)
+    t0 = time.perf_counter()
+    K = model.assemble_jacobian()
+    t_assemble = time.perf_counter() - t0
+    print(f"{name}: assembly {t_assemble:.1f} s", flush=True)
+    ksp = PETSc.KSP().create(model.comm)
+    ksp.setOperators(K)
+    ksp.setType("preonly")
+    pc = ksp.getPC()
+    pc.setType("cholesky")
+    pc.setFactorSolverType("mumps")
+    t0 = time.perf_counter()
+    ksp.setUp()
+    t_factor = time.perf_counter() - t0
+    F = pc.getFactorMatrix()
+    row = {"case": name + "_probe", "what": text, "dofs": dofs, "setup_s": round(t_setup, 1),
+           "assembly_s": round(t_assemble, 1), "ldlt_s": round(t_factor, 1),
+           "mumps_MB": int(F.getMumpsInfog(22)), "factor_entries": int(F.getMumpsInfog(29)),
+           "peak_rss_MB": int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)}
+    ksp.destroy()
+    K.destroy()
+    return row
+
+
 NOTES = """## The other hard cases
 
 - **Self-intersection.** There is no contact model: after every converged
@@ -194,10 +234,20 @@ def write_markdown(rows: list, path: Path) -> None:
              "wall times are upper bounds). Each case is a scene run through `run_scene`; \"NaN-free\" checks",
              "results.json. Rerun one case: `.venv/bin/python benchmarks/robustness.py gamma_1e5`.", "",
              "| case | scene | outcome | dofs | NaN-free | wall (s) | stage times (s) |", "|---|---|---|---|---|---|---|"]
+    probes = [r for r in rows if r["case"].endswith("_probe")]
+    rows = [r for r in rows if not r["case"].endswith("_probe")]
     for r in rows:
         lines.append(f"| `{r['case']}` | {r['what']} | {r['outcome']} | {r['dofs']} | {r['nan_free']} | "
                      f"{r['wall_s']} | {', '.join(f'{k} {v}' for k, v in r['timings'].items())} |")
     lines.append("")
+    if probes:
+        lines += ["Probes (`benchmarks/robustness.py CASE_probe`): the cost of one Newton iteration of a case, "
+                  "one tangent assembly and one MUMPS LDLᵀ factorisation.", "",
+                  "| case | dofs | setup (s) | assembly (s) | LDLᵀ (s) | MUMPS memory (MB) | factor entries | peak RSS (MB) |",
+                  "|---|---|---|---|---|---|---|---|"]
+        lines += [f"| `{r['case']}` | {r['dofs']} | {r['setup_s']} | {r['assembly_s']} | {r['ldlt_s']} | "
+                  f"{r['mumps_MB']} | {r['factor_entries']} | {r['peak_rss_MB']} |" for r in probes]
+        lines.append("")
     for r in rows:
         lines.append(f"## `{r['case']}`")
         lines.append("")
@@ -225,11 +275,11 @@ def main(names):
         return
     for name in names or list(CASES):
         print(f"running {name} ...", flush=True)
-        row = run_case(name)
+        row = probe(name.removesuffix("_probe")) if name.endswith("_probe") else run_case(name)
         print(json.dumps(row)[:400], flush=True)
         rows = json.loads(store.read_text()) if store.exists() else []   # other cases may have ended meanwhile
         rows = [r for r in rows if r["case"] != name] + [row]
-        rows.sort(key=lambda r: list(CASES).index(r["case"]))
+        rows.sort(key=lambda r: list(CASES).index(r["case"].removesuffix("_probe")))
         store.write_text(json.dumps(rows, indent=1) + "\n")
         write_markdown(rows, ROOT / "docs" / "robustness.md")
 

@@ -410,7 +410,8 @@ class SurfaceGuard:
     def _keep(self):
         self.good = (self.model.state.x.array.copy(), float(self.model.pressure.value))
 
-    def check(self, step=None, load=None):
+    def crossing(self):
+        """(number of crossing triangle pairs, a point near the first) of the current state, or None."""
         from fem_shells import compat
         from fem_shells.shapes.intersection import p1_triangles, self_intersections
 
@@ -423,14 +424,22 @@ class SurfaceGuard:
             if len(pairs):
                 where = (points + disp)[tri[pairs[0, 0]]].mean(axis=0)
                 found = (len(pairs), [round(float(c), 6) for c in where])
-        found = model.comm.bcast(found, root=0)
+        return model.comm.bcast(found, root=0)
+
+    def restore(self):
+        """Put the model back at the last state without intersection."""
+        self.model.state.x.array[:] = self.good[0]
+        self.model.state.x.scatter_forward()
+        self.model.pressure.value = self.good[1]
+
+    def check(self, step=None, load=None):
+        found = self.crossing()
         if found is None:
             self._keep()
             return
+        model = self.model
         state = (float(model.pressure.value), model.volume() / model.reference_volume)
-        model.state.x.array[:] = self.good[0]
-        model.state.x.scatter_forward()
-        model.pressure.value = self.good[1]
+        self.restore()
         raise SelfIntersectionError(
             f"the deformed surface intersects itself at step {step}, load {load:.6g} (p = {state[0]:.6g}, "
             f"V/V0 = {state[1]:.6g}): {found[0]} triangle pairs cross, the first near {found[1]}; the model "
@@ -581,10 +590,19 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
                         xdmf=scene["output"]["xdmf"], log=log, name="cycle")
     tracer._write_csv([], "w")
     jump_states = []
+    guard, crossed = SurfaceGuard(model), []
 
     def emit(pt, leg):
         tracer.branch = leg
         tracer._emit(pt)
+        guard.check(step=len(tracer.points) - 1, load=pt.pressure)
+
+    def admissible(volume_ratio):
+        """A jump's landing must not pass through itself (no contact): V > 0 and no crossing."""
+        found = guard.crossing() if volume_ratio > 0 else (0, None)
+        if found is not None:
+            crossed.append((volume_ratio, found))
+        return found is None
 
     def on_critical(entry, state, tangent):
         if entry["type"] == "fold":
@@ -595,6 +613,7 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
         return [critical_direction(modes, tracer.projector)]
 
     def on_jump(entry, before):
+        crossed.clear()   # refused landings of a jump that then found a good one
         jump_states.append((tracer.problem.displacement_of(before), model.displacement()))
         log.info("cycle: jump (%s) at p = %.6g = %.4f p_c: V/V0 %.5f -> %.5f, Π %.6g -> %.6g", entry["type"],
                  entry["pressure"], entry["pressure"] / pc, entry["volume_ratio_before"], entry["volume_ratio_after"],
@@ -603,9 +622,15 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
     try:
         res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
                         on_critical=on_critical, on_jump=on_jump, max_steps=c["max_steps"],
-                        locate_tol=settings["locate_tol"], petsc_options=petsc_options,
-                        admissible=lambda v: v > 0)   # no self-contact: V <= 0 went through itself
+                        locate_tol=settings["locate_tol"], petsc_options=petsc_options, admissible=admissible)
     except SolverError as err:
+        if crossed:   # every landing the jump found went through the surface
+            guard.restore()
+            err = SelfIntersectionError(
+                f"the jump at p = {err.load or float('nan'):.6g} runs the surface through itself (landings at V/V0 = "
+                f"{', '.join(f'{v:.4g}' for v, _ in crossed)}, none without crossing); the model has no contact, "
+                f"so the cycle stops; the last traced state without intersection is kept (p = {guard.good[1]:.6g})",
+                step=len(tracer.points), load=err.load)
         raise SolverFailure(str(err), failure_report("cycle", err, points=len(tracer.points))) from err
     finally:
         if model.comm.rank == 0 and tracer.points:

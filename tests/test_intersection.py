@@ -74,3 +74,43 @@ def test_run_stops_at_an_intersecting_state_and_keeps_the_last_good_one(tmp_path
     r = np.linalg.norm(x + u, axis=1)
     # the kept state is step 1 (p = -0.025), inflated less than at p = -0.05 but inflated
     assert 1.0 < r.mean() and "last state without intersection is kept (p = -0.025)" in failure["reason"]
+
+
+SPHERE_CYCLE = """
+[shell]
+fvk = 1000.0
+[mesh]
+size = 0.6
+[analysis.cycle]
+p_step = 0.0
+max_steps = 60
+"""
+
+
+def test_sphere_cycle_jump_through_itself_stops_with_exit_3(tmp_path, capsys):
+    """The stress-free sphere under pressure control has no stable buckled state: past its
+    onset every descent of the jump runs the surface through itself (there is no contact).
+    The cycle stops with exit status 3, a message naming the crossing, the failure in
+    results.json, the traced points up to the jump, and the last traced state without
+    intersection as shape.xdmf (its volume that of the last point before the jump)."""
+    import csv
+
+    from fem_shells import io
+    from fem_shells.cli import main
+
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SPHERE_CYCLE)
+    out = tmp_path / "out"
+    assert main(["run", str(scene), "-o", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "through itself" in err and "Traceback" not in err
+    results = json.loads((out / "results.json").read_text())
+    failure = results["failure"]
+    assert failure["stage"] == "cycle" and "SelfIntersectionError" in failure["reason"]
+    pc = results["parameters"]["p_c_classical"]
+    assert 0.5 * pc < failure["load"] < 1.2 * pc        # the onset (0.871 p_c on this mesh)
+    with open(out / "cycle.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == failure["points"] >= 5
+    assert all(float(r["volume_ratio"]) > 0.9 for r in rows)   # nothing inside out was kept
+    assert (out / "shape.xdmf").exists() and io.series_steps(out / "shape.xdmf") == 1

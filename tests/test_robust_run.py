@@ -238,3 +238,26 @@ def test_default_shell_modes_10_is_warned_about(tmp_path):
     warnings = json.loads((out / "results.json").read_text())["warnings"]
     assert any("elements per critical wavelength" in w for w in warnings)
     assert any("l-fraction" in w or "2l+1" in w for w in warnings), warnings
+
+
+def test_defect_pair_minimal_distance_is_two_cores(tmp_path):
+    """The nearest two defects the scene allows are 2a apart (their cores, caps of geodesic
+    radius a in which the rest metric's sources are spread, touch): at 2a(1 + 1e-9) the
+    scene resolves, with the core 2e-6 larger it is refused naming defects.core (exit 2 from the CLI)."""
+    import sys
+    from pathlib import Path
+
+    from fem_shells.physics.defects import min_geodesic_distance
+    from fem_shells.scene import SceneError, load_scene
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from robustness import _pair_scene
+
+    a = 0.1
+    path = _scene(tmp_path, _pair_scene(a))
+    scene = load_scene(path)
+    assert min_geodesic_distance(scene.disclinations()) == pytest.approx(2 * a, rel=1e-8)
+    closer = _pair_scene(a).replace(f"core = {a:g}", f"core = {a * (1 + 2e-6):.12g}")
+    with pytest.raises(SceneError, match="defects.core"):
+        load_scene(_scene(tmp_path, closer, "closer.toml"))
+    assert main(["run", str(tmp_path / "closer.toml"), "-o", str(tmp_path / "out")]) == 2
