@@ -64,8 +64,7 @@ def fem_omega(V, disclinations, core: float, radius: float, petsc_options=None,
     mv = dolfinx.fem.petsc.assemble_vector(dolfinx.fem.form(m))
     mv.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
     b.axpy(-b.sum() / mv.sum(), mv)                      # compatible: Σ b_i = 0
-    fixed = np.array([0], dtype=np.int32) if comm.rank == 0 else np.array([], dtype=np.int32)
-    bc = dolfinx.fem.dirichletbc(PETSc.ScalarType(0.0), fixed, V)
+    bc = dolfinx.fem.dirichletbc(PETSc.ScalarType(0.0), _global_dof_zero(V), V)
     A = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(a), [bc])
     A.assemble()
     dolfinx.fem.petsc.set_bc(b, [bc])
@@ -81,6 +80,19 @@ def fem_omega(V, disclinations, core: float, radius: float, petsc_options=None,
     area = _integral(1.0 * dx, comm)
     omega.x.array[:] -= _integral(omega * dx, comm) / area
     return omega
+
+
+def _global_dof_zero(V) -> np.ndarray:
+    """Local index of the dof with global index 0 on every rank that holds it, owned or ghost.
+
+    A Dirichlet dof must be known to each rank whose cells touch it: a rank that
+    holds it as a ghost but is not told adds its element entries to the row and
+    column that the owner zeroed, and the fixed equation is then wrong."""
+    imap = V.dofmap.index_map
+    if imap.size_local and imap.local_range[0] == 0:
+        return np.array([0], dtype=np.int32)
+    ghost = np.flatnonzero(np.asarray(imap.ghosts) == 0)
+    return (imap.size_local + ghost).astype(np.int32)
 
 
 def closed_form_omega(V, disclinations, core: float, radius: float) -> dolfinx.fem.Function:
