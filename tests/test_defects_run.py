@@ -7,6 +7,8 @@ seed) or by the serial run (MPI).
 """
 import json
 import math
+import subprocess
+import sys
 
 import pytest
 
@@ -76,9 +78,27 @@ def test_check_prints_the_sites(tmp_path, capsys):
     assert text.count("# site ") == 4 and "charge = 3, deficit = 3.14159" in text
 
 
-# Known bug, out of CI until fixed: with the defect points as mesh nodes the 2-rank run's
-# measured deficits differ from the serial run's by ~1e-4 relative (3.143103 vs 3.143220 for
-# q = 3), though it agreed when the points were not nodes. Run with -m slow.
+def test_rest_metric_and_shell_energy_on_two_ranks_match_serial():
+    """ω (both methods), its measured deficits and a shell energy with it: 2 ranks = serial to 1e-10."""
+    from conftest import ROOT, mpirun
+
+    script = ROOT / "tests" / "scripts" / "defects_mpi_case.py"
+    serial = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=ROOT, timeout=600)
+    parallel = mpirun([script], n=2)
+    assert serial.returncode == 0 and parallel.returncode == 0, (serial.stderr[-2000:], parallel.stderr[-2000:])
+    a, b = (json.loads(next(l for l in p.stdout.splitlines() if l.startswith("RESULT "))[7:])
+            for p in (serial, parallel))
+    for method in ("fem", "closed_form"):
+        assert b[method]["measured_deficits"] == pytest.approx(a[method]["measured_deficits"], rel=1e-10)
+        for key in ("dirichlet", "mean_square"):
+            assert b[method][key] == pytest.approx(a[method][key], rel=1e-10), (method, key, b["dof0_shared"])
+    for key in ("stretching", "total"):
+        assert b["shell"]["energy"][key] == pytest.approx(a["shell"]["energy"][key], rel=1e-10)
+    assert b["shell"]["volume"] == pytest.approx(a["shell"]["volume"], rel=1e-12)
+    assert b["shell"]["indicator"] == pytest.approx(a["shell"]["indicator"], rel=1e-12)
+
+
+# the whole run (ramp and equilibrium) on 2 ranks: minutes on a shared machine, out of CI
 @pytest.mark.slow
 @pytest.mark.mpi
 def test_defected_run_on_two_ranks_matches_serial(tmp_path):
