@@ -26,6 +26,7 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 import ufl
 
+from fem_shells import compat
 from fem_shells.physics import metric
 from fem_shells.solvers.linear import LinearSolver
 
@@ -72,7 +73,7 @@ def fem_omega(V, disclinations, core: float, radius: float, petsc_options=None,
     omega = dolfinx.fem.Function(V, name="omega")
     solver = LinearSolver(comm, A, petsc_options)
     try:
-        solver.solve(b, omega.vector)
+        solver.solve(b, compat.petsc_vec(omega))
     finally:
         solver.destroy()
         for obj in (A, b, mv):

@@ -209,8 +209,7 @@ PIN_TOLERANCE = 1e-6
 
 def min_edge_length(mesh) -> float:
     """Shortest vertex-to-vertex edge of the mesh's cells (all ranks)."""
-    adj = mesh.geometry.dofmap
-    cells = adj.array.reshape(-1, len(adj.links(0)))[:, :3]
+    cells = compat.geometry_dofmap(mesh)[:, :3]
     x = mesh.geometry.x
     local = min((float(np.linalg.norm(x[cells[:, i]] - x[cells[:, j]], axis=1).min())
                  for i, j in ((0, 1), (1, 2), (2, 0))), default=math.inf) if len(cells) else math.inf

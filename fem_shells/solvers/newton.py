@@ -288,7 +288,7 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
     newton = NewtonSolver(problem, petsc_options, options_prefix, rtol=rtol, atol=atol, stol=stol,
                           max_it=max_it)
     pressure = float(problem.pressure.value)
-    saved = problem.state.vector.copy()
+    saved = compat.petsc_vec(problem.state).copy()
     records, total_it, cuts_total = [], 0, 0
     t, dt, cut, step = 0.0, 1.0 / steps, 0, 0
     try:
@@ -296,7 +296,7 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
             dt = min(dt, 1.0 - t)
             t_new = t + dt
             set_parameter(t_new)
-            problem.state.vector.copy(saved)
+            compat.petsc_vec(problem.state).copy(saved)
             if before_step:
                 before_step(t_new)
 
@@ -307,7 +307,7 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
                 its, _ = newton.solve(pressure=pressure, log=log)
             except SolverError as e:
                 set_parameter(t)
-                saved.copy(problem.state.vector)
+                saved.copy(compat.petsc_vec(problem.state))
                 problem.state.x.scatter_forward()
                 cut += 1
                 cuts_total += 1
