@@ -33,6 +33,22 @@ else:
 STACK = f"dolfinx {dolfinx.__version__}"
 HAS_VTX = _stack.HAS_VTX
 
+
+def _has_snes_newtonal() -> bool:
+    from petsc4py import PETSc
+
+    return hasattr(PETSc.SNES, "setNewtonALFunction")
+
+
+#: Whether PETSc has its own arc-length SNES, SNESNEWTONAL (PETSc >= 3.22; not Debian 12's 3.18).
+HAS_SNES_NEWTONAL = _has_snes_newtonal()
+
+
+def petsc_version() -> str:
+    from petsc4py import PETSc
+
+    return ".".join(map(str, PETSc.Sys.getVersion()))
+
 vector_element = _stack.vector_element            # [P_k]^3 on the mesh's cell
 hhj_element = _stack.hhj_element                  # HHJ(k), value shape 3x3 on a surface in 3D
 mixed_element = _stack.mixed_element

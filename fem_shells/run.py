@@ -150,6 +150,15 @@ def _check_slepc_options(options: dict) -> None:
                          "the eigensolver (EPS/ST options); check the spelling")
 
 
+def check_stack_support(scene: Scene) -> None:
+    """Refuse (SceneError, before anything is written) what the scene asks of a stack that lacks it."""
+    from fem_shells import compat
+
+    if scene.asks("path") and scene["analysis.path"]["corrector"] == "newtonal" and not compat.HAS_SNES_NEWTONAL:
+        raise SceneError(f"analysis.path.corrector = 'newtonal': PETSc {compat.petsc_version()} has no SNESNEWTONAL "
+                         "(PETSc >= 3.22); use corrector = 'bordered', or the current stack (make setup-current)")
+
+
 def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_WORLD,
               resume: bool = False) -> dict:
     """Run ``scene`` into folder ``output``; return the results dict.
@@ -160,6 +169,7 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     """
     petsc_options = _petsc_dict(petsc_options)
     check_petsc_options({k: v for k, v in petsc_options.items() if not k.startswith("snes_")})
+    check_stack_support(scene)
     out = Path(output)
     if resume:   # the killed run's folder is kept as it is: the path continues from its checkpoint
         if not (out / "scene.toml").is_file():
@@ -552,7 +562,7 @@ def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: b
         tracer = PathTracer(model, settings, out, control=scene["load"]["control"],
                             pressure_scale=scene.derived()["p_c_classical"], petsc_options=petsc_options,
                             lmax_q=lmax_q, xdmf=scene["output"]["xdmf"], results=results, log=log,
-                            progress=progress)
+                            progress=progress, corrector=settings["corrector"])
         try:
             summary = tracer.run(resume=resume)
         except SolverError as err:

@@ -146,6 +146,9 @@ SCHEMA: dict[str, list[Field]] = {
         Field("switch_ds", NUMBER, 0.02, "1", "first arc-length step off a bifurcation along the critical mode",
               low=0.0),
         Field("locate_tol", NUMBER, 1e-3, "1", "arc-length bracket to which critical points are located", low=0.0),
+        Field("corrector", str, "bordered", "-",
+              "arc-length step: 'bordered' (ours, any PETSc) or 'newtonal' (PETSc's SNESNEWTONAL, PETSc >= 3.22; "
+              "critical points are still located by the bordered one)", choices=("bordered", "newtonal")),
     ],
     "analysis.cycle": [
         Field("p_max", NUMBER, 0.0, "force/length²", "largest pressure of the loading leg (0: 1.5 p_c)", at_least=0),

@@ -20,9 +20,10 @@ from fem_shells.solvers.continuation import ArcLengthContinuation  # noqa: E402
 W_FOLDS = (1.0 - 1.0 / math.sqrt(3.0), 1.0 + 1.0 / math.sqrt(3.0))
 
 
-def trace(augmented="auto", steps=30, ds=0.1):
+def trace(augmented="auto", steps=30, ds=0.1, corrector="bordered"):
     prob = ArchProblem()
-    cont = ArcLengthContinuation(prob, pressure_scale=1.0, ds=ds, ds_max=0.2, augmented=augmented)
+    cont = ArcLengthContinuation(prob, pressure_scale=1.0, ds=ds, ds_max=0.2, augmented=augmented,
+                                 corrector=corrector)
     pts = [(cont.start(), 0.0)]
     folds = []
     for _ in range(steps):
@@ -65,6 +66,40 @@ def test_arch_folds_located():
     assert abs(w1 - W_FOLDS[0]) < 1e-6 and abs(w2 - W_FOLDS[1]) < 1e-6, (w1, w2)
     assert abs(p1 - FOLD_P) < 1e-10 and abs(p2 + FOLD_P) < 1e-10
     assert (n1a, n1b, n2a, n2b) == (0, 1, 1, 0)
+
+
+@pytest.mark.skipif(not compat.HAS_SNES_NEWTONAL, reason="PETSc < 3.22 has no SNESNEWTONAL")
+def test_arch_newtonal_corrector():
+    """PETSc's SNESNEWTONAL as the step corrector goes round both folds on the exact path
+    (to its tolerance: residual ≤ rtol = 1e-9 of the unit load); the folds, located by the
+    bordered corrector from its points, to 1e-6 in w; the exact negative counts."""
+    pts, folds = trace(corrector="newtonal")
+    ws = [w for _, w in pts]
+    assert max(ws) > 2.5 and min(ws) == 0.0
+    err = max(abs(pt.pressure - exact_pressure(w)) for pt, w in pts)
+    assert err < 1e-8, err
+    for pt, w in pts:
+        assert pt.negative_pressure == (1 if W_FOLDS[0] < w < W_FOLDS[1] else 0), (w, pt.negative_pressure)
+    assert len(folds) == 2
+    (w1, p1, *_), (w2, p2, *_) = folds
+    assert abs(w1 - W_FOLDS[0]) < 1e-6 and abs(w2 - W_FOLDS[1]) < 1e-6, (w1, w2)
+    assert abs(p1 - FOLD_P) < 1e-10 and abs(p2 + FOLD_P) < 1e-10
+
+
+def test_newtonal_refused_where_petsc_lacks_it(monkeypatch, tmp_path):
+    """corrector = 'newtonal' on a PETSc without SNESNEWTONAL (Debian 12's 3.18; simulated on
+    the current stack): the solver refuses with the reason, a run exits 2 naming the field and
+    writes nothing."""
+    from fem_shells.cli import main
+
+    monkeypatch.setattr(compat, "HAS_SNES_NEWTONAL", False)
+    with pytest.raises(ValueError, match="no SNESNEWTONAL"):
+        ArcLengthContinuation(ArchProblem(), pressure_scale=1.0, corrector="newtonal")
+    scene = tmp_path / "scene.toml"
+    scene.write_text('[shell]\nfvk = 1000.0\n[mesh]\nsize = 0.5\n[analysis.path]\ncorrector = "newtonal"\n')
+    out = tmp_path / "out"
+    assert main(["run", str(scene), "-o", str(out)]) == 2
+    assert not out.exists() or not any(out.iterdir())
 
 
 def test_arch_cutback_and_snes_options():

@@ -115,13 +115,15 @@ class PathTracer:
     """Trace the path of ``model`` from its current equilibrium; write as it goes into ``out``.
 
     settings: dict of [analysis.path] (ds, ds_min, ds_max, target_iterations, max_steps,
-    until_pressure, until_volume_ratio, direction, switch, switch_ds, locate_tol); control: the load
+    until_pressure, until_volume_ratio, direction, switch, switch_ds, locate_tol); corrector: the
+    continuation's step corrector ("bordered" or "newtonal"); control: the load
     control deciding stability and folds; pressure_scale: p_c; lmax_q: Q_l columns (None: no
     spectroscopy).  run() -> dict for results.json["path"].
     """
 
     def __init__(self, model, settings, out, control="pressure", pressure_scale=1.0, petsc_options=None,
-                 lmax_q=None, xdmf=True, results=None, log=None, progress=None, stop=None, name="path"):
+                 lmax_q=None, xdmf=True, results=None, log=None, progress=None, stop=None, name="path",
+                 corrector="bordered"):
         self.model, self.s, self.out = model, settings, Path(out)
         self.name = name                     # file stem: NAME.csv, NAME.xdmf, NAME-checkpoint*
         self.comm = model.comm
@@ -131,7 +133,7 @@ class PathTracer:
         self.cont = ArcLengthContinuation(
             self.problem, pressure_scale=self.pc, ds=settings["ds"], ds_min=settings["ds_min"],
             ds_max=settings["ds_max"], target_iterations=settings["target_iterations"], control=control,
-            petsc_options=petsc_options)
+            petsc_options=petsc_options, corrector=corrector)
         self.lmax_q = lmax_q
         self.xdmf = xdmf
         self.results = results

@@ -143,15 +143,27 @@ class ArcLengthContinuation:
 
     augmented: "auto" (bordering, full augmented LU where J is singular),
     "always" (always the augmented LU), "never".
+    corrector: "bordered" (the SNES on the extended system above) or "newtonal": each
+    step is one continuation step of PETSc's own SNESNEWTONAL (PETSc >= 3.22; see
+    :meth:`_correct_newtonal`); the critical points are located, and a branch is left,
+    with the bordered corrector either way.
     Methods: start(direction), step() -> PathPoint, locate(kind), switch_branch(mode),
     state_arrays()/restore(arrays) for checkpoints, destroy().
     """
 
     def __init__(self, problem, pressure_scale: float, ds=0.05, ds_min=1e-6, ds_max=0.5,
                  target_iterations=4, max_cutbacks=8, control="pressure", petsc_options=None,
-                 prefix="fem_shells_path_", augmented="auto", rtol=1e-9, atol=None, max_it=20):
+                 prefix="fem_shells_path_", augmented="auto", rtol=1e-9, atol=None, max_it=20,
+                 corrector="bordered"):
         if control not in ("pressure", "volume"):
             raise ValueError(f"control must be 'pressure' or 'volume', got {control!r}")
+        if corrector not in ("bordered", "newtonal"):
+            raise ValueError(f"corrector must be 'bordered' or 'newtonal', got {corrector!r}")
+        if corrector == "newtonal" and not compat.HAS_SNES_NEWTONAL:
+            raise ValueError(f"corrector 'newtonal': PETSc {compat.petsc_version()} has no SNESNEWTONAL "
+                             "(PETSc >= 3.22)")
+        self.corrector = corrector
+        self._al = None
         self.p = problem
         self.comm = problem.comm
         self.control = control
@@ -192,6 +204,7 @@ class ArcLengthContinuation:
 
     # -- the SNES on the extended system ----------------------------------
     def _snes_setup(self, options, prefix, rtol, atol, max_it):
+        self._prefix = prefix
         X = self.layout.X
         self.Fvec = X.duplicate()
         N = X.getSize()
@@ -422,6 +435,90 @@ class ArcLengthContinuation:
         self._set_point(X)
         return its
 
+    def _newtonal_setup(self):
+        """PETSc's SNESNEWTONAL on w for one continuation step from (w0, p0) (see _correct_newtonal)."""
+        x = compat.petsc_vec(self.p.state)
+        snes = PETSc.SNES().create(self.comm)
+        snes.setType("newtonal")
+        snes.setOptionsPrefix(self._prefix + "al_")
+        self._alR, self._alX = x.duplicate(), x.duplicate()
+
+        def set_state(X):
+            X.copy(compat.petsc_vec(self.p.state))
+            self._ghosts()
+            self.p.pressure.value = self.p0 + self._al_sign * self.ps * snes.getNewtonALLoadParameter()
+
+        def residual(snes_, X, F):
+            set_state(X)
+            self.p.assemble_residual(F)
+
+        def tangent_load(snes_, X, Q):    # Q = -dF/dλ = -s p_s dR/dp
+            set_state(X)
+            self.p.assemble_dvolume(Q)
+            Q.scale(-self._al_sign * self.ps)
+
+        def jacobian(snes_, X, J, P):
+            set_state(X)
+            self.p.assemble_jacobian(self.J)
+
+        snes.setFunction(residual, self._alR)
+        snes.setNewtonALFunction(tangent_load)
+        snes.setJacobian(jacobian, self.J, self.J)
+        snes.setTolerances(rtol=self.snes.getTolerances()[0], atol=self.snes.getTolerances()[1], stol=1e-14,
+                           max_it=self.snes.getTolerances()[3])
+        snes.setForceIteration(True)
+        db = PETSc.Options()
+        # a huge λ range: the step's direction is s, never clipped; one step per solve
+        for k, v in {"snes_newtonal_lambda_min": -1e300, "snes_newtonal_lambda_max": 1e300,
+                     "snes_newtonal_max_continuation_steps": 1, "ksp_type": "preonly", "pc_type": "lu",
+                     "pc_factor_mat_solver_type": "mumps"}.items():
+            if not db.hasName(self._prefix + "al_" + k):
+                db[self._prefix + "al_" + k] = v
+                self._opt_names.append(self._prefix + "al_" + k)
+        snes.setFromOptions()
+        self._al = snes
+        self._al_sign = 1.0
+
+    def _correct_newtonal(self, ds):
+        """One SNESNEWTONAL continuation step from the last point; returns (iterations, arc length
+        of the step in this solver's norm).
+
+        SNESNEWTONAL solves F(w, λ) = R(w, p0 + s λ p_s) = 0 with its arc equation
+        ‖Δw‖² + ψ² Δλ² = S² in the plain l2 norm over all dofs, starting each solve at λ = 0
+        with the predictor Δλ > 0; s = sign(dp/ds) of the last tangent carries the direction
+        round folds.  With a = the largest arc weight, S = ds/√a and ψ² = 1/a make its norm ours
+        on the weighted dofs (the shell's displacements); unweighted dofs (σ) count in it too,
+        so its steps are shorter there.  Its iteration count includes the predictor."""
+        if self._al is None:
+            self._newtonal_setup()
+        a = self.weight.max()[1]
+        self._al_sign = 1.0 if self.tp >= 0 else -1.0
+        db = PETSc.Options()
+        db[self._prefix + "al_snes_newtonal_step_size"] = ds / math.sqrt(a)
+        db[self._prefix + "al_snes_newtonal_psisq"] = 1.0 / a
+        for k in ("snes_newtonal_step_size", "snes_newtonal_psisq"):
+            if self._prefix + "al_" + k not in self._opt_names:
+                self._opt_names.append(self._prefix + "al_" + k)
+        self._al.setFromOptions()
+        self.w0.copy(self._alX)
+        self._al.solve(None, self._alX)
+        reason, its = self._al.getConvergedReason(), self._al.getIterationNumber()
+        # SNESNEWTONAL ends a solve that used up max_continuation_steps (here 1) with
+        # DIVERGED_MAX_IT even when that step converged; the step itself ran out of Newton
+        # iterations only if it used all max_it of them
+        converged = reason > 0 or (reason == PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
+                                   and its < self._al.getTolerances()[3])
+        if not converged:
+            self._restore_last()
+            raise SolverError(f"SNESNEWTONAL step failed (SNES reason {reason}) after {its} iterations",
+                              step=self.step_index, load=self.p0)
+        p = self.p0 + self._al_sign * self.ps * self._al.getNewtonALLoadParameter()
+        self._alX.copy(compat.petsc_vec(self.p.state))
+        self._ghosts()
+        self.p.pressure.value = p
+        self._u1.waxpy(-1.0, self.w0, self._alX)
+        return its, self.norm(self._u1, p - self.p0)
+
     def _restore_last(self):
         self.w0.copy(compat.petsc_vec(self.p.state))
         self._ghosts()
@@ -441,9 +538,13 @@ class ArcLengthContinuation:
     def step(self) -> PathPoint:
         """One predictor–corrector step with adaptive ds (cutback on failure)."""
         ds = self.ds
+        newtonal = self.corrector == "newtonal" and self.tp != 0.0   # a branch switch (tp = 0) stays bordered
         for cut in range(self.max_cutbacks + 1):
             try:
-                its = self._correct(ds)
+                if newtonal:
+                    its, done = self._correct_newtonal(ds)
+                else:
+                    its, done = self._correct(ds), ds
                 break
             except SolverError as err:
                 ds *= 0.5
@@ -451,11 +552,11 @@ class ArcLengthContinuation:
                     raise SolverError(f"continuation failed at step {self.step_index + 1}, p = {self.p0:.6g}: "
                                       f"{err}; step cut below ds_min = {self.ds_min:g}",
                                       step=self.step_index + 1, load=self.p0) from None
-        self._accept(ds, its)
+        self._accept(done, its)
         # adapt: aim at target_iterations per step
         factor = min(2.0, max(0.5, self.target_iterations / max(its, 1)))
         self.ds = min(self.ds_max, max(self.ds_min, ds * factor))
-        self.last.ds = ds
+        self.last.ds = done
         return self.last
 
     def _accept(self, ds, its):
@@ -665,6 +766,10 @@ class ArcLengthContinuation:
 
     def destroy(self):
         self.snes.destroy()
+        if self._al is not None:
+            self._al.destroy()
+            self._alR.destroy()
+            self._alX.destroy()
         self.Jmat.destroy()
         self.lin.destroy()
         if self._aug_lin is not None:
