@@ -7,13 +7,17 @@ Each stack's interpreter (``.venv``: Debian 12's dolfinx 0.5.2 / PETSc 3.18;
 in a subprocess, serially, with one thread: the demo's shell (γ = 10³, P2 × HHJ1 on
 the cached h = 0.15 sphere mesh, the same node/cell arrays for both), its form
 compilation, one tangent assembly, one MUMPS LU factorisation + solve of that
-tangent (best of 3), and the pressure-controlled Newton solve to p = p_c/2 in 4 load
-steps. Writes the table into docs/stacks.md (section "Same problem on both stacks").
+tangent (best of 3), the pressure-controlled Newton solve to p = p_c/2 in 4 load
+steps, and the linear buckling eigensolve about that state (SLEPc shift-and-invert,
+10 modes). The JIT caches are warmed first on a coarse mesh (the forms do not depend
+on it); ``--size H`` sets the measured mesh (default 0.2).
+Writes the table into docs/stacks.md (section "Same problem on both stacks").
 """
 import json
 import os
 import re
 import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,10 +31,12 @@ from fem_shells.mesh import sphere_mesh
 from fem_shells.physics.shell import ShellModel, ShellParameters
 from fem_shells.solvers.linear import LinearSolver
 from fem_shells.solvers.newton import solve_equilibrium
+from fem_shells.analyses.buckling import linear_buckling
 from petsc4py import PETSc
+import sys
 t_import = time.perf_counter() - t0
 params = ShellParameters.from_gamma(1e3, young=1e3)
-mesh = sphere_mesh(1.0, 0.15, 2)
+mesh = sphere_mesh(1.0, float(sys.argv[1]), 2)
 t = time.perf_counter()
 model = ShellModel(mesh, params)
 t_build = time.perf_counter() - t
@@ -50,18 +56,23 @@ for _ in range(3):
 t = time.perf_counter()
 res = solve_equilibrium(model, pressure=0.5 * params.critical_pressure, steps=4)
 t_newton = time.perf_counter() - t
+t = time.perf_counter()
+buck = linear_buckling(model, nmodes=10)
+t_eigen = time.perf_counter() - t
+first = min(buck.levels, key=lambda m: m["pressure"])
 print(json.dumps({"stack": compat.STACK, "petsc": ".".join(map(str, PETSc.Sys.getVersion())),
                   "dofs": A.getSize()[0], "import": t_import, "build": t_build,
                   "assembly": min(assembly), "factor_and_solve": min(factor), "newton_wall": t_newton,
                   "newton_iterations": res.newton_iterations, "volume_ratio": res.volume_ratio,
                   "stretching": res.energy["stretching"], "bending": res.energy["bending"],
-                  "dx_norm": x.norm()}))
+                  "dx_norm": x.norm(), "eigen_wall": t_eigen,
+                  "first_level": first["pressure"] / params.critical_pressure, "first_l": first["l"]}))
 """
 
 
-def measure(python: Path) -> dict:
+def measure(python: Path, size: float) -> dict:
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    out = subprocess.run([str(python), "-c", CHILD], env=env, capture_output=True, text=True, cwd=ROOT)
+    out = subprocess.run([str(python), "-c", CHILD, str(size)], env=env, capture_output=True, text=True, cwd=ROOT)
     if out.returncode:
         raise SystemExit(f"{python}: {out.stderr.strip().splitlines()[-1]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -71,12 +82,13 @@ def main():
     missing = [str(p) for p in STACKS.values() if not p.exists()]
     if missing:
         raise SystemExit(f"missing {', '.join(missing)}: run `make setup setup-current` first")
-    for python in STACKS.values():   # warm the mesh cache and the JIT caches: time warm runs only
-        measure(python)
-    rows = {name: measure(python) for name, python in STACKS.items()}
+    size = float(sys.argv[sys.argv.index("--size") + 1]) if "--size" in sys.argv else 0.2
+    for python in STACKS.values():   # warm the JIT caches (and each stack's mesh cache): time warm runs only
+        measure(python, 0.5)
+    rows = {name: measure(python, size) for name, python in STACKS.items()}
     a, b = rows.values()
     lines = ["## Same problem on both stacks", "",
-             f"`benchmarks/stacks.py`: the demo's shell (γ = 10³, P2 × HHJ1, h = 0.15, {a['dofs']} dofs), "
+             f"`benchmarks/stacks.py --size {size}`: the demo's shell (γ = 10³, P2 × HHJ1, h = {size}, {a['dofs']} dofs), "
              "serial, one thread, warm JIT caches, both stacks measured in the same run "
              f"(2-core machine shared with other jobs: times are indicative, ratios within one run).", "",
              "| | " + " | ".join(f"{n}: {r['stack']}, PETSc {r['petsc']}" for n, r in rows.items()) + " |",
@@ -91,12 +103,19 @@ def main():
     row("one MUMPS LU factorisation + solve [s]", "factor_and_solve", ".2f")
     row("Newton to p = p_c/2, 4 load steps [s]", "newton_wall", ".2f")
     row("Newton iterations (total)", "newton_iterations", "d")
+    row("buckling eigensolve, 10 modes, about p_c/2 [s]", "eigen_wall", ".2f")
+    row("lowest buckling level p/p_c", "first_level", ".10f")
+    row("its l", "first_l", "d")
     row("V/V0 at p = p_c/2", "volume_ratio", ".12f")
     row("stretching energy", "stretching", ".10e")
     row("bending energy", "bending", ".10e")
     row("‖K⁻¹ dV/dw‖ at the rest state", "dx_norm", ".12e")
-    rel = max(abs(a[k] - b[k]) / abs(a[k]) for k in ("volume_ratio", "stretching", "bending", "dx_norm"))
-    lines += ["", f"Largest relative difference of the four numbers: {rel:.1e}.", ""]
+    keys = ("volume_ratio", "stretching", "bending", "dx_norm", "first_level")
+    rel = max(abs(a[k] - b[k]) / abs(a[k]) for k in keys)
+    lines += ["", f"Largest relative difference of the five numbers (V/V0, energies, ‖K⁻¹ dV/dw‖, "
+              f"lowest level): {rel:.1e}. Time ratios (current / Debian 12): "
+              + ", ".join(f"{k} {b[k] / a[k]:.2f}" for k in ("assembly", "factor_and_solve", "newton_wall",
+                                                           "eigen_wall")) + ".", ""]
     md = ROOT / "docs" / "stacks.md"
     text = md.read_text()
     section = "\n".join(lines)
