@@ -251,7 +251,8 @@ class PathTracer:
 
     def summary(self) -> dict:
         return {"points": self.points, "critical_points": self.critical, "control": self.control,
-                "pressure_scale": self.pc, "augmented_solves": self.cont.used_augmented}
+                "pressure_scale": self.pc, "augmented_solves": self.cont.used_augmented,
+                "corrector": self.cont.corrector}
 
     def _flush(self):
         if self.results is not None:
