@@ -27,7 +27,9 @@ Newton or continuation step solves for) equals the mixed one to round-off.  Per
 factorisation: first factorisation + solve (symbolic analysis + numeric), numeric
 refactorisation with the symbolic phase reused (the matrix values touched, pattern kept:
 what PETSc does between Newton iterations), one extra solve with the factor, MUMPS
-INFOG(29) (entries in the factors), INFOG(12) (negative pivots), INFOG(22) (MB).
+INFOG(29) (entries in the factors), RINFOG(3) (flops of the elimination: the
+load-independent measure of a factorisation's cost), INFOG(12) (negative pivots, LDLᵀ),
+INFOG(22) (MB).
 
 Writes the section "Hybridised HHJ" of docs/benchmarks.md.
 """
@@ -186,7 +188,8 @@ def mumps_factor(A, kind, repeats=2):
     solve = time.perf_counter() - t
     F = pc.getFactorMatrix()
     info = dict(first=first, refactor=refac, solve=solve, factor_entries=int(F.getMumpsInfog(29)),
-                negative_pivots=int(F.getMumpsInfog(12)), mem_mb=int(F.getMumpsInfog(22)))
+                negative_pivots=int(F.getMumpsInfog(12)) if kind == "cholesky" else None,
+                mem_mb=int(F.getMumpsInfog(22)), flops=float(F.getMumpsRinfog(3)))
     return ksp, info
 
 
@@ -345,15 +348,18 @@ def write(results, args, t_total):
               "the factor; ratios against mixed LU's first factorisation in the same row block; "
               "step difference = max|z_hybrid − z_mixed| / max|z_mixed| for J z = dV/dw, the load-direction solve of every bordered step).", "",
               "| h | system | first [s] | refactor [s] | solve [s] | first / mixed LU | refactor / first | "
-              "factor entries (INFOG 29) | negative pivots | MUMPS MB | step difference |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "factor entries (INFOG 29) | flops (RINFOG 3) | flops / mixed LDLᵀ | negative pivots | MUMPS MB | "
+              "step difference |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         base = r["factorisations"]["mixed LU"]["first"]
+        fl0 = r["factorisations"]["mixed LDLT"]["flops"]
         for label, f in r["factorisations"].items():
             diff = f.get("diff")
             lines.append(f"| {r['size']:g} | {label} | {f['first']:.3f} | {f['refactor']:.3f} | {f['solve']:.3f} | "
                          f"{f['first'] / base:.2f} | {f['refactor'] / f['first']:.2f} | {f['factor_entries']} | "
-                         f"{f['negative_pivots']} | {f['mem_mb']} | {'' if diff is None else f'{diff:.1e}'} |")
+                         f"{f['flops']:.3g} | {f['flops'] / fl0:.2f} | "
+                         f"{'–' if f['negative_pivots'] is None else f['negative_pivots']} | {f['mem_mb']} | {'' if diff is None else f'{diff:.1e}'} |")
     return lines
 
 

@@ -184,6 +184,7 @@ class ArcLengthContinuation:
         self._aug_lin = None
         self._aug_fresh = False
         self._J_fresh = False
+        self._inertia_ksp = None           # the LDLᵀ of the stability check, kept (see _inertia)
         self.step_index = 0
         self.arclength = 0.0
         self.last: PathPoint | None = None
@@ -367,21 +368,28 @@ class ArcLengthContinuation:
             o.destroy()
 
     def _inertia(self):
-        """(neg, zero, pos) of J by MUMPS LDLᵀ at the current state."""
+        """(neg, zero, pos) of J by MUMPS LDLᵀ at the current state.
+
+        The LDLᵀ solver is kept from point to point: J's sparsity pattern never changes,
+        so PETSc refactors numerically and MUMPS's symbolic analysis (ordering, about
+        half of a first LDLᵀ of the shell tangent, docs/benchmarks.md) is done once."""
         self.p.assemble_jacobian(self.J)
-        ksp = PETSc.KSP().create(self.comm)
+        if self._inertia_ksp is None:
+            ksp = PETSc.KSP().create(self.comm)
+            ksp.setOperators(self.J)
+            ksp.setType("preonly")
+            pc = ksp.getPC()
+            pc.setType("cholesky")
+            pc.setFactorSolverType("mumps")
+            pc.setFactorSetUpSolverType()
+            F = pc.getFactorMatrix()
+            F.setMumpsIcntl(13, 1)     # inertia in parallel needs the root node sequential
+            F.setMumpsIcntl(24, 1)     # null pivots counted (INFOG(28))
+            self._inertia_ksp = ksp
+        ksp = self._inertia_ksp
         ksp.setOperators(self.J)
-        ksp.setType("preonly")
-        pc = ksp.getPC()
-        pc.setType("cholesky")
-        pc.setFactorSolverType("mumps")
-        pc.setFactorSetUpSolverType()
-        F = pc.getFactorMatrix()
-        F.setMumpsIcntl(13, 1)     # inertia in parallel needs the root node sequential
-        F.setMumpsIcntl(24, 1)     # null pivots counted (INFOG(28))
         ksp.setUp()
-        neg, zero, pos = F.getInertia()
-        ksp.destroy()
+        neg, zero, pos = ksp.getPC().getFactorMatrix().getInertia()
         self._J_fresh = True
         return int(neg), int(zero), int(pos)
 
@@ -671,6 +679,8 @@ class ArcLengthContinuation:
             self._aug_lin.destroy()
         if self._aug is not None:
             self._aug.destroy()
+        if self._inertia_ksp is not None:
+            self._inertia_ksp.destroy()
         db = PETSc.Options()
         for name in self._opt_names:
             db.delValue(name)

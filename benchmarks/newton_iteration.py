@@ -1,0 +1,302 @@
+"""Where a Newton iteration and a continuation step spend their time, on 1 and 2 MPI ranks.
+
+    .venv/bin/python benchmarks/newton_iteration.py [--sizes 0.15 0.08] [--ranks 1 2] [--gamma 1e3]
+
+The driver runs the worker under ``mpirun -n r`` for each r of ``--ranks`` (one after
+the other, in this run) and writes the section "Newton iteration, continuation step,
+MPI" of docs/benchmarks.md.  The worker, for each mesh size (stress-free sphere, P2
+geometry, P2 × HHJ1, quadrature 4):
+
+* Newton (pressure control) from the equilibrium at 0.4 p_c to 0.5 p_c, every call
+  timed: Jacobian assembly, residual assembly (with the line search's), dV assembly,
+  the MUMPS LU factorisation + solve; the rest of the iteration is Python overhead
+  (norms, copies, the convergence test);
+* memory: MUMPS INFOG(22) (MB used by the factorisation, all ranks) and the peak RSS
+  of every rank, per dof;
+* pseudo-arclength continuation (``ArcLengthContinuation``, the path tracer's
+  solver) from 0.5 p_c: start + 3 steps, wall per step and factorisations per step
+  (LU refactorisations of the bordering and the LDLᵀ of the inertia count), by
+  default (Newton corrector) and with the chord corrector ``snes_lag_jacobian -2`` (PETSc: build once, then never again;
+  after the first solve the factor of the last point's tangent serves every corrector iteration) and
+  ``snes_lag_jacobian 2``;
+* serial only: Jacobian assembly time at quadrature degrees 2, 4, 6.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import re
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+class Timer:
+    """Accumulates wall time and call counts of wrapped callables."""
+
+    def __init__(self):
+        self.t, self.n = {}, {}
+
+    def wrap(self, name, fn):
+        def inner(*a, **k):
+            t = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                self.t[name] = self.t.get(name, 0.0) + time.perf_counter() - t
+                self.n[name] = self.n.get(name, 0) + 1
+        return inner
+
+
+def worker(args):
+    from mpi4py import MPI
+    from petsc4py import PETSc
+    from fem_shells.analyses.path import ShellPathProblem
+    from fem_shells.mesh import sphere_mesh
+    from fem_shells.physics.shell import ShellModel, ShellParameters
+    from fem_shells.solvers.continuation import ArcLengthContinuation
+    from fem_shells.solvers.newton import NewtonSolver, solve_equilibrium
+    from fem_shells import compat
+
+    comm = MPI.COMM_WORLD
+    par = ShellParameters.from_gamma(args.gamma)
+    pc = par.critical_pressure
+    out = []
+    for size in args.sizes:
+        rec = {"size": size, "ranks": comm.size}
+        t = time.perf_counter()
+        mesh = sphere_mesh(1.0, size, 2)
+        model = ShellModel(mesh, par)
+        rec["setup"] = comm.allreduce(time.perf_counter() - t, op=MPI.MAX)
+        rec["dofs"] = model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs
+        solve_equilibrium(model, pressure=0.4 * pc, steps=2)
+        x0 = compat.petsc_vec(model.state).copy()
+
+        # -- one instrumented Newton solve ----------------------------------
+        tm = Timer()
+        orig = {k: getattr(model, k) for k in ("assemble_jacobian", "assemble_residual", "assemble_dvolume")}
+        for k, fn in orig.items():
+            setattr(model, k, tm.wrap(k, fn))
+        ns = NewtonSolver(model)
+        ns.lin.solve = tm.wrap("factor_solve", ns.lin.solve)
+        tm.t.clear()
+        tm.n.clear()
+        comm.Barrier()
+        t = time.perf_counter()
+        its, _ = ns.solve(pressure=0.5 * pc)
+        total = time.perf_counter() - t
+        F = ns.lin.ksp.getPC().getFactorMatrix()
+        rec["newton"] = {"iterations": its, "total": total, **{f"t_{k}": v for k, v in tm.t.items()},
+                         **{f"n_{k}": v for k, v in tm.n.items()}}
+        rec["mumps_mb_total"] = int(F.getMumpsInfog(22))
+        rec["mumps_mb_max_rank"] = int(F.getMumpsInfog(21))
+        rec["factor_entries"] = int(F.getMumpsInfog(29))
+        ns.destroy()
+        for k, fn in orig.items():
+            setattr(model, k, fn)
+        # the times as seen by rank 0 are what the run waits for; take the max over ranks
+        for k, v in list(rec["newton"].items()):
+            if k.startswith("t_") or k == "total":
+                rec["newton"][k] = comm.allreduce(v, op=MPI.MAX)
+
+        # -- continuation steps ------------------------------------------------
+        x1 = compat.petsc_vec(model.state).copy()
+        rec["path"] = {}
+        variants = {} if size not in args.path_sizes else None
+        variants = {"Newton": {}, "chord (lag -2)": {"snes_lag_jacobian": "-2"},
+                    "lag 2": {"snes_lag_jacobian": "2"}} if variants is None else variants
+        for name, opts in variants.items():
+            x1.copy(compat.petsc_vec(model.state))
+            model.state.x.scatter_forward()
+            model.pressure.value = 0.5 * pc
+            prefix = f"bench_path_{abs(hash(name)) % 10**6}_"
+            cont = ArcLengthContinuation(ShellPathProblem(model), pressure_scale=pc, ds=0.05, ds_max=0.05,
+                                         ds_min=1e-4, petsc_options=opts, prefix=prefix)
+            ct = Timer()
+            fac, inert = cont._factor, cont._inertia
+
+            def counted_factor(fac=fac, cont=cont):
+                if cont._J_fresh:
+                    ct.n["lu"] = ct.n.get("lu", 0) + 1
+                return fac()
+            cont._factor = counted_factor
+            cont._inertia = ct.wrap("ldlt", inert)
+            cont.start(direction=+1.0)
+            ct.n.clear()
+            steps, its_list = 3, []
+            comm.Barrier()
+            t = time.perf_counter()
+            try:
+                for _ in range(steps):
+                    pt = cont.step()
+                    its_list.append(pt.newton_iterations)
+                ok = True
+            except Exception as e:   # noqa: BLE001  (a failed variant is reported, not fatal)
+                ok = str(e)[:120]
+            dt = comm.allreduce(time.perf_counter() - t, op=MPI.MAX)
+            n = max(len(its_list), 1)
+            rec["path"][name] = {"ok": ok, "steps": len(its_list), "wall_per_step": dt / n,
+                                 "iterations": its_list, "lu_per_step": ct.n.get("lu", 0) / n,
+                                 "ldlt_per_step": ct.n.get("ldlt", 0) / n,
+                                 "p_end": float(model.pressure.value) / pc}
+            cont.destroy()
+        x0.destroy()
+        x1.destroy()
+
+        # -- assembly vs quadrature degree (serial) ------------------------------
+        if comm.size == 1 and args.quadrature:
+            rec["quadrature"] = {}
+            for q in (2, 4, 6):
+                mq = ShellModel(mesh, par, quadrature_degree=q)
+                A = mq.assemble_jacobian()
+                best = np.inf
+                for _ in range(3):
+                    t = time.perf_counter()
+                    mq.assemble_jacobian(A)
+                    best = min(best, time.perf_counter() - t)
+                rec["quadrature"][q] = best
+                A.destroy()
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # MB (Linux: kB)
+        rec["rss_mb_total"] = comm.allreduce(rss, op=MPI.SUM)
+        out.append(rec)
+        if comm.rank == 0:
+            print(json.dumps(rec), flush=True)
+    if comm.rank == 0 and args.json:
+        Path(args.json).write_text(json.dumps(out))
+
+
+def table(results, args, t_total, versions):
+    lines = ["## Newton iteration, continuation step, MPI", "",
+             f"`benchmarks/newton_iteration.py --sizes {' '.join(f'{s:g}' for s in args.sizes)} --ranks "
+             f"{' '.join(map(str, args.ranks))} --path-sizes {' '.join(f'{s:g}' for s in args.path_sizes)} "
+             f"--gamma {args.gamma:g}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+             f"{platform.node()} {platform.machine()}, 2 cores shared with ~6 other jobs (load {versions['load']}), so "
+             "compare ratios within one run; "
+             f"{versions['stack']}; total {t_total:.0f} s). Stress-free sphere γ = {args.gamma:g}, P2 geometry, "
+             "P2 × HHJ1, quadrature 4, MUMPS LU. Newton: pressure control 0.4 → 0.5 p_c from an equilibrium; "
+             "times are the maximum over ranks; share = fraction of the Newton solve's wall time.", "",
+             "| h | ranks | dofs | iterations | per iteration [s] | J assembly | residual assembly (calls) | "
+             "dV assembly | LU factor + solve | Python overhead | assembly + overhead share |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        nw = r["newton"]
+        tot = nw["total"]
+        tj, tr, tv, tf = (nw.get(k, 0.0) for k in ("t_assemble_jacobian", "t_assemble_residual",
+                                                     "t_assemble_dvolume", "t_factor_solve"))
+        over = tot - tj - tr - tv - tf
+        its = max(nw["iterations"], 1)
+        lines.append(f"| {r['size']:g} | {r['ranks']} | {r['dofs']} | {nw['iterations']} | {tot / its:.2f} | "
+                     f"{tj / tot:.1%} | {tr / tot:.1%} ({nw.get('n_assemble_residual', 0)}) | {tv / tot:.1%} | "
+                     f"{tf / tot:.1%} | {over / tot:.1%} | {(tot - tf) / tot:.1%} |")
+    lines += ["", "Continuation (pseudo-arclength, pressure control, from 0.5 p_c, Δs = 0.05, 3 steps): wall per "
+              "step, corrector iterations, factorisations per step (LU of the bordering; LDLᵀ of the inertia at "
+              "each accepted point).", "",
+              "| h | ranks | corrector | wall per step [s] | iterations per step | LU per step | LDLᵀ per step | "
+              "p/p_c after 3 steps | status |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for name, v in r["path"].items():
+            lines.append(f"| {r['size']:g} | {r['ranks']} | {name} | {v['wall_per_step']:.2f} | "
+                         f"{', '.join(map(str, v['iterations']))} | {v['lu_per_step']:.2f} | "
+                         f"{v['ldlt_per_step']:.2f} | {v['p_end']:.4f} | "
+                         f"{'ok' if v['ok'] is True else v['ok']} |")
+    lines += ["", "Memory (MUMPS INFOG(22): MB used by the LU factorisation summed over ranks; RSS: peak "
+              "resident memory summed over ranks, whole process including the Python stack and the mesh "
+              "generation).", "", "| h | ranks | dofs | factor entries | MUMPS MB | MUMPS kB/dof | RSS MB | RSS kB/dof |",
+              "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        lines.append(f"| {r['size']:g} | {r['ranks']} | {r['dofs']} | {r['factor_entries']} | {r['mumps_mb_total']} | "
+                     f"{1024 * r['mumps_mb_total'] / r['dofs']:.1f} | {r['rss_mb_total']:.0f} | "
+                     f"{1024 * r['rss_mb_total'] / r['dofs']:.1f} |")
+    # speedups: same size, ranks 2 vs 1
+    by = {(r["size"], r["ranks"]): r for r in results}
+    sp = []
+    for s in args.sizes:
+        if (s, 1) in by and (s, 2) in by:
+            a, b = by[(s, 1)], by[(s, 2)]
+            ni = a["newton"]["total"] / max(a["newton"]["iterations"], 1)
+            nj = b["newton"]["total"] / max(b["newton"]["iterations"], 1)
+            txt = f"h = {s:g} ({a['dofs']} dofs): Newton iteration {ni / nj:.2f}×"
+            if "Newton" in a["path"] and "Newton" in b["path"]:
+                pa, pb = a["path"]["Newton"]["wall_per_step"], b["path"]["Newton"]["wall_per_step"]
+                txt += f", continuation step {pa / pb:.2f}×"
+            sp.append(txt)
+    if sp:
+        lines += ["", "Speedup 2 ranks / 1 rank: " + "; ".join(sp) + "."]
+    qs = [r for r in results if "quadrature" in r]
+    if qs:
+        lines += ["", "Jacobian assembly time against the quadrature degree (serial, best of 3): " + "; ".join(
+            f"h = {r['size']:g}: " + ", ".join(f"q = {q}: {t:.2f} s" for q, t in r["quadrature"].items())
+            for r in qs) + "."]
+    # memory extrapolation from the serial runs: MUMPS MB ∝ dofs^a
+    ser = sorted((r for r in results if r["ranks"] == 1), key=lambda r: r["dofs"])
+    if len(ser) >= 2:
+        n0, n1 = ser[0]["dofs"], ser[-1]["dofs"]
+        m0, m1 = ser[0]["mumps_mb_total"], ser[-1]["mumps_mb_total"]
+        r0, r1 = ser[0]["rss_mb_total"], ser[-1]["rss_mb_total"]
+        a = np.log(m1 / m0) / np.log(n1 / n0)
+        base = r0 - m0 * (r1 - r0) / max(m1 - m0, 1e-9) if m1 > m0 else 0.0
+        # RSS = base + c·MUMPS, MUMPS = m1 (n/n1)^a: the n where RSS = 24 GB
+        c = (r1 - r0) / max(m1 - m0, 1e-9)
+        target = 24 * 1024.0
+        n_max = n1 * ((target - base) / (c * m1)) ** (1.0 / a) if c > 0 else float("nan")
+        lines += ["", f"Memory growth (serial, {n0} → {n1} dofs): MUMPS MB ∝ dofs^{a:.2f}; peak RSS = "
+                  f"{base:.0f} MB + {c:.2f} × MUMPS MB. Extrapolated, 24 GB of RSS is reached at ≈ {n_max:.2g} dofs "
+                  "(one LU factor held; the path's solver holds one at a time, the inertia's LDLᵀ is built and "
+                  "freed)."]
+    return lines
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", type=float, nargs="+", default=[0.15, 0.08])
+    ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--path-sizes", type=float, nargs="+", default=[0.15],
+                    help="mesh sizes at which the continuation steps are timed")
+    ap.add_argument("--gamma", type=float, default=1e3)
+    ap.add_argument("--worker", action="store_true")
+    ap.add_argument("--quadrature", action="store_true", help="(worker) time assembly at q = 2, 4, 6")
+    ap.add_argument("--json")
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args()
+    if args.worker:
+        return worker(args)
+    import os
+    t0 = time.perf_counter()
+    results = []
+    load = os.getloadavg()[0]
+    for r in args.ranks:
+        with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as f:
+            path = f.name
+        cmd = ["mpirun", "-n", str(r)]
+        if os.geteuid() == 0:
+            cmd.insert(1, "--allow-run-as-root")
+        cmd += [sys.executable, __file__, "--worker", "--json", path, "--gamma", str(args.gamma),
+                "--sizes", *map(str, args.sizes), "--path-sizes", *map(str, args.path_sizes)] + (["--quadrature"] if r == 1 else [])
+        print(" ".join(cmd), flush=True)
+        subprocess.run(cmd, check=True)
+        results += json.loads(Path(path).read_text())
+    import dolfinx
+    from petsc4py import PETSc
+    versions = {"stack": f"dolfinx {dolfinx.__version__}, PETSc {'.'.join(map(str, PETSc.Sys.getVersion()))} + MUMPS, "
+                         "OpenMPI", "load": f"{load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end"}
+    lines = table(results, args, time.perf_counter() - t0, versions)
+    print("\n".join(lines))
+    Path(ROOT / "docs" / "newton_iteration.json").write_text(json.dumps(results, indent=1))
+    if not args.no_write:
+        md = ROOT / "docs" / "benchmarks.md"
+        text = md.read_text()
+        text = re.sub(r"## Newton iteration, continuation step, MPI.*?(?=\n## |\Z)", "", text, flags=re.S).rstrip()
+        md.write_text(text + "\n\n" + "\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
