@@ -263,7 +263,7 @@ def main():
                     help="mesh sizes at which the continuation steps are timed")
     ap.add_argument("--gamma", type=float, default=1e3)
     ap.add_argument("--worker", action="store_true")
-    ap.add_argument("--quadrature", action="store_true", help="(worker) time assembly at q = 2, 4, 6")
+    ap.add_argument("--quadrature", action="store_true", help="also time the Jacobian assembly at q = 2, 4, 6 (serial run)")
     ap.add_argument("--json")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
@@ -280,7 +280,8 @@ def main():
         if os.geteuid() == 0:
             cmd.insert(1, "--allow-run-as-root")
         cmd += [sys.executable, __file__, "--worker", "--json", path, "--gamma", str(args.gamma),
-                "--sizes", *map(str, args.sizes), "--path-sizes", *map(str, args.path_sizes)] + (["--quadrature"] if r == 1 else [])
+                "--sizes", *map(str, args.sizes), "--path-sizes", *map(str, args.path_sizes)] + (
+                    ["--quadrature"] if r == 1 and args.quadrature else [])
         print(" ".join(cmd), flush=True)
         subprocess.run(cmd, check=True)
         results += json.loads(Path(path).read_text())

@@ -367,13 +367,22 @@ class ArcLengthContinuation:
         for o in (rhs, out):
             o.destroy()
 
-    def _inertia(self):
+    def _inertia(self, assemble=True):
         """(neg, zero, pos) of J by MUMPS LDLᵀ at the current state.
 
         The LDLᵀ solver is kept from point to point: J's sparsity pattern never changes,
         so PETSc refactors numerically and MUMPS's symbolic analysis (ordering, about
-        half of a first LDLᵀ of the shell tangent, docs/benchmarks.md) is done once."""
+        half of a first LDLᵀ of the shell tangent, docs/benchmarks.md) is done once.
+        ``assemble=False``: J is already the tangent at this state (just assembled by
+        ``_tangent``), so neither it nor the bordering's LU of it is redone."""
+        if not assemble:
+            return self._ldlt_inertia()
         self.p.assemble_jacobian(self.J)
+        out = self._ldlt_inertia()
+        self._J_fresh = True
+        return out
+
+    def _ldlt_inertia(self):
         if self._inertia_ksp is None:
             ksp = PETSc.KSP().create(self.comm)
             ksp.setOperators(self.J)
@@ -390,12 +399,11 @@ class ArcLengthContinuation:
         ksp.setOperators(self.J)
         ksp.setUp()
         neg, zero, pos = ksp.getPC().getFactorMatrix().getInertia()
-        self._J_fresh = True
         return int(neg), int(zero), int(pos)
 
     def _stability(self):
         """Negative counts (pressure control, volume control) at the current state."""
-        neg, zero, _ = self._inertia()
+        neg, zero, _ = self._inertia(assemble=False)    # J: assembled by _tangent at this state
         n_p = neg - self.saddle
         # s = dVᵀ J⁻¹ dV from the tangent: J t_w + t_p dV = 0 ⇒ J⁻¹dV = -t_w / t_p
         s = -self.dV.dot(self.tw) / self.tp if self.tp != 0 else math.inf
