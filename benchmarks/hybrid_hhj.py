@@ -31,11 +31,13 @@ INFOG(29) (entries in the factors), RINFOG(3) (flops of the elimination: the
 load-independent measure of a factorisation's cost), INFOG(12) (negative pivots, LDLᵀ),
 INFOG(22) (MB).
 
-Writes the section "Hybridised HHJ" of docs/benchmarks.md.
+Writes the section "Hybridised HHJ" of docs/benchmarks.md and the numbers to
+docs/hybrid_hhj.json (after each size; ``--render-only`` rewrites the section from it).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import platform
 import re
 import sys
@@ -369,11 +371,22 @@ def main():
     ap.add_argument("--gamma", type=float, default=1e3)
     ap.add_argument("--load", type=float, default=0.5)
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--render-only", action="store_true", help="rewrite the section from docs/hybrid_hhj.json")
     args = ap.parse_args()
     t0 = time.perf_counter()
     log = lambda m: print(m, flush=True)  # noqa: E731
-    results = [study(h, args.gamma, args.load, log) for h in args.sizes]
-    lines = write(results, args, time.perf_counter() - t0)
+    store = ROOT / "docs" / "hybrid_hhj.json"
+    if args.render_only:
+        saved = json.loads(store.read_text())
+        results, t_total = saved["results"], saved["total"]
+        args.sizes = [r["size"] for r in results]
+    else:
+        results = []
+        for h in args.sizes:      # kept as it comes: a long run stopped early keeps its finished sizes
+            results.append(study(h, args.gamma, args.load, log))
+            t_total = time.perf_counter() - t0
+            store.write_text(json.dumps({"results": results, "total": t_total, "args": vars(args)}, indent=1))
+    lines = write(results, args, t_total)
     print("\n".join(lines))
     if not args.no_write:
         md = ROOT / "docs" / "benchmarks.md"
