@@ -427,12 +427,17 @@ def render(data: dict):
       "reports W_2 ≈ −0.233 for its oblate return branch: the same magnitude, the opposite sign "
       "convention for W_2 (its W_6 of the icosahedron, −0.1697, has our sign).\n")
     w("## What is not here\n")
-    w("The FEM half of issue 11 point 6 (our shell with the same twelve disclinations at matched "
-      "γ and core, traced through the same cycle by continuation, overlaid on these curves) needs "
-      "the defected rest metric and the continuation driver, which this branch does not have; "
-      "no FEM numbers are shown rather than numbers of a different problem. Comparable today: "
-      "the calibration (κ_E = 2κ, Y and ν exact), the linearised levels of the stress-free sphere "
-      "against the `sphere`-rest cycle, and the spectra.\n")
+    w("The FEM half of the comparison (our shell with the same twelve disclinations at the "
+      "matched γ = 376 (our convention) and core, taken through the same deflation protocol "
+      "under volume control, timed in the same run as Evolver, P–V curves overlaid) is not "
+      "here yet. The pieces exist on main (the defected rest metric, `analyses/path.py` and "
+      "`analyses/cycle.py`; the icosahedral cycle scene comes from the continuation work), but "
+      "the run was not made: on the shared 2-core machine (load ≈ 50 during the performance "
+      "session) one Newton solve of the 57k-dof tangent took 12 min, and a fair timing against "
+      "Evolver needs both in one run on a quiet machine. No FEM numbers are shown rather than "
+      "numbers of a different problem. Comparable today: the calibration (κ_E = 2κ, Y and ν "
+      "exact), the linearised levels of the stress-free sphere against the `sphere`-rest "
+      "cycle, and the spectra.\n")
     (DOCS / "evolver.md").write_text("\n".join(md))
     print(f"wrote {DOCS / 'evolver.md'}")
 
