@@ -16,9 +16,13 @@ geometry, P2 × HHJ1, quadrature 4):
 * pseudo-arclength continuation (``ArcLengthContinuation``, the path tracer's
   solver) from 0.5 p_c: start + 3 steps, wall per step and factorisations per step
   (LU refactorisations of the bordering and the LDLᵀ of the inertia count), by
-  default (Newton corrector) and with the chord corrector ``snes_lag_jacobian -2`` (PETSc: build once, then never again;
-  after the first solve the factor of the last point's tangent serves every corrector iteration) and
-  ``snes_lag_jacobian 2``;
+  default (Newton corrector) and with the chord corrector ``snes_lag_jacobian -2`` (PETSc:
+  build once, then never again; after the first solve the factor of the last point's
+  tangent serves every corrector iteration);
+* CPU time (process time, the maximum over ranks) next to every wall time: on a machine
+  shared with other jobs the wall-clock speedup of 2 ranks measures the scheduler, the
+  CPU-time ratio what the ranks had to do (OpenMPI busy-waits, so waiting counts as CPU:
+  the CPU ratio is a lower bound of the speedup an idle 2-core machine would give);
 * serial only: Jacobian assembly time at quadrature degrees 2, 4, 6.
 """
 from __future__ import annotations
@@ -91,11 +95,12 @@ def worker(args):
         tm.t.clear()
         tm.n.clear()
         comm.Barrier()
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         its, _ = ns.solve(pressure=0.5 * pc)
         total = time.perf_counter() - t
+        cpu = comm.allreduce(time.process_time() - c, op=MPI.MAX)
         F = ns.lin.ksp.getPC().getFactorMatrix()
-        rec["newton"] = {"iterations": its, "total": total, **{f"t_{k}": v for k, v in tm.t.items()},
+        rec["newton"] = {"iterations": its, "total": total, "cpu_max_rank": cpu, **{f"t_{k}": v for k, v in tm.t.items()},
                          **{f"n_{k}": v for k, v in tm.n.items()}}
         rec["mumps_mb_total"] = int(F.getMumpsInfog(22))
         rec["mumps_mb_max_rank"] = int(F.getMumpsInfog(21))
@@ -112,8 +117,7 @@ def worker(args):
         x1 = compat.petsc_vec(model.state).copy()
         rec["path"] = {}
         variants = {} if size not in args.path_sizes else None
-        variants = {"Newton": {}, "chord (lag -2)": {"snes_lag_jacobian": "-2"},
-                    "lag 2": {"snes_lag_jacobian": "2"}} if variants is None else variants
+        variants = {"Newton": {}, "chord (lag -2)": {"snes_lag_jacobian": "-2"}} if variants is None else variants
         for name, opts in variants.items():
             x1.copy(compat.petsc_vec(model.state))
             model.state.x.scatter_forward()
@@ -132,9 +136,9 @@ def worker(args):
             cont._inertia = ct.wrap("ldlt", inert)
             cont.start(direction=+1.0)
             ct.n.clear()
-            steps, its_list = 3, []
+            steps, its_list = 2, []
             comm.Barrier()
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             try:
                 for _ in range(steps):
                     pt = cont.step()
@@ -143,8 +147,9 @@ def worker(args):
             except Exception as e:   # noqa: BLE001  (a failed variant is reported, not fatal)
                 ok = str(e)[:120]
             dt = comm.allreduce(time.perf_counter() - t, op=MPI.MAX)
+            dc = comm.allreduce(time.process_time() - c, op=MPI.MAX)
             n = max(len(its_list), 1)
-            rec["path"][name] = {"ok": ok, "steps": len(its_list), "wall_per_step": dt / n,
+            rec["path"][name] = {"ok": ok, "steps": len(its_list), "wall_per_step": dt / n, "cpu_per_step": dc / n,
                                  "iterations": its_list, "lu_per_step": ct.n.get("lu", 0) / n,
                                  "ldlt_per_step": ct.n.get("ldlt", 0) / n,
                                  "p_end": float(model.pressure.value) / pc}
@@ -185,8 +190,8 @@ def table(results, args, t_total, versions):
              "P2 × HHJ1, quadrature 4, MUMPS LU. Newton: pressure control 0.4 → 0.5 p_c from an equilibrium; "
              "times are the maximum over ranks; share = fraction of the Newton solve's wall time.", "",
              "| h | ranks | dofs | iterations | per iteration [s] | J assembly | residual assembly (calls) | "
-             "dV assembly | LU factor + solve | Python overhead | assembly + overhead share |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "dV assembly | LU factor + solve | Python overhead | assembly + overhead share | CPU per iteration [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         nw = r["newton"]
         tot = nw["total"]
@@ -196,15 +201,15 @@ def table(results, args, t_total, versions):
         its = max(nw["iterations"], 1)
         lines.append(f"| {r['size']:g} | {r['ranks']} | {r['dofs']} | {nw['iterations']} | {tot / its:.2f} | "
                      f"{tj / tot:.1%} | {tr / tot:.1%} ({nw.get('n_assemble_residual', 0)}) | {tv / tot:.1%} | "
-                     f"{tf / tot:.1%} | {over / tot:.1%} | {(tot - tf) / tot:.1%} |")
-    lines += ["", "Continuation (pseudo-arclength, pressure control, from 0.5 p_c, Δs = 0.05, 3 steps): wall per "
+                     f"{tf / tot:.1%} | {over / tot:.1%} | {(tot - tf) / tot:.1%} | {nw['cpu_max_rank'] / its:.2f} |")
+    lines += ["", "Continuation (pseudo-arclength, pressure control, from 0.5 p_c, Δs = 0.05, 2 steps): wall per "
               "step, corrector iterations, factorisations per step (LU of the bordering; LDLᵀ of the inertia at "
               "each accepted point).", "",
-              "| h | ranks | corrector | wall per step [s] | iterations per step | LU per step | LDLᵀ per step | "
-              "p/p_c after 3 steps | status |", "|---|---|---|---|---|---|---|---|---|"]
+              "| h | ranks | corrector | wall per step [s] | CPU per step [s] | iterations per step | LU per step | "
+              "LDLᵀ per step | p/p_c after the steps | status |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         for name, v in r["path"].items():
-            lines.append(f"| {r['size']:g} | {r['ranks']} | {name} | {v['wall_per_step']:.2f} | "
+            lines.append(f"| {r['size']:g} | {r['ranks']} | {name} | {v['wall_per_step']:.2f} | {v['cpu_per_step']:.2f} | "
                          f"{', '.join(map(str, v['iterations']))} | {v['lu_per_step']:.2f} | "
                          f"{v['ldlt_per_step']:.2f} | {v['p_end']:.4f} | "
                          f"{'ok' if v['ok'] is True else v['ok']} |")
@@ -224,10 +229,13 @@ def table(results, args, t_total, versions):
             a, b = by[(s, 1)], by[(s, 2)]
             ni = a["newton"]["total"] / max(a["newton"]["iterations"], 1)
             nj = b["newton"]["total"] / max(b["newton"]["iterations"], 1)
-            txt = f"h = {s:g} ({a['dofs']} dofs): Newton iteration {ni / nj:.2f}×"
+            ci = a["newton"]["cpu_max_rank"] / max(a["newton"]["iterations"], 1)
+            cj = b["newton"]["cpu_max_rank"] / max(b["newton"]["iterations"], 1)
+            txt = f"h = {s:g} ({a['dofs']} dofs): Newton iteration {ni / nj:.2f}× wall, {ci / cj:.2f}× CPU"
             if "Newton" in a["path"] and "Newton" in b["path"]:
                 pa, pb = a["path"]["Newton"]["wall_per_step"], b["path"]["Newton"]["wall_per_step"]
-                txt += f", continuation step {pa / pb:.2f}×"
+                qa, qb = a["path"]["Newton"]["cpu_per_step"], b["path"]["Newton"]["cpu_per_step"]
+                txt += f"; continuation step {pa / pb:.2f}× wall, {qa / qb:.2f}× CPU"
             sp.append(txt)
     if sp:
         lines += ["", "Speedup 2 ranks / 1 rank: " + "; ".join(sp) + "."]

@@ -433,7 +433,7 @@ def render(data: dict):
       "here yet. The pieces exist on main (the defected rest metric, `analyses/path.py` and "
       "`analyses/cycle.py`; the icosahedral cycle scene comes from the continuation work), but "
       "the run was not made: on the shared 2-core machine (load ≈ 50 during the performance "
-      "session) one Newton solve of the 57k-dof tangent took 12 min, and a fair timing against "
+      "session) the 8 Newton iterations to one loaded equilibrium of the 57k-dof shell took 12 min, and a fair timing against "
       "Evolver needs both in one run on a quiet machine. No FEM numbers are shown rather than "
       "numbers of a different problem. Comparable today: the calibration (κ_E = 2κ, Y and ν "
       "exact), the linearised levels of the stress-free sphere against the `sphere`-rest "
