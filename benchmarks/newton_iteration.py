@@ -188,7 +188,9 @@ def table(results, args, t_total, versions):
              "compare ratios within one run; "
              f"{versions['stack']}; total {t_total:.0f} s). Stress-free sphere γ = {args.gamma:g}, P2 geometry, "
              "P2 × HHJ1, quadrature 4, MUMPS LU. Newton: pressure control 0.4 → 0.5 p_c from an equilibrium; "
-             "times are the maximum over ranks; share = fraction of the Newton solve's wall time.", "",
+             "times are the maximum over ranks; share = fraction of the Newton solve's wall time."
+             + (" The workers ran by hand (`--worker --json`, the 1- and 2-rank runs partly at the same time) "
+                "and this section was rendered with `--from-json`." if args.from_json else ""), "",
              "| h | ranks | dofs | iterations | per iteration [s] | J assembly | residual assembly (calls) | "
              "dV assembly | LU factor + solve | Python overhead | assembly + overhead share | CPU per iteration [s] |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -273,6 +275,7 @@ def main():
     ap.add_argument("--worker", action="store_true")
     ap.add_argument("--quadrature", action="store_true", help="also time the Jacobian assembly at q = 2, 4, 6 (serial run)")
     ap.add_argument("--json")
+    ap.add_argument("--from-json", nargs="+", help="render the section from workers' JSON files")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
     if args.worker:
@@ -281,7 +284,9 @@ def main():
     t0 = time.perf_counter()
     results = []
     load = os.getloadavg()[0]
-    for r in args.ranks:
+    for f in args.from_json or []:     # workers run by hand (e.g. side by side on a shared machine)
+        results += json.loads(Path(f).read_text())
+    for r in ([] if args.from_json else args.ranks):
         with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as f:
             path = f.name
         cmd = ["mpirun", "-n", str(r)]
