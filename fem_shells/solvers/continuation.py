@@ -196,6 +196,7 @@ class ArcLengthContinuation:
         self._aug_lin = None
         self._aug_fresh = False
         self._J_fresh = False
+        self._inertia_ksp = None           # the LDLᵀ of the stability check, kept (see _inertia)
         self.step_index = 0
         self.arclength = 0.0
         self.last: PathPoint | None = None
@@ -379,28 +380,43 @@ class ArcLengthContinuation:
         for o in (rhs, out):
             o.destroy()
 
-    def _inertia(self):
-        """(neg, zero, pos) of J by MUMPS LDLᵀ at the current state."""
+    def _inertia(self, assemble=True):
+        """(neg, zero, pos) of J by MUMPS LDLᵀ at the current state.
+
+        The LDLᵀ solver is kept from point to point: J's sparsity pattern never changes,
+        so PETSc refactors numerically and MUMPS's symbolic analysis (ordering, about
+        half of a first LDLᵀ of the shell tangent, docs/benchmarks.md) is done once.
+        ``assemble=False``: J is already the tangent at this state (just assembled by
+        ``_tangent``), so neither it nor the bordering's LU of it is redone."""
+        if not assemble:
+            return self._ldlt_inertia()
         self.p.assemble_jacobian(self.J)
-        ksp = PETSc.KSP().create(self.comm)
-        ksp.setOperators(self.J)
-        ksp.setType("preonly")
-        pc = ksp.getPC()
-        pc.setType("cholesky")
-        pc.setFactorSolverType("mumps")
-        pc.setFactorSetUpSolverType()
-        F = pc.getFactorMatrix()
-        F.setMumpsIcntl(13, 1)     # inertia in parallel needs the root node sequential
-        F.setMumpsIcntl(24, 1)     # null pivots counted (INFOG(28))
-        ksp.setUp()
-        neg, zero, pos = F.getInertia()
-        ksp.destroy()
+        out = self._ldlt_inertia()
         self._J_fresh = True
+        return out
+
+    def _ldlt_inertia(self):
+        if self._inertia_ksp is None:
+            ksp = PETSc.KSP().create(self.comm)
+            ksp.setOperators(self.J)
+            ksp.setType("preonly")
+            pc = ksp.getPC()
+            pc.setType("cholesky")
+            pc.setFactorSolverType("mumps")
+            pc.setFactorSetUpSolverType()
+            F = pc.getFactorMatrix()
+            F.setMumpsIcntl(13, 1)     # inertia in parallel needs the root node sequential
+            F.setMumpsIcntl(24, 1)     # null pivots counted (INFOG(28))
+            self._inertia_ksp = ksp
+        ksp = self._inertia_ksp
+        ksp.setOperators(self.J)
+        ksp.setUp()
+        neg, zero, pos = ksp.getPC().getFactorMatrix().getInertia()
         return int(neg), int(zero), int(pos)
 
     def _stability(self):
         """Negative counts (pressure control, volume control) at the current state."""
-        neg, zero, _ = self._inertia()
+        neg, zero, _ = self._inertia(assemble=False)    # J: assembled by _tangent at this state
         n_p = neg - self.saddle
         # s = dVᵀ J⁻¹ dV from the tangent: J t_w + t_p dV = 0 ⇒ J⁻¹dV = -t_w / t_p
         s = -self.dV.dot(self.tw) / self.tp if self.tp != 0 else math.inf
@@ -776,6 +792,8 @@ class ArcLengthContinuation:
             self._aug_lin.destroy()
         if self._aug is not None:
             self._aug.destroy()
+        if self._inertia_ksp is not None:
+            self._inertia_ksp.destroy()
         db = PETSc.Options()
         for name in self._opt_names:
             db.delValue(name)
