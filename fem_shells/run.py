@@ -583,8 +583,9 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
     settings = {"ds": ds, "ds_min": 1e-6 * ds, "ds_max": ds, "target_iterations": 4, "max_steps": c["max_steps"],
                 "until_pressure": 0.0, "until_volume_ratio": 0.0, "direction": "increasing", "switch": False, "switch_ds": ds,
                 "locate_tol": 1e-3 * ds}
+    lmax_q = scene["analysis.spectroscopy"]["lmax"] if scene.asks("spectroscopy") else None
     tracer = PathTracer(model, settings, out, control="pressure", pressure_scale=pc, petsc_options=petsc_options,
-                        xdmf=scene["output"]["xdmf"], log=log, name="cycle")
+                        lmax_q=lmax_q, xdmf=scene["output"]["xdmf"], log=log, name="cycle")
     tracer._resumed = False
     tracer._write_csv([], "w")
     jump_states = []

@@ -97,10 +97,14 @@ def test_inertia_matches_slepc_dense_count():
     cont.destroy()
 
 
-@pytest.fixture(scope="module")
-def sphere_path(tmp_path_factory):
-    mesh = sphere_mesh(size=0.3, degree=2)
-    params = ShellParameters.from_gamma(GAMMA)
+@pytest.fixture(scope="module", params=[(GAMMA, 0.3), pytest.param((1e4, 0.1), marks=pytest.mark.slow)],
+                ids=["gamma1e3", "gamma1e4"])
+def sphere_path(request, tmp_path_factory):
+    """The path of the stress-free sphere up to its first critical point: γ = 10³ on h = 0.3 (CI),
+    γ = 10⁴ on h = 0.1 (six elements per critical wavelength 2πR γ^(-1/4), slow)."""
+    gamma, size = request.param
+    mesh = sphere_mesh(size=size, degree=2)
+    params = ShellParameters.from_gamma(gamma)
     model = ShellModel(mesh, params)
     pc = params.critical_pressure
     settings = dict(ds=0.15, ds_min=1e-6, ds_max=0.15, target_iterations=4, max_steps=30, until_pressure=0.0,
@@ -172,4 +176,36 @@ def test_switching_at_the_bifurcation_follows_the_unstable_buckled_branch(tmp_pa
         assert p["negative"] > 0
         lam = theory.uniform_equilibrium_stretch(p["pressure"], params.young, params.poisson, params.bending)
         # below the uniform branch by more than 5 × the FEM's error on it (4e-6 at h = 0.3)
+        assert p["volume_ratio"] < lam**3 - 2e-5, (p["pressure"], p["volume_ratio"], lam**3)
+
+
+@pytest.mark.slow
+def test_volume_controlled_path_continues_past_the_switch(tmp_path):
+    """Under volume control the first critical point is the same bifurcation (the constraint
+    dV·δw = 0 removes only the l = 0 direction, and the first mode is l = 5), the tracer switches
+    onto the buckled branch, and the path goes on past the switch with the volume decreasing at
+    every step (no fold in V: the buckled branch is traversed by lowering V, as a volume-controlled
+    experiment would), at pressures below the bifurcation and volumes below the uniform branch's."""
+    mesh = sphere_mesh(size=0.3, degree=2)
+    params = ShellParameters.from_gamma(GAMMA)
+    model = ShellModel(mesh, params)
+    pc = params.critical_pressure
+    settings = dict(ds=0.15, ds_min=1e-6, ds_max=0.15, target_iterations=4, max_steps=14, until_pressure=0.0,
+                    until_volume_ratio=0.0, direction="increasing", switch=True, switch_ds=0.02, locate_tol=1e-3)
+    tracer = PathTracer(model, settings, tmp_path, control="volume", pressure_scale=pc, xdmf=False)
+    summary = tracer.run()
+    tracer.destroy()
+    crit = summary["critical_points"][0]
+    p_exact, l_exact = exact_uniform_bifurcation(params)
+    assert crit["type"] == "bifurcation" and crit.get("switched") and crit["l"] == l_exact
+    assert abs(crit["pressure"] / p_exact - 1) < 2e-3
+    assert all(c["type"] != "fold" for c in summary["critical_points"])
+    after = [p for p in summary["points"] if p["branch"] == 1]
+    assert len(after) >= 5
+    volumes = [p["volume_ratio"] for p in after]
+    assert all(b < a for a, b in zip(volumes, volumes[1:])) and volumes[0] < crit["volume_ratio"]
+    assert all(p["dv_ds"] < 0 for p in after)
+    for p in after:
+        assert p["pressure"] < crit["located_pressure"]
+        lam = theory.uniform_equilibrium_stretch(p["pressure"], params.young, params.poisson, params.bending)
         assert p["volume_ratio"] < lam**3 - 2e-5, (p["pressure"], p["volume_ratio"], lam**3)

@@ -504,7 +504,9 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
     about it (with ``control``), p_{k+1} = p_k + Δp_min (Δp_min may be negative once past
     the level: the levels kept are those above p = 0).  Pressure control: Newton at
     p_{k+1} (bisected towards the last converged state when it finds no solution: a fold;
-    a fold closer than rtol raises SolverError naming it).  Volume control: Newton at
+    a fold closer than rtol raises SolverError naming it); a step that lands past the first
+    crossing (negative count > 0) brackets the onset: the last stable state is restored and
+    the next target is 90% of the way to its estimate (or the bracket's midpoint).  Volume control: Newton at
     V_k = V + (dV/dp) Δp, the first-order volume of p_{k+1}, then secant steps on
     Δp_min(V) = 0 (bisection once the root is bracketed and the secant leaves the
     bracket).  Converged when |Δp_min| ≤ ``rtol`` · p_{k+1}; the
@@ -521,7 +523,7 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
     x_start = compat.petsc_vec(model.state).copy()
     p_start = float(model.pressure.value)
     v0 = model.reference_volume
-    history, points, p_fail = [], [], None
+    history, points, p_fail, stable = [], [], None, None
     try:
         res = linear_buckling(model, nmodes, control=control, petsc_options=petsc_options,
                               above_pressure=0.0, **kw)
@@ -550,9 +552,31 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
                 # about a stable state undershoots) it stays on the pre-buckling branch; where
                 # it finds no solution (a fold of the discrete path) the step is bisected
                 # between the last converged state and the failed pressure
-                target = critical if p_fail is None else min(critical, 0.5 * (base + p_fail))
+                if p_fail is None:
+                    target = critical
+                elif critical < p_fail:     # 10% short of the estimate: the gap shrinks tenfold a step
+                    target = base + 0.9 * (critical - base)
+                else:
+                    target = 0.5 * (base + p_fail)
+                if res.solve["negative_count"] == 0:
+                    if stable is not None:
+                        stable[0].destroy()
+                    stable = (compat.petsc_vec(model.state).copy(), float(model.pressure.value), res)
                 try:
                     eq = solve_equilibrium(model, pressure=target, steps=1, petsc_options=petsc_options)
+                    res = linear_buckling(model, nmodes, control=control, petsc_options=petsc_options,
+                                          above_pressure=0.0, target=0.0, **kw)
+                    if stable is not None and res.solve["negative_count"] > 0:
+                        # past the first crossing of the (mesh-split) multiplet: the estimates
+                        # about a near-critical unstable state are unreliable and Newton from it
+                        # walks onto the buckled branch (γ = 10², h = 0.4: 4.5% low).  The onset
+                        # is bracketed: go back to the last stable state.
+                        p_fail = target if p_fail is None else min(p_fail, target)
+                        stable[0].copy(compat.petsc_vec(model.state))
+                        model.state.x.scatter_forward()
+                        model.pressure.value = stable[1]
+                        res, newton = stable[2], 0
+                        continue
                 except SolverError:
                     p_fail = target if p_fail is None else min(p_fail, target)
                     if p_fail - float(model.pressure.value) <= rtol * p_fail:
@@ -566,6 +590,8 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
                                           above_pressure=0.0, target=0.0, **kw)
                     newton = 0
                     continue
+                newton = eq.newton_iterations
+                continue
             else:
                 # volume control: step in the volume (the path goes on through a pressure
                 # fold), first to the first-order volume of p_k, then secant steps on
@@ -594,6 +620,8 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
             model.state.x.scatter_forward()
             model.pressure.value = p_start
         x_start.destroy()
+        if stable is not None:
+            stable[0].destroy()
     res.levels = [m for m in res.levels if m["pressure"] >= critical]
     res.solve.update({"onset": "path", "iterations": history, "rtol": rtol})
     return res
