@@ -230,9 +230,10 @@ def test_volume_controlled_run_buckles_at_the_pressure_controlled_levels(tmp_pat
 def test_buckling_run_path_onset(tmp_path):
     """onset = "path" in a run: results.json["buckling"] keeps "modes" and adds the onset,
     its iterations and the base state's negative count; the onset (l = 2) lies above the
-    linearised one and below the exact bifurcation p* of the uniform branch.  (On this
-    coarse mesh, h = 0.4 at γ = 10² with 13% pre-buckling strain, the discrete path's onset
-    is 4.5% below p*; the 0.2% check is test_buckling's at γ = 10³, h = 0.2.)"""
+    linearised one and at the exact bifurcation p* of the uniform branch, 0.2% (this coarse
+    mesh, h = 0.4 at γ = 10², has its linearised levels about uniform states up to p = 0.94 p*
+    within 8.5e-4 of theory's; the onset once walked onto the buckled branch, 4.5% low, before
+    an overshoot past the first crossing of the split l = 2 multiplet was made a bracket)."""
     from fem_shells.physics import theory
 
     text = "[shell]\nyoung = 100.0\nfvk = 100.0\n[mesh]\nsize = 0.4\n[analysis.buckling]\nmodes = 5\nonset = \"path\"\n"
@@ -242,7 +243,7 @@ def test_buckling_run_path_onset(tmp_path):
     (p_star, l, _), = theory.uniform_bifurcation_levels(100.0, 1 / 3, 1.0, nlevels=1)
     assert b["onset"] == "path" and b["negative_count"] == 0 and b["base_pressure"] == 0.0
     onset, linearised = b["modes"][0]["pressure"], b["iterations"][0]["critical_pressure"]
-    assert b["modes"][0]["l"] == l and linearised < onset < 1.01 * p_star
+    assert b["modes"][0]["l"] == l and linearised < onset < p_star and abs(onset / p_star - 1) < 0.015, (onset, p_star)
     assert abs(b["iterations"][-1]["critical_pressure"] - b["iterations"][-1]["pressure"]) <= 1e-4 * onset
     assert set(b["modes"][0]) >= {"pressure", "l", "l_fraction", "multiplicity"}
 
