@@ -505,8 +505,9 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
     the level: the levels kept are those above p = 0).  Pressure control: Newton at
     p_{k+1} (bisected towards the last converged state when it finds no solution: a fold;
     a fold closer than rtol raises SolverError naming it); a step that lands past the first
-    crossing (negative count > 0) brackets the onset: the last stable state is restored and
-    the next target is 90% of the way to its estimate (or the bracket's midpoint).  Volume control: Newton at
+    crossing (negative count > 0) brackets the onset: the last stable state is restored, the
+    next target is half way to its estimate (or to the bracket's end), and a bracket narrower
+    than rtol · p ends the iteration at its stable end.  Volume control: Newton at
     V_k = V + (dV/dp) Δp, the first-order volume of p_{k+1}, then secant steps on
     Δp_min(V) = 0 (bisection once the root is bracketed and the secant leaves the
     bracket).  Converged when |Δp_min| ≤ ``rtol`` · p_{k+1}; the
@@ -541,6 +542,10 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
                 progress(record)
             if abs(dp) <= rtol * abs(critical):
                 break
+            if p_fail is not None and res.solve["negative_count"] == 0 and p_fail - base <= rtol * p_fail:
+                critical = base     # bracketed to rtol between a stable state and an unstable one
+                record.update(critical_pressure=base, bracket=[base, p_fail])
+                break
             if k == max_iterations:
                 raise SolverError(f"buckling onset 'path': not converged in {max_iterations} re-linearisations "
                                   f"(rtol {rtol:g}); critical-pressure estimates "
@@ -554,10 +559,11 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
                 # between the last converged state and the failed pressure
                 if p_fail is None:
                     target = critical
-                elif critical < p_fail:     # 10% short of the estimate: the gap shrinks tenfold a step
-                    target = base + 0.9 * (critical - base)
                 else:
-                    target = 0.5 * (base + p_fail)
+                    # half way to the estimate (or to the bracket's end): near a fold of the
+                    # discrete path the lowest eigenvalue goes as √(p_f − p), and the linear
+                    # estimate lands at p + 2(p_f − p)
+                    target = base + 0.5 * (min(critical, p_fail) - base)
                 if res.solve["negative_count"] == 0:
                     if stable is not None:
                         stable[0].destroy()
