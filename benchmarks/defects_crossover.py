@@ -1,20 +1,37 @@
 """The buckling transition of the icosahedral shell (Lidmar, Mirny & Nelson, PRE 68, 051910 (2003)).
 
-Twelve +1 disclinations, flat rest curvature (b̄ = 0), zero pressure, R = Y = 1.
-The rest metric is ramped in at the smallest γ, then γ = Y R²/κ is increased
-step by step (κ changed in place, each step followed in log κ by
-``solve_parameter_path`` from the previous shape). At each γ: the asphericity
-⟨(R_i − R̄)²⟩/R̄² over the mesh nodes (R_i from the centroid), Q_6 and W_6
-(surface estimator), energies, wall time. LMN find the crossover from round to
-faceted near γ ≈ 154 for small a/R; here the crossover is reported as the γ of
-the steepest rise of ln(asphericity) against ln γ.
+Twelve +1 disclinations, flat rest curvature (b̄ = 0), zero pressure, R = Y = 1,
+γ = Y R²/κ with Y the 2D Young modulus (LMN's definition). The rest metric is
+ramped in at the smallest γ, then γ is increased step by step (κ changed in
+place, each step followed in log κ by ``solve_parameter_path`` from the
+previous shape). At each γ: the asphericity A = ⟨(r − r̄)²⟩_Ω/r̄² (solid-angle
+average, ``classify.asphericity``: LMN's ⟨(R_i − R̄)²⟩/R̄² with the lattice's
+equal-area vertices replaced by equal solid angles) and its node average
+(mesh-weighted, shown for comparison), Q_6, W_6 (surface estimator), the class
+of ``shapes.classify``, the branch indicator, energies, wall time.
 
-Run:  .venv/bin/python benchmarks/defects_crossover.py [--size 0.15] [--core 0.1] [--points 13]
-Writes docs/defects_crossover_<tag>.md (rewritten after every γ) and a .png.
+The crossover γ× is defined by a fit of the crossover form
+    A(γ) = A∞ (γ/γ×)^n / (1 + (γ/γ×)^n)
+to ln A (least squares on a grid of γ×, n; A∞ linear): a power law A ∝ γ^n
+below γ×, saturation at A∞ above, γ× the γ of A = A∞/2. Also reported: the γ of
+the steepest d ln A/d ln γ (midpoint of the steepest interval).
+
+Why the smallest γ is 20 and not 10: the uniform state φ = λX of a shell with
+flat rest curvature at p = 0 (λ² = 1 − 2(1−ν²)/γ) is itself unstable for γ
+below γ_u ≈ 7.7 (l = 3; ``uniform_flat_threshold``, from the continuum's
+harmonic energy, theory.harmonic_energy_matrix), and at γ = 10 it is too close
+to that threshold for Newton on a coarse mesh (h = 0.3: stalls at t = 0, before
+any metric is ramped in).
+
+Run:  .venv/bin/python benchmarks/defects_crossover.py [--size 0.3] [--core 0.15] [--points 10]
+Writes docs/defects_crossover_<tag>.md and .json (rewritten after every γ) and a .png;
+``--summary`` combines every docs/defects_crossover_*.json into docs/defects_crossover.png
+and prints the table of γ×.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import time
 from pathlib import Path
@@ -24,8 +41,27 @@ import numpy as np
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
-def shape_measures(model, lmax=10):
+def uniform_flat_threshold(poisson=1.0 / 3.0, lmax=60):
+    """γ below which φ = λX (flat rest curvature, p = 0) has a negative harmonic energy
+    at some 2 ≤ l ≤ lmax (bisection in ln γ), and that l."""
+    from fem_shells.physics import theory as th
+
+    def worst(g):
+        k = 1.0 / g
+        lam = th.uniform_equilibrium_stretch(0.0, 1.0, poisson, k, 1.0, "flat")
+        ev = [np.linalg.eigvalsh(th.harmonic_energy_matrix(l, 1.0, poisson, k, lam, 0.0, 1.0, "flat")).min()
+              / (k * (l * (l + 1)) ** 2) for l in range(2, lmax + 1)]
+        return min(ev), 2 + int(np.argmin(ev))
+    lo, hi = 3.0, 20.0
+    for _ in range(40):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if worst(mid)[0] < 0 else (lo, mid)
+    return hi, worst(lo)[1]
+
+
+def shape_measures(model, lmax=12):
     from fem_shells.run import model_shape_arrays
+    from fem_shells.shapes import classify
     from fem_shells.shapes.spectroscopy import spectrum_of_mesh
 
     points, cells, u = model_shape_arrays(model)
@@ -34,32 +70,54 @@ def shape_measures(model, lmax=10):
     phi = points + u
     r = np.linalg.norm(phi - phi.mean(axis=0), axis=1)
     sp = spectrum_of_mesh(points, cells, u, lmax=lmax, estimator="surface")
-    return float(np.mean((r - r.mean()) ** 2) / r.mean() ** 2), sp
+    cls = classify.classify(sp["Q"], sp["W"], lmax)
+    return {"A": classify.asphericity(sp["Q"]), "A_nodes": float(np.mean((r - r.mean()) ** 2) / r.mean() ** 2),
+            "Q6": float(sp["Q"][6]), "W6": sp["W"][6], "class": cls["class"] + (f" ({cls['solid']})" if cls["solid"] else "")}
 
 
-def crossover(gammas, asph):
-    """γ of the steepest d ln(asphericity)/d ln γ (midpoint of the steepest interval)."""
+def steepest(gammas, asph):
+    """γ of the steepest d ln A/d ln γ (midpoint of the steepest interval) and that slope."""
     lg, la = np.log(gammas), np.log(asph)
     slope = np.diff(la) / np.diff(lg)
     i = int(np.argmax(slope))
     return float(np.exp(0.5 * (lg[i] + lg[i + 1]))), float(slope[i])
 
 
+def crossover_fit(gammas, asph):
+    """Least-squares fit of ln A = ln A∞ + ln(x^n/(1+x^n)), x = γ/γ×: returns (γ×, n, A∞, rms of ln)."""
+    lg, la = np.log(np.asarray(gammas, float)), np.log(np.asarray(asph, float))
+    best = None
+    for lgc in np.linspace(lg.min() - 1.0, lg.max() + 1.0, 801):
+        for n in np.linspace(0.2, 6.0, 117):
+            shape = n * (lg - lgc) - np.logaddexp(0.0, n * (lg - lgc))
+            c = float(np.mean(la - shape))
+            rms = float(np.sqrt(np.mean((la - shape - c) ** 2)))
+            if best is None or rms < best[3]:
+                best = (float(np.exp(lgc)), float(n), float(np.exp(c)), rms)
+    return best
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--size", type=float, default=0.15)
-    ap.add_argument("--core", type=float, default=0.1)
-    ap.add_argument("--points", type=int, default=13)
-    ap.add_argument("--gmin", type=float, default=10.0)
+    ap.add_argument("--size", type=float, default=0.3)
+    ap.add_argument("--core", type=float, default=0.15)
+    ap.add_argument("--points", type=int, default=10)
+    ap.add_argument("--gmin", type=float, default=20.0)
     ap.add_argument("--gmax", type=float, default=1e5)
+    ap.add_argument("--ramp-steps", type=int, default=4)
+    ap.add_argument("--substeps", type=int, default=2)
+    ap.add_argument("--summary", action="store_true")
     args = ap.parse_args()
+    if args.summary:
+        return summary()
 
     from fem_shells.analyses import metric as am
-    from fem_shells.analyses.defects import ramp_rest_metric
+    from fem_shells.analyses.defects import branch_indicator, ramp_rest_metric
     from fem_shells.mesh import sphere_mesh
     from fem_shells.physics.defects import layout_disclinations
     from fem_shells.physics.shell import ShellModel, ShellParameters
     from fem_shells.shapes.platonic import solid_spectrum
+    from fem_shells.solvers.errors import SolverError
     from fem_shells.solvers.newton import solve_parameter_path
 
     d = layout_disclinations("icosahedral")
@@ -68,63 +126,109 @@ def main():
     omega = am.rest_conformal_factor(mesh, d, args.core, 1.0, "fem")
     gammas = np.geomspace(args.gmin, args.gmax, args.points)
     model = ShellModel(mesh, ShellParameters.from_gamma(gammas[0], rest_curvature="flat"), omega=omega)
-    cells = mesh.comm.allreduce(mesh.topology.index_map(2).size_local)
+    info = {"size": args.size, "core": args.core, "cells": mesh.comm.allreduce(mesh.topology.index_map(2).size_local),
+            "ideal_W6": solid_spectrum("icosahedron", "surface", lmax=10)["W"][6], "failure": None}
     tag = f"h{args.size:g}_a{args.core:g}"
-    ideal = solid_spectrum("icosahedron", "surface", lmax=10)
     rows = []
     start = time.perf_counter()
-    ramp = ramp_rest_metric(model, d, steps=4, branch="outward")
+    ramp = ramp_rest_metric(model, d, steps=args.ramp_steps, branch="outward")
+    info["ramp"] = {"steps": len(ramp.steps), "newton_iterations": ramp.newton_iterations}
     kappa = model.constants["bending"]
     for i, g in enumerate(gammas):
+        its = 0
         if i > 0:
             k0, k1 = 1.0 / gammas[i - 1], 1.0 / g
-            solve_parameter_path(model, lambda t: setattr(kappa, "value", k0 ** (1 - t) * k1 ** t), steps=2)
-        e = model.energies()
-        measures = shape_measures(model)
-        if measures is None:
+            try:
+                res = solve_parameter_path(model, lambda t: setattr(kappa, "value", k0 ** (1 - t) * k1 ** t),
+                                           steps=args.substeps)
+            except SolverError as e:
+                info["failure"] = f"γ step {gammas[i - 1]:.4g} → {g:.4g}: {str(e)[:200]}"
+                _write(tag, info, rows)
+                print("FAILED:", info["failure"], flush=True)
+                return
+            its = res.newton_iterations
+        m = shape_measures(model)
+        if m is None:
             continue
-        asph, sp = measures
-        rows.append((g, asph, sp["Q"][6], sp["W"][6], e["stretching"], e["bending"], time.perf_counter() - start))
-        _write(tag, args, cells, ramp, rows, ideal)
-        print(f"γ = {g:.4g}: asphericity {asph:.3e}, Q6 {sp['Q'][6]:.4f}, W6 {sp['W'][6]}", flush=True)
+        e = model.energies()
+        rows.append({"gamma": float(g), **m, "branch": branch_indicator(model, d), "stretching": e["stretching"],
+                     "bending": e["bending"], "newton": its, "wall": time.perf_counter() - start})
+        _write(tag, info, rows)
+        print(f"γ = {g:.4g}: A {m['A']:.3e} (nodes {m['A_nodes']:.3e}), Q6 {m['Q6']:.4f}, W6 {m['W6']}, "
+              f"{m['class']}, {time.perf_counter() - start:.0f} s", flush=True)
 
 
-def _write(tag, args, cells, ramp, rows, ideal):
-    g = np.array([r[0] for r in rows])
-    a = np.array([r[1] for r in rows])
-    lines = [f"# Icosahedral buckling transition (mesh size {args.size:g}, core a = {args.core:g} R, "
-             f"{cells} cells)", "",
-             "Generated by `benchmarks/defects_crossover.py`. Flat rest curvature, p = 0, R = Y = 1, ν = 1/3; "
-             f"metric ramp at γ = {rows[0][0]:g}: {len(ramp.steps)} steps, {ramp.newton_iterations} Newton "
-             "iterations; then γ stepped in log κ from the previous shape.", "",
-             f"Icosahedron (surface estimator): W_6 = {ideal['W'][6]:.5f}.", "",
-             "| γ | asphericity | Q_6 | W_6 | stretching | bending | wall (s) |", "|---|---|---|---|---|---|---|"]
+def _write(tag, info, rows):
+    (DOCS / f"defects_crossover_{tag}.json").write_text(json.dumps({"info": info, "rows": rows}, indent=1))
+    if not rows:
+        return
+    lines = [f"# Icosahedral buckling transition: mesh size {info['size']:g}, core a = {info['core']:g} R "
+             f"({info['cells']} cells)", "",
+             "Generated by `benchmarks/defects_crossover.py` (see docs/defects_crossover.md). Flat rest "
+             "curvature, p = 0, R = Y = 1, ν = 1/3; metric ramp at "
+             f"γ = {rows[0]['gamma']:g}: {info['ramp']['steps']} steps, {info['ramp']['newton_iterations']} "
+             "Newton iterations; then γ stepped in log κ from the previous shape. Wall times on a shared, "
+             "heavily loaded machine.", "",
+             f"Icosahedron (surface estimator): W_6 = {info['ideal_W6']:.5f}.", "",
+             "| γ | A | A (nodes) | Q_6 | W_6 | class | branch | stretching | bending | Newton | wall (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        w6 = "—" if r[3] is None else f"{r[3]:.5f}"
-        lines.append(f"| {r[0]:.4g} | {r[1]:.3e} | {r[2]:.4f} | {w6} | {r[4]:.4e} | {r[5]:.4e} | {r[6]:.0f} |")
-    if len(rows) > 2:
-        gc, slope = crossover(g, a)
-        lines += ["", f"Steepest rise of ln(asphericity) vs ln γ at γ ≈ {gc:.3g} (slope {slope:.2f}); "
+        w6 = "—" if r["W6"] is None else f"{r['W6']:.4f}"
+        lines.append(f"| {r['gamma']:.4g} | {r['A']:.3e} | {r['A_nodes']:.3e} | {r['Q6']:.4f} | {w6} | {r['class']} "
+                     f"| {r['branch']:+.3g} | {r['stretching']:.4e} | {r['bending']:.4e} | {r['newton']} "
+                     f"| {r['wall']:.0f} |")
+    if len(rows) > 3:
+        g = np.array([r["gamma"] for r in rows])
+        a = np.array([r["A"] for r in rows])
+        gs, slope = steepest(g, a)
+        gc, n, ainf, rms = crossover_fit(g, a)
+        lines += ["", f"Crossover fit A = A∞ x^n/(1+x^n), x = γ/γ×: γ× = {gc:.3g}, n = {n:.2f}, "
+                  f"A∞ = {ainf:.3e} (rms of ln A {rms:.2f}). Steepest d ln A/d ln γ = {slope:.2f} at γ ≈ {gs:.3g}. "
                   "Lidmar–Mirny–Nelson: γ ≈ 154."]
+    if info.get("failure"):
+        lines += ["", f"Stopped: {info['failure']}"]
     (DOCS / f"defects_crossover_{tag}.md").write_text("\n".join(lines) + "\n")
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
-        ax[0].loglog(g, a, "o-")
-        ax[0].axvline(154, color="gray", ls="--", label="LMN γ ≈ 154")
-        ax[0].set_xlabel("γ")
-        ax[0].set_ylabel("asphericity")
-        ax[0].legend()
-        ax[1].semilogx(g, [r[2] for r in rows], "o-")
-        ax[1].set_xlabel("γ")
-        ax[1].set_ylabel("Q_6")
-        fig.tight_layout()
-        fig.savefig(DOCS / f"defects_crossover_{tag}.png", dpi=110)
-        plt.close(fig)
-    except ImportError:
-        pass
+
+
+def summary():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = []
+    for f in sorted(DOCS.glob("defects_crossover_h*.json")):
+        data = json.loads(f.read_text())
+        if len(data["rows"]) > 3:
+            runs.append(data)
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
+    print("| mesh size h | core a | R/a | cells | γ points | γ× (fit) | n | A∞ | steepest at γ | done |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for data in runs:
+        info, rows = data["info"], data["rows"]
+        g = np.array([r["gamma"] for r in rows])
+        a = np.array([r["A"] for r in rows])
+        gc, n, ainf, _ = crossover_fit(g, a)
+        gs, _ = steepest(g, a)
+        label = f"h = {info['size']:g}, a = {info['core']:g}"
+        line = ax[0].loglog(g, a, "o-", label=f"{label}: γ× = {gc:.3g}")[0]
+        gg = np.geomspace(g.min(), g.max(), 200)
+        ax[0].loglog(gg, ainf * (gg / gc) ** n / (1 + (gg / gc) ** n), ":", color=line.get_color())
+        ax[1].semilogx(g, [r["Q6"] for r in rows], "o-", label=label)
+        done = f"{g.min():.3g}–{g.max():.3g}" + (" (stopped)" if info.get("failure") else "")
+        print(f"| {info['size']:g} | {info['core']:g} | {1 / info['core']:.3g} | {info['cells']} | {len(g)} "
+              f"| {gc:.3g} | {n:.2f} | {ainf:.2e} | {gs:.3g} | {done} |")
+    from fem_shells.shapes import classify
+    ax[0].axhline(classify.reference("icosahedron").asphericity, color="k", lw=0.8, label="icosahedron")
+    ax[0].axvline(154, color="gray", ls="--", label="LMN γ ≈ 154")
+    ax[0].set_xlabel("γ = YR²/κ")
+    ax[0].set_ylabel("asphericity A")
+    ax[0].legend(fontsize=7)
+    ax[1].axvline(154, color="gray", ls="--")
+    ax[1].set_xlabel("γ = YR²/κ")
+    ax[1].set_ylabel("Q_6")
+    ax[1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(DOCS / "defects_crossover.png", dpi=110)
 
 
 if __name__ == "__main__":
