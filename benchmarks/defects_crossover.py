@@ -10,11 +10,17 @@ equal-area vertices replaced by equal solid angles) and its node average
 (mesh-weighted, shown for comparison), Q_6, W_6 (surface estimator), the class
 of ``shapes.classify``, the branch indicator, energies, wall time.
 
-The crossover γ× is defined by a fit of the crossover form
-    A(γ) = A∞ (γ/γ×)^n / (1 + (γ/γ×)^n)
-to ln A (least squares on a grid of γ×, n; A∞ linear): a power law A ∝ γ^n
-below γ×, saturation at A∞ above, γ× the γ of A = A∞/2. Also reported: the γ of
-the steepest d ln A/d ln γ (midpoint of the steepest interval).
+A is not monotone: at small γ the thick shell sinks its defects slightly
+(branch indicator < 0, W_6 of the dodecahedron's sign) and A falls with γ
+until the cones start to buckle outward. Reported crossover γ:
+
+* γ_A: where A crosses A* = SPHERICAL_FRACTION × A(icosahedron) = 2.0e-4, the
+  classifier's spherical/polyhedral boundary (ln A interpolated linearly in
+  ln γ between the two points that bracket it, above the minimum of A);
+* γ×: a fit of A(γ) = A∞ (γ/γ×)^n / (1 + (γ/γ×)^n) to ln A over the points from
+  the minimum of A on (power law below γ×, saturation A∞ above: γ× is where
+  A = A∞/2), least squares on a grid of γ×, n with A∞ linear; needs 4 points;
+* the γ of the steepest d ln A/d ln γ (midpoint of the steepest interval).
 
 Why the smallest γ is 20 and not 10: the uniform state φ = λX of a shell with
 flat rest curvature at p = 0 (λ² = 1 − 2(1−ν²)/γ) is itself unstable for γ
@@ -83,6 +89,27 @@ def steepest(gammas, asph):
     return float(np.exp(0.5 * (lg[i] + lg[i + 1]))), float(slope[i])
 
 
+def threshold_crossing(gammas, asph, level=None):
+    """γ where A first crosses ``level`` (default 0.1 A(icosahedron)) above the minimum of A,
+    ln A linear in ln γ between the bracketing points; None when it does not cross."""
+    from fem_shells.shapes import classify
+
+    level = level or classify.SPHERICAL_FRACTION * classify.reference("icosahedron").asphericity
+    g, a = np.asarray(gammas, float), np.asarray(asph, float)
+    i0 = int(np.argmin(a))
+    for i in range(i0, len(a) - 1):
+        if a[i] < level <= a[i + 1]:
+            t = math.log(level / a[i]) / math.log(a[i + 1] / a[i])
+            return float(g[i] * (g[i + 1] / g[i]) ** t)
+    return None
+
+
+def rising(gammas, asph):
+    """The points from the minimum of A on."""
+    i0 = int(np.argmin(asph))
+    return np.asarray(gammas, float)[i0:], np.asarray(asph, float)[i0:]
+
+
 def crossover_fit(gammas, asph):
     """Least-squares fit of ln A = ln A∞ + ln(x^n/(1+x^n)), x = γ/γ×: returns (γ×, n, A∞, rms of ln)."""
     lg, la = np.log(np.asarray(gammas, float)), np.log(np.asarray(asph, float))
@@ -107,9 +134,11 @@ def main():
     ap.add_argument("--ramp-steps", type=int, default=4)
     ap.add_argument("--substeps", type=int, default=2)
     ap.add_argument("--summary", action="store_true")
+    ap.add_argument("--sweep", help="with --summary: a sweep.csv of scenes/icosahedral_phase.toml to overlay "
+                    "(each point ramped at its own γ)")
     args = ap.parse_args()
     if args.summary:
-        return summary()
+        return summary(args.sweep)
 
     from fem_shells.analyses import metric as am
     from fem_shells.analyses.defects import branch_indicator, ramp_rest_metric
@@ -177,20 +206,25 @@ def _write(tag, info, rows):
         lines.append(f"| {r['gamma']:.4g} | {r['A']:.3e} | {r['A_nodes']:.3e} | {r['Q6']:.4f} | {w6} | {r['class']} "
                      f"| {r['branch']:+.3g} | {r['stretching']:.4e} | {r['bending']:.4e} | {r['newton']} "
                      f"| {r['wall']:.0f} |")
-    if len(rows) > 3:
+    if len(rows) > 1:
         g = np.array([r["gamma"] for r in rows])
         a = np.array([r["A"] for r in rows])
         gs, slope = steepest(g, a)
-        gc, n, ainf, rms = crossover_fit(g, a)
-        lines += ["", f"Crossover fit A = A∞ x^n/(1+x^n), x = γ/γ×: γ× = {gc:.3g}, n = {n:.2f}, "
-                  f"A∞ = {ainf:.3e} (rms of ln A {rms:.2f}). Steepest d ln A/d ln γ = {slope:.2f} at γ ≈ {gs:.3g}. "
-                  "Lidmar–Mirny–Nelson: γ ≈ 154."]
+        ga = threshold_crossing(g, a)
+        lines += ["", f"A crosses A* = 2.0e-4 at γ_A = {'—' if ga is None else format(ga, '.3g')}; steepest "
+                  f"d ln A/d ln γ = {slope:.2f} at γ ≈ {gs:.3g}."]
+        gr, ar = rising(g, a)
+        if len(gr) >= 4:
+            gc, n, ainf, rms = crossover_fit(gr, ar)
+            lines += ["", f"Fit A = A∞ x^n/(1+x^n), x = γ/γ× (γ ≥ {gr[0]:.3g}): γ× = {gc:.3g}, n = {n:.2f}, "
+                      f"A∞ = {ainf:.3e} (rms of ln A {rms:.2f})."]
+        lines += ["", "Lidmar–Mirny–Nelson: γ ≈ 154."]
     if info.get("failure"):
         lines += ["", f"Stopped: {info['failure']}"]
     (DOCS / f"defects_crossover_{tag}.md").write_text("\n".join(lines) + "\n")
 
 
-def summary():
+def summary(sweep_csv=None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -198,27 +232,48 @@ def summary():
     runs = []
     for f in sorted(DOCS.glob("defects_crossover_h*.json")):
         data = json.loads(f.read_text())
-        if len(data["rows"]) > 3:
+        if len(data["rows"]) > 1:
             runs.append(data)
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
-    print("| mesh size h | core a | R/a | cells | γ points | γ× (fit) | n | A∞ | steepest at γ | done |")
+    print("| mesh size h | core a | R/a | cells | γ done | γ_A (A = 2e-4) | γ× (fit) | n | A∞ | steepest at γ |")
     print("|---|---|---|---|---|---|---|---|---|---|")
+    fmt = lambda v, f=".3g": "—" if v is None else format(v, f)  # noqa: E731
     for data in runs:
         info, rows = data["info"], data["rows"]
         g = np.array([r["gamma"] for r in rows])
         a = np.array([r["A"] for r in rows])
-        gc, n, ainf, _ = crossover_fit(g, a)
+        gr, ar = rising(g, a)
+        gc, n, ainf, _ = crossover_fit(gr, ar) if len(gr) >= 4 else (None, None, None, None)
         gs, _ = steepest(g, a)
+        ga = threshold_crossing(g, a)
         label = f"h = {info['size']:g}, a = {info['core']:g}"
-        line = ax[0].loglog(g, a, "o-", label=f"{label}: γ× = {gc:.3g}")[0]
-        gg = np.geomspace(g.min(), g.max(), 200)
-        ax[0].loglog(gg, ainf * (gg / gc) ** n / (1 + (gg / gc) ** n), ":", color=line.get_color())
+        line = ax[0].loglog(g, a, "o-", label=f"{label}: γ_A = {fmt(ga)}")[0]
+        if gc:
+            gg = np.geomspace(gr.min(), gr.max(), 200)
+            ax[0].loglog(gg, ainf * (gg / gc) ** n / (1 + (gg / gc) ** n), ":", color=line.get_color())
         ax[1].semilogx(g, [r["Q6"] for r in rows], "o-", label=label)
-        done = f"{g.min():.3g}–{g.max():.3g}" + (" (stopped)" if info.get("failure") else "")
-        print(f"| {info['size']:g} | {info['core']:g} | {1 / info['core']:.3g} | {info['cells']} | {len(g)} "
-              f"| {gc:.3g} | {n:.2f} | {ainf:.2e} | {gs:.3g} | {done} |")
+        done = f"{g.min():.3g}–{g.max():.3g} ({len(g)})" + (" stopped" if info.get("failure") else "")
+        print(f"| {info['size']:g} | {info['core']:g} | {1 / info['core']:.3g} | {info['cells']} | {done} "
+              f"| {fmt(ga)} | {fmt(gc)} | {fmt(n, '.2f')} | {fmt(ainf, '.2e')} | {gs:.3g} |")
+    if sweep_csv:
+        import csv
+        with open(sweep_csv) as f:
+            points = [r for r in csv.DictReader(f) if r["status"] == "ok" and r["asphericity"]]
+        print()
+        print("| sweep: core a | R/a | γ | A | class | γ_A |")
+        print("|---|---|---|---|---|---|")
+        for core in sorted({float(r["defects.core"]) for r in points}):
+            pts = sorted((float(r["fvk"]), float(r["asphericity"]), r["class"] + (f" ({r['solid']})" if r["solid"] else ""))
+                         for r in points if float(r["defects.core"]) == core)
+            g, a = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
+            ga = threshold_crossing(g, a) if len(g) > 1 else None
+            ax[0].loglog(g, a, "s--", mfc="none", label=f"sweep, a = {core:g} (own ramp): γ_A = {fmt(ga)}")
+            for gi, ai, c in pts:
+                print(f"| {core:g} | {1 / core:.3g} | {gi:.4g} | {ai:.3e} | {c} | {fmt(ga)} |")
     from fem_shells.shapes import classify
-    ax[0].axhline(classify.reference("icosahedron").asphericity, color="k", lw=0.8, label="icosahedron")
+    a_ico = classify.reference("icosahedron").asphericity
+    ax[0].axhline(a_ico, color="k", lw=0.8, label="icosahedron")
+    ax[0].axhline(classify.SPHERICAL_FRACTION * a_ico, color="k", lw=0.8, ls=":", label="A* (classifier)")
     ax[0].axvline(154, color="gray", ls="--", label="LMN γ ≈ 154")
     ax[0].set_xlabel("γ = YR²/κ")
     ax[0].set_ylabel("asphericity A")

@@ -77,6 +77,30 @@ def test_icosahedral_shell_is_round_at_gamma_20_and_an_icosahedron_at_gamma_5000
     assert facet_sp["W"][6] == pytest.approx(ideal["W"][6], abs=0.01)
 
 
+def test_icosahedral_crossover_ends_on_a_coarse_mesh():
+    """CI-sized version of the test above (h = 0.3, a = 0.15: 1754 cells): round at γ = 20
+    (spherical by shapes.classify: A below a tenth of the icosahedron's), an icosahedron at
+    γ = 5000 (classified so, W_6 within 0.01 of the solid's, computed from geometry)."""
+    from fem_shells.shapes import classify
+    from fem_shells.shapes.platonic import solid_spectrum
+
+    d = layout_disclinations("icosahedral")
+    mesh = sphere_mesh(1.0, 0.3, 2, refine_points=[x.position for x in d], core_size=0.075, node_points=True)
+    omega = am.rest_conformal_factor(mesh, d, 0.15, 1.0, "fem")
+    model = ShellModel(mesh, ShellParameters.from_gamma(20.0, rest_curvature="flat"), omega=omega)
+    ramp_rest_metric(model, d, steps=2, branch="outward")
+    _, round_sp = _shape_spectrum(model, lmax=classify.LMAX)
+    kappa = model.constants["bending"]
+    k0, k1 = 1.0 / 20.0, 1.0 / 5000.0
+    solve_parameter_path(model, lambda t: setattr(kappa, "value", k0 ** (1 - t) * k1 ** t), steps=8)
+    _, facet_sp = _shape_spectrum(model, lmax=classify.LMAX)
+    round_class = classify.classify(round_sp["Q"], round_sp["W"])
+    facet_class = classify.classify(facet_sp["Q"], facet_sp["W"])
+    assert round_class["class"] == "spherical", round_class
+    assert (facet_class["class"], facet_class["solid"]) == ("polyhedral", "icosahedron"), facet_class
+    assert facet_sp["W"][6] == pytest.approx(solid_spectrum("icosahedron", "surface", lmax=10)["W"][6], abs=0.01)
+
+
 @pytest.mark.parametrize("branch, sign", [("outward", 1.0), ("inward", -1.0)])
 def test_seed_is_radial_at_the_defects_and_the_indicator_reads_its_sign(branch, sign):
     """The seed ±εRψx̂ is ±εR x̂ at each defect, zero half-way to the next one; the branch
