@@ -20,7 +20,13 @@ until the cones start to buckle outward. Reported crossover γ:
 * γ×: a fit of A(γ) = A∞ (γ/γ×)^n / (1 + (γ/γ×)^n) to ln A over the points from
   the minimum of A on (power law below γ×, saturation A∞ above: γ× is where
   A = A∞/2), least squares on a grid of γ×, n with A∞ linear; needs 4 points;
-* the γ of the steepest d ln A/d ln γ (midpoint of the steepest interval).
+* the γ of the steepest d ln A/d ln γ (midpoint of the steepest interval);
+* γ_0, the onset: where the branch indicator (radial displacement at the
+  defects minus its mean) changes sign from inward to outward, linear in ln γ
+  between the bracketing points — the cones start to stand out. With I_h
+  symmetry the l = 6 part of the shape is the one invariant harmonic, so
+  W_6 = ±0.16975 throughout and its sign flips there too (+ below: the
+  dodecahedron's sign, − above: the icosahedron's).
 
 Why the smallest γ is 20 and not 10: the uniform state φ = λX of a shell with
 flat rest curvature at p = 0 (λ² = 1 − 2(1−ν²)/γ) is itself unstable for γ
@@ -101,6 +107,15 @@ def threshold_crossing(gammas, asph, level=None):
         if a[i] < level <= a[i + 1]:
             t = math.log(level / a[i]) / math.log(a[i + 1] / a[i])
             return float(g[i] * (g[i + 1] / g[i]) ** t)
+    return None
+
+
+def sign_change(gammas, values):
+    """γ of the first − → + change of ``values``, linear in ln γ; None if there is none."""
+    for i in range(len(values) - 1):
+        if values[i] < 0 <= values[i + 1]:
+            t = values[i] / (values[i] - values[i + 1])
+            return float(gammas[i] * (gammas[i + 1] / gammas[i]) ** t)
     return None
 
 
@@ -235,8 +250,9 @@ def summary(sweep_csv=None):
         if len(data["rows"]) > 1:
             runs.append(data)
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
-    print("| mesh size h | core a | R/a | cells | γ done | γ_A (A = 2e-4) | γ× (fit) | n | A∞ | steepest at γ |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| mesh size h | core a | R/a | cells | γ done | γ_0 (onset) | γ_A (A = 2e-4) | γ× (fit) | n | A∞ "
+          "| steepest at γ |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     fmt = lambda v, f=".3g": "—" if v is None else format(v, f)  # noqa: E731
     for data in runs:
         info, rows = data["info"], data["rows"]
@@ -246,6 +262,7 @@ def summary(sweep_csv=None):
         gc, n, ainf, _ = crossover_fit(gr, ar) if len(gr) >= 4 else (None, None, None, None)
         gs, _ = steepest(g, a)
         ga = threshold_crossing(g, a)
+        g0 = sign_change(g, [r["branch"] for r in rows])
         label = f"h = {info['size']:g}, a = {info['core']:g}"
         line = ax[0].loglog(g, a, "o-", label=f"{label}: γ_A = {fmt(ga)}")[0]
         if gc:
@@ -254,22 +271,28 @@ def summary(sweep_csv=None):
         ax[1].semilogx(g, [r["Q6"] for r in rows], "o-", label=label)
         done = f"{g.min():.3g}–{g.max():.3g} ({len(g)})" + (" stopped" if info.get("failure") else "")
         print(f"| {info['size']:g} | {info['core']:g} | {1 / info['core']:.3g} | {info['cells']} | {done} "
-              f"| {fmt(ga)} | {fmt(gc)} | {fmt(n, '.2f')} | {fmt(ainf, '.2e')} | {gs:.3g} |")
+              f"| {fmt(g0)} | {fmt(ga)} | {fmt(gc)} | {fmt(n, '.2f')} | {fmt(ainf, '.2e')} | {gs:.3g} |")
     if sweep_csv:
         import csv
         with open(sweep_csv) as f:
             points = [r for r in csv.DictReader(f) if r["status"] == "ok" and r["asphericity"]]
         print()
-        print("| sweep: core a | R/a | γ | A | class | γ_A |")
-        print("|---|---|---|---|---|---|")
+        print("| sweep: core a | R/a | γ | A | class | branch indicator | γ_0 | γ_A |")
+        print("|---|---|---|---|---|---|---|---|")
+        folder = Path(sweep_csv).parent / "points"
+
+        def branch(r):
+            res = json.loads((folder / r["id"] / "results.json").read_text())
+            return res["defects"]["branch"]["radial_excess"]
         for core in sorted({float(r["defects.core"]) for r in points}):
-            pts = sorted((float(r["fvk"]), float(r["asphericity"]), r["class"] + (f" ({r['solid']})" if r["solid"] else ""))
-                         for r in points if float(r["defects.core"]) == core)
+            pts = sorted((float(r["fvk"]), float(r["asphericity"]), r["class"] + (f" ({r['solid']})" if r["solid"] else ""),
+                          branch(r)) for r in points if float(r["defects.core"]) == core)
             g, a = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
             ga = threshold_crossing(g, a) if len(g) > 1 else None
+            g0 = sign_change(g, [p[3] for p in pts])
             ax[0].loglog(g, a, "s--", mfc="none", label=f"sweep, a = {core:g} (own ramp): γ_A = {fmt(ga)}")
-            for gi, ai, c in pts:
-                print(f"| {core:g} | {1 / core:.3g} | {gi:.4g} | {ai:.3e} | {c} | {fmt(ga)} |")
+            for gi, ai, c, b in pts:
+                print(f"| {core:g} | {1 / core:.3g} | {gi:.4g} | {ai:.3e} | {c} | {b:+.4f} | {fmt(g0)} | {fmt(ga)} |")
     from fem_shells.shapes import classify
     a_ico = classify.reference("icosahedron").asphericity
     ax[0].axhline(a_ico, color="k", lw=0.8, label="icosahedron")
