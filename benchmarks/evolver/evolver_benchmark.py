@@ -427,7 +427,7 @@ def render(data: dict):
       "reports W_2 ≈ −0.233 for its oblate return branch: the same magnitude, the opposite sign "
       "convention for W_2 (its W_6 of the icosahedron, −0.1697, has our sign).\n")
     w("## What is not here\n")
-    w("The FEM half of issue 11 point 6 (our shell with the same twelve disclinations at matched "
+    w("The FEM half of the comparison (our shell with the same twelve disclinations at matched "
       "γ and core, traced through the same cycle by continuation, overlaid on these curves) needs "
       "the defected rest metric and the continuation driver, which this branch does not have; "
       "no FEM numbers are shown rather than numbers of a different problem. Comparable today: "

@@ -1,4 +1,4 @@
-"""The loading–unloading cycle under pressure control (the paper's protocol, design.md §2.8).
+"""The loading–unloading cycle under pressure control (the paper's protocol, docs/theory.md).
 
 Legs: p from the start up to ``p_max``, then down to 0, each traced by
 pseudo-arclength continuation.  When the traced branch loses stability (its
