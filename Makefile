@@ -47,9 +47,10 @@ $(STAMP): .apt-done pyproject.toml constraints.txt requirements.txt
 	@$(VPY) -c "import dolfinx, petsc4py, slepc4py, gmsh, numpy, site; assert numpy.__version__ == '$$(grep ^numpy== constraints.txt | cut -d= -f3)'; assert not site.ENABLE_USER_SITE"
 	@touch $@
 
+# the icosahedral shell's loading-unloading loop on a coarse mesh (demos/icosahedron.py --demo):
+# prints the jump pressures in units of p_c and where the P-V plot and the renders are
 demo: setup
-	$(VENV)/bin/fem-shells run scenes/sphere_buckling.toml -o results/sphere_buckling
-	@echo "demo results: results/sphere_buckling/results.json (shape: results/sphere_buckling/shape.xdmf)"
+	$(VPY) demos/icosahedron.py --demo
 
 test-all: setup
 	$(VPY) -m pytest -q -m "slow or not slow"

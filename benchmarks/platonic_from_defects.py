@@ -14,7 +14,7 @@ Judge: W_l of the lowest even l at which the ideal solid's Q_l is non-zero
 of the five solids; the closest solid is reported, "within 10 %" marked.
 
 Run:  .venv/bin/python benchmarks/platonic_from_defects.py [--size 0.15] [--gamma 5000]
-Writes docs/platonic_from_defects.md (rewritten after every case).
+Writes docs/platonic_from_defects.md (or --out; rewritten after every case).
 """
 from __future__ import annotations
 
@@ -47,7 +47,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--size", type=float, default=0.15)
     ap.add_argument("--gamma", type=float, default=5000.0)
-    ap.add_argument("--cases", default="all")
+    ap.add_argument("--cases", default="all", help="comma-separated case indices (0-6), in that order")
+    ap.add_argument("--out", default=str(DOCS / "platonic_from_defects.md"), help="the table to (re)write")
     args = ap.parse_args()
 
     from fem_shells.analyses import metric as am
@@ -70,8 +71,7 @@ def main():
              ("20 × π/5 cones", "outward", lambda: cone_set("dodecahedron"), "dodecahedron"),
              ("8 × π/2 cones", "outward", lambda: cone_set("cube"), "cube")]
     if args.cases != "all":
-        keep = [int(i) for i in args.cases.split(",")]
-        cases = [c for i, c in enumerate(cases) if i in keep]
+        cases = [cases[int(i)] for i in args.cases.split(",")]
     rows = []
     for name, branch, sites_of, target in cases:
         start = time.perf_counter()
@@ -118,7 +118,7 @@ def _write(args, rows):
         w = "—" if r[6] is None else f"{r[6]:.4f}"
         lines.append(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.3g} | {r[4]} | {r[5]} | {w} | {r[7]:.4f} | "
                      f"{r[8]:.3f}{' ✓' if r[8] < 0.1 else ''} | {r[9]} | {r[10]:+.4f} | {r[11]:.3e} | {r[12]:.0f} | {r[13]} |")
-    (DOCS / "platonic_from_defects.md").write_text("\n".join(lines) + "\n")
+    Path(args.out).write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

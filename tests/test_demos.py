@@ -36,3 +36,31 @@ def test_shape_spectroscopy_demo(tmp_path):
     assert w4[1] == pytest.approx(w4[0], abs=1e-6)
     q = [float(v) for v in re.search(r"Q_l: (.*)", out).group(1).split()]
     assert q[5] > 1e-3 and max(q[:5] + q[6:]) < 1e-3 * q[5]  # Q_6 only
+
+
+#: the solid each Platonic demo must end in, with its fingerprint l (the lowest even l at which
+#: the solid has a harmonic: W_l of odd l vanishes identically)
+PLATONIC_DEMOS = {"icosahedron": 6, "dodecahedron": 6, "cube": 4, "octahedron": 4, "tetrahedron": 4}
+
+#: |W_l / W_l(solid) − 1| allowed. For a shape with the solid's point group, |W_l| at the
+#: fingerprint l is fixed by symmetry alone: the invariant harmonics of that l span one
+#: dimension (icosahedral l = 6, octahedral and tetrahedral l = 4), so W_l = ±W_l(solid) exactly
+#: and the sign says which of two dual solids it is. What is left is the symmetry the coarse,
+#: unstructured test mesh breaks, relative to the faceting amplitude; 10 % allows for that (the
+#: measured ratios are in docs/results.md) and still separates a solid from its dual (ratio −1).
+FINGERPRINT_TOLERANCE = 0.10
+
+
+@pytest.mark.parametrize("solid", sorted(PLATONIC_DEMOS))
+def test_platonic_demo_fingerprint(solid, tmp_path):
+    """The small defected shell ends in its solid: the sign and size of its lowest non-zero W_l
+    are the ideal solid's (computed from geometry). W_l is a number only where Q_l exceeds ten
+    times the undeformed mesh's own Q_l (spectroscopy's noise floor), so the shell is faceted."""
+    out = _run_demo(f"{solid}.py", tmp_path)
+    m = re.search(r"fingerprint: W_(\d+) = (\S+), (\w+) (\S+)", out)
+    assert m, out[-2000:]
+    l, w, name, ideal = int(m.group(1)), float(m.group(2)), m.group(3), float(m.group(4))
+    assert name == solid and l == PLATONIC_DEMOS[solid]
+    assert w / ideal == pytest.approx(1.0, abs=FINGERPRINT_TOLERANCE)
+    assert (tmp_path / "loop.png").stat().st_size > 10_000
+    assert (tmp_path / "states.png").stat().st_size > 10_000

@@ -24,3 +24,29 @@ def solve_moments(model, petsc_options=None) -> None:
     solver.destroy()
     for obj in (A, b, dx):
         obj.destroy()
+
+
+def energy_densities(model) -> dict:
+    """Cell averages of the stretching and bending energy densities of the current state.
+
+    {"stretching": W_s e^{2ω}, "bending": ½ σ:A⁻¹σ} (energy per reference area), each a numpy
+    array over the local cells in cell order: ∫_T w dA / |T|.  The bending density is the
+    complementary form ½ σ:A⁻¹σ, equal to the Koiter density at an equilibrium (σ solved).
+    """
+    import dolfinx.fem
+    import numpy as np
+    import ufl
+
+    V0 = compat.function_space(model.mesh, ("DG", 0))   # one dof per cell, owned with its cell
+    v = ufl.TestFunction(V0)
+    dofs = compat.cell_dofs(V0)[:, 0]
+    ncells = model.mesh.topology.index_map(2).size_local
+    area = dolfinx.fem.assemble_vector(dolfinx.fem.form(v * model.dx)).array
+    out = {}
+    for name in ("stretching", "bending"):
+        if name not in model.energy:
+            continue
+        integrand = sum(i.integrand() for i in model.energy[name].integrals())
+        e = dolfinx.fem.assemble_vector(dolfinx.fem.form(integrand * v * model.dx)).array
+        out[name] = (e / area)[dofs[:ncells]]
+    return out

@@ -161,3 +161,103 @@ def plot_path(points, critical, filename: str | Path, pressure_scale: float = 1.
     fig.savefig(filename, dpi=110)
     plt.close(fig)
     return filename
+
+
+def render_states(panels, filename: str | Path, title: str = "", window=(360, 380)) -> Path:
+    """A grid of the deformed shell at numbered states: one row per scalar, one column per state.
+
+    panels: list of (caption, u, {label: cell values}) with u the P2 displacement Function and
+    the cell values (e.g. the stretching and bending energy densities) over its mesh's local
+    cells; each row is coloured on a log scale shared by its states (ridges and vertices,
+    where the energy concentrates, light up).
+    """
+    import pyvista
+
+    pyvista.OFF_SCREEN = True
+    labels = list(panels[0][2])
+    ncol, nrow = len(panels), len(labels)
+    plotter = pyvista.Plotter(shape=(nrow, ncol), off_screen=True,
+                              window_size=(window[0] * ncol, window[1] * nrow), border=False)
+    for r, label in enumerate(labels):
+        values = np.concatenate([np.asarray(p[2][label], float) for p in panels])
+        positive = values[values > 0]
+        hi = float(np.log10(positive.max())) if len(positive) else 0.0
+        lo = max(float(np.log10(np.percentile(positive, 5))) if len(positive) else -1.0, hi - 4.0)
+        for k, (caption, u, scalars) in enumerate(panels):
+            grid = _grid(u)
+            grid.points = grid.points + grid.point_data["u"]
+            grid.cell_data[label] = np.log10(np.maximum(np.asarray(scalars[label], float), 10.0**lo))
+            plotter.subplot(r, k)
+            plotter.add_mesh(grid.extract_surface(algorithm="dataset_surface", nonlinear_subdivision=2),
+                             scalars=label, cmap="inferno", clim=(lo, hi), smooth_shading=False,
+                             show_scalar_bar=False)
+            plotter.add_text(caption if r == 0 else f"{label}: log10 from {lo:.1f} to {hi:.1f}" if k == 0 else label,
+                             font_size=10, position="upper_edge")
+            plotter.view_isometric()
+    if title:
+        plotter.subplot(nrow - 1, 0)
+        plotter.add_text(title, font_size=8, position="lower_left")
+    filename = Path(filename)
+    filename.parent.mkdir(parents=True, exist_ok=True)
+    plotter.screenshot(str(filename))
+    plotter.close()
+    return filename
+
+
+def plot_loop(points, numbered, filename: str | Path, pressure_scale: float, jumps=(), ls=(2, 4, 6, 8, 10, 12),
+              title: str = "") -> Path:
+    """Three panels along a loop: P–V (stable solid, unstable dashed, jumps as arrows, the
+    numbered states circled), Q_l and |W_l| against the point index (numbered states marked).
+
+    points: loop records with "pressure", "volume_ratio", "stable", "Q", "W" (lists from l = 0);
+    numbered: indices into points; jumps: (p, V_before, V_after)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, axq, axw) = plt.subplots(1, 3, figsize=(15, 4.4))
+    v = np.array([p["volume_ratio"] for p in points])
+    pr = np.array([p["pressure"] for p in points]) / pressure_scale
+    stable = np.array([bool(p["stable"]) for p in points])
+    leg = np.array([p.get("leg", 0) for p in points])
+    for i in range(len(points) - 1):
+        if leg[i] != leg[i + 1] or abs(v[i + 1] - v[i]) > 0.05 and not (stable[i] and stable[i + 1]):
+            continue
+        both = stable[i] and stable[i + 1]
+        ax.plot(v[[i, i + 1]], pr[[i, i + 1]], "-" if both else "--", color="C0" if both else "C3", lw=1.5)
+    ax.plot(v[stable], pr[stable], ".", color="C0", ms=4, label="stable")
+    ax.plot(v[~stable], pr[~stable], ".", color="C3", ms=4, label="unstable")
+    for p, v0, v1 in jumps:
+        ax.annotate("", (v1, p / pressure_scale), (v0, p / pressure_scale),
+                    arrowprops={"arrowstyle": "->", "ls": ":", "color": "k"})
+    for n, i in enumerate(numbered, 1):
+        ax.plot(v[i], pr[i], "o", mfc="none", mec="k", ms=11)
+        ax.annotate(str(n), (v[i], pr[i]), textcoords="offset points", xytext=(6, 6), fontsize=10)
+    ax.set_xlabel("V/V0")
+    ax.set_ylabel("p / p_c")
+    ax.legend(fontsize=8)
+    idx = np.arange(len(points))
+    for l in ls:
+        colour = plt.cm.viridis((l - min(ls)) / max(max(ls) - min(ls), 1))
+        q = [p["Q"][l] if l < len(p["Q"]) else np.nan for p in points]
+        w = [abs(p["W"][l]) if l < len(p["W"]) and p["W"][l] is not None else np.nan for p in points]
+        axq.semilogy(idx, np.maximum(q, 1e-8), label=f"Q{l}", color=colour)
+        axw.plot(idx, w, label=f"|W{l}|", color=colour)
+    for ax2 in (axq, axw):
+        for n, i in enumerate(numbered, 1):
+            ax2.axvline(i, color="0.8", lw=0.8, zorder=0)
+            ax2.annotate(str(n), (i, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -12),
+                         textcoords="offset points", fontsize=8)
+        ax2.set_xlabel("point along the loop")
+        ax2.legend(fontsize=7, ncol=2)
+    axq.set_ylabel("Q_l")
+    axw.set_ylabel("|W_l| (undefined where Q_l vanishes)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    filename = Path(filename)
+    filename.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(filename, dpi=100)
+    plt.close(fig)
+    return filename

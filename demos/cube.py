@@ -1,0 +1,67 @@
+# # The cubic shell: the octahedron's dual from the same six defects
+#
+# The paper's cube shell carries the six four-fold disclinations (charge +2,
+# deficit 2π/3) of its octahedron shell on a (P,P) instead of a (P,0)
+# lattice. An isotropic continuum has no lattice orientation; what stands in
+# for it here is the branch: the same six cone points of the rest metric
+# pushed *inward* (dimples at the octahedron's vertices = the cube's face
+# centres). The cube's own cone set (8 × π/2 at its vertices, `layout =
+# "cube_cones"`) is the other stand-in, compared in docs/results.md.
+#
+# The demo: γ = 188, the sphere's rest curvature, a loading–unloading cycle,
+# the P–V loop with numbered states, Q_l and |W_l| along it, renders
+# coloured by the stretching and the bending energy density, and the final
+# W_l beside the ideal cube's. Fingerprint: W_4 = −0.1593 (the octahedron
+# has +0.1593: the one cubic l = 4 invariant, with the sign saying which).
+#
+# Run: `.venv/bin/python demos/cube.py` (full size; tens of minutes),
+# `--small` (or `FEM_SHELLS_DEMO_SMALL=1`): coarse, loaded to 0.3 p_c only,
+# the size the test suite runs. Output in `results/demos/cube/` or
+# `$FEM_SHELLS_DEMO_OUT`.
+
+# +
+import os
+import sys
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fem_shells.demo import platonic_demo  # noqa: E402
+
+small = "--small" in sys.argv or os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
+out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "cube"))
+# -
+
+# ## The scene
+# `scenes/cube.toml`: the octahedral layout (core a = 0.15 R) with
+# `branch = "inward"`, γ = 188, a cycle to 1.2 p_c. The small run coarsens
+# mesh and cores and loads to 0.3 p_c only.
+
+SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
+         "analysis.cycle.p_max=16.5", "analysis.cycle.p_step=5.5"]     # p_c = 54.8: to 0.3 p_c
+overrides = SMALL if small else []
+
+# ## The run
+# `platonic_demo` does what `fem-shells run` does with this scene, keeping
+# every converged state in memory: mesh refined at the cores (the defects
+# are mesh nodes), ω from the P2 Poisson problem Δ_S ω = 1/R² − Σ s_k ρ_a,
+# the metric ramped in at p = 0 (ω → tω, seeded on the scene's branch),
+# then the loop by pseudo-arclength continuation; where the branch loses
+# stability (MUMPS inertia) the critical point is located and the shell
+# jumps to the stable state of lower enthalpy at that pressure.
+
+t0 = time.perf_counter()
+demo = platonic_demo(ROOT / "scenes" / "cube.toml", "cube", out, overrides=overrides,
+                     small=small)
+wall = time.perf_counter() - t0
+
+# ## What it shows
+# The final W_4 beside the cube's −0.1593: a negative W_4 is the cube, a
+# positive one the octahedron (the defects went outward after all).
+
+if MPI.COMM_WORLD.rank == 0:
+    print(f"wall time {wall:.0f} s")

@@ -1,0 +1,88 @@
+# # The icosahedral shell: a loading–unloading loop
+#
+# A crystalline shell made of a triangular lattice cannot close on a sphere
+# without topological defects: Euler's theorem asks for twelve five-fold
+# disclinations (charge q = +1, angle deficit π/3) on a lattice of the
+# paper's (P,0) type, placed at the vertices of an icosahedron. In the
+# continuum they are cone points of the shell's *rest metric*
+# ḡ = e^{2ω} g_sphere, flat away from the defects, and the shell, pressed
+# onto a round sphere, is prestressed: it facets into an icosahedron.
+#
+# This demo follows the paper's Fig. 3: the defected shell (γ = Y R²/κ = 188,
+# the paper's p_c = 4√(κY)/R² ≈ 230 shell, rest curvature of the sphere) is
+# loaded by an external pressure up to where its icosahedral branch loses
+# stability, snaps to a squashed state, is unloaded, and snaps back. We read
+#
+# 1. the pressure–volume loop with numbered states and the two jump pressures
+#    in units of p_c;
+# 2. the shape spectrum Q_l and |W_l| along the loop: W_6 is the icosahedral
+#    fingerprint, l = 2 and 4 appear at the snap;
+# 3. renders of the shell at the numbered states coloured by the stretching
+#    and by the bending energy density (ridges and vertices light up);
+# 4. the final W_l beside the ideal icosahedron's, computed from geometry.
+#
+# Run: `.venv/bin/python demos/icosahedron.py` (full size; tens of minutes),
+# `--demo` (`make demo`): the same loop on a coarse mesh, minutes;
+# `--small` (or `FEM_SHELLS_DEMO_SMALL=1`): a coarse shell loaded to 0.3 p_c
+# only, the size the test suite runs. Pictures and a summary go to
+# `results/demos/icosahedron/` or `$FEM_SHELLS_DEMO_OUT`.
+
+# +
+import os
+import sys
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fem_shells.demo import platonic_demo  # noqa: E402
+
+small = "--small" in sys.argv or os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
+out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "icosahedron"))
+# -
+
+# ## The scene
+# `scenes/icosahedron.toml` holds the shell: R = 1, Y = 188, γ = 188 (κ = 1),
+# ν = 1/3, `rest_curvature = "sphere"`, the `icosahedral` layout with core
+# a = 0.1 R (lattice ratio R/a = 10), the outward branch (cones), and an
+# `[analysis.cycle]` to p_max = 1.2 p_c in steps of 0.04 p_c. The small run
+# coarsens the mesh and the cores and stops the loading at 0.3 p_c, before
+# the snap: the shell is faceted already, which is what the test checks.
+
+SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
+         "analysis.cycle.p_max=16.5", "analysis.cycle.p_step=5.5"]     # p_c = 54.8: to 0.3 p_c
+# `--demo` (what `make demo` runs): the whole loop, snap included, on a mesh
+# coarse enough to finish in minutes.
+DEMO = ["mesh.size=0.35", "defects.core=0.2", "mesh.core_size=0.1", "defects.ramp_steps=4",
+        "analysis.cycle.p_step=2.74"]                                  # 0.05 p_c
+overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
+
+# ## The run
+# `platonic_demo` does what `fem-shells run` does with this scene, keeping
+# every converged state in memory: mesh refined at the cores (the defects
+# are mesh nodes), ω from the P2 Poisson problem Δ_S ω = 1/R² − Σ s_k ρ_a,
+# the metric ramped in at p = 0 (ω → tω, seeded on the scene's branch),
+# then the loop by pseudo-arclength continuation; where the branch loses
+# stability (MUMPS inertia) the critical point is located and the shell
+# jumps to the stable state of lower enthalpy at that pressure.
+
+t0 = time.perf_counter()
+demo = platonic_demo(ROOT / "scenes" / "icosahedron.toml", "icosahedron", out, overrides=overrides,
+                     small=small)
+wall = time.perf_counter() - t0
+
+# ## What it shows
+# The summary printed above lists the jumps (upper and lower snap pressures
+# in units of p_c), the final W_l beside the icosahedron's, and where the
+# pictures are. The icosahedron's W_6 = −0.1698 is fixed by symmetry: the
+# l = 6 harmonics invariant under the icosahedral group span one dimension,
+# so *any* icosahedral shape with Q_6 ≠ 0 has |W_6| = 0.1698, and its sign
+# says whether the vertices point out (icosahedron, W_6 < 0) or in (its
+# dual, the dodecahedron, W_6 > 0). Departures measure the mesh's broken
+# symmetry, and after the snap the broken icosahedral symmetry itself.
+
+if MPI.COMM_WORLD.rank == 0:
+    print(f"wall time {wall:.0f} s")

@@ -1,0 +1,68 @@
+# # The tetrahedral shell: deflated to V/V0 = 0.8
+#
+# Four disclinations of charge +3 (deficit π: three-fold sites) at the
+# vertices of a tetrahedron, Σ q = 12. The paper's tetrahedron shell shows
+# no snap: it stays tetrahedral while four inward triangular bulges deepen.
+# So this demo deflates it under volume control to V/V0 = 0.8 instead of
+# running a pressure cycle, and reads the same things as the others: the
+# P–V path with numbered states, Q_l and |W_l| along it, renders coloured
+# by the stretching and the bending energy density, and the final W_l beside
+# the ideal tetrahedron's.
+#
+# Fingerprint: Q_3 is the tetrahedron's largest harmonic, but W_3 vanishes
+# identically (the Wigner 3j symbol (3 3 3; m1 m2 m3) is antisymmetric, so
+# every odd-l W_l is 0 for every shape; the paper's "W_3 = 0 because the
+# tetrahedron is self-dual" is not the reason). The lowest non-zero one is
+# W_4 = +0.1593: the octahedron's, since the tetrahedral group's one l = 4
+# invariant is the cubic one.
+#
+# Run: `.venv/bin/python demos/tetrahedron.py` (full size), `--small` (or
+# `FEM_SHELLS_DEMO_SMALL=1`): coarse, deflated to V/V0 = 0.95 only, the
+# size the test suite runs. Output in `results/demos/tetrahedron/` or
+# `$FEM_SHELLS_DEMO_OUT`.
+
+# +
+import os
+import sys
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fem_shells.demo import platonic_demo  # noqa: E402
+
+small = "--small" in sys.argv or os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
+out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "tetrahedron"))
+# -
+
+# ## The scene
+# `scenes/tetrahedron.toml`: the tetrahedral layout (core a = 0.15 R),
+# outward branch, γ = 188, volume control, `[analysis.path]` until
+# V/V0 = 0.8. The small run coarsens mesh and cores and stops at 0.95.
+
+SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
+         "analysis.path.until_volume_ratio=0.95", "analysis.path.ds=0.05", "analysis.path.ds_max=0.05"]
+overrides = SMALL if small else []
+
+# ## The run
+# `platonic_demo` does what `fem-shells run` does with this scene, keeping
+# every converged state in memory: mesh refined at the cores (the defects
+# are mesh nodes), ω from the P2 Poisson problem Δ_S ω = 1/R² − Σ s_k ρ_a,
+# the metric ramped in at p = 0 (ω → tω, seeded on the scene's branch),
+# then the loop by pseudo-arclength continuation; where the branch loses
+# stability (MUMPS inertia) the critical point is located and the shell
+# jumps to the stable state of lower enthalpy at that pressure.
+
+t0 = time.perf_counter()
+demo = platonic_demo(ROOT / "scenes" / "tetrahedron.toml", "tetrahedron", out, overrides=overrides,
+                     small=small)
+wall = time.perf_counter() - t0
+
+# ## What it shows
+# The final W_4 beside the tetrahedron's +0.1593, and Q_3 the largest Q_l.
+
+if MPI.COMM_WORLD.rank == 0:
+    print(f"wall time {wall:.0f} s")

@@ -1,0 +1,120 @@
+"""A shell's loading–unloading loop (or deflation path), with every state kept to look at.
+
+:func:`trace_loop` runs the scene's ``[analysis.cycle]`` (pressure control: load to p_max,
+unload to 0, jumping where the branch loses stability; :func:`fem_shells.analyses.cycle.run_cycle`)
+or, without one, its ``[analysis.path]`` (pseudo-arclength under the scene's load control, e.g.
+a deflation to ``until_volume_ratio``).  Unlike ``fem-shells run``, which writes the path to
+disk, it keeps in memory, for every converged point, the record of the path (p, V/V0,
+energies, stability), the shape spectrum Q_l and W_l (surface estimator), and a copy of the
+state, so that a demo can render the shell at any numbered state afterwards
+(:meth:`Loop.restore`).  Serial or parallel (each rank keeps its own part of the state).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fem_shells.analyses.cycle import run_cycle
+from fem_shells.analyses.path import PathTracer, critical_direction
+from fem_shells.solvers.errors import SolverError
+
+
+@dataclass
+class Loop:
+    """points: one dict per converged point (the path record + "Q", "W" lists, "leg");
+    states: the model's state array at each point; jumps / critical: the cycle's jumps,
+    the path's critical points; summary: run_cycle's or PathTracer's summary."""
+    model: object
+    points: list = field(default_factory=list)
+    states: list = field(default_factory=list)
+    jumps: list = field(default_factory=list)
+    critical: list = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+
+    def restore(self, index: int) -> None:
+        """Put the model in the state of point ``index`` (pressure included)."""
+        self.model.state.x.array[:] = self.states[index]
+        self.model.state.x.scatter_forward()
+        self.model.pressure.value = self.points[index]["pressure"]
+
+
+def _spectrum(model, lmax):
+    from fem_shells.run import model_shape_arrays
+    from fem_shells.shapes.spectroscopy import spectrum_of_mesh
+
+    pts, cells, disp = model_shape_arrays(model)
+    sp = spectrum_of_mesh(pts, cells, disp, lmax=lmax) if model.comm.rank == 0 else None
+    return model.comm.bcast(sp, root=0)
+
+
+def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int = 12, log=None) -> Loop:
+    """Trace the loop of ``model`` (at its p = 0 equilibrium, the rest metric ramped in) as
+    ``scene`` asks; ``on_point(record)`` after every converged point (a progress bar);
+    path/cycle CSV rows and checkpoints go to ``out``.  Returns the :class:`Loop`."""
+    loop = Loop(model)
+    pc = scene.derived()["p_c_classical"]
+
+    def keep(rec, leg=0):
+        sp = _spectrum(model, lmax)
+        rec = dict(rec, Q=list(sp["Q"]), W=list(sp["W"]), leg=leg)
+        loop.points.append(rec)
+        loop.states.append(model.state.x.array.copy())
+        if on_point:
+            on_point(rec)
+
+    if scene.asks("cycle"):
+        c = scene["analysis.cycle"]
+        ds = (c["p_step"] or 0.05 * pc) / pc
+        settings = {"ds": ds, "ds_min": 1e-6 * ds, "ds_max": ds, "target_iterations": 4,
+                    "max_steps": c["max_steps"], "until_pressure": 0.0, "until_volume_ratio": 0.0,
+                    "direction": "increasing", "switch": False, "switch_ds": ds, "locate_tol": 1e-3 * ds}
+        tracer = PathTracer(model, settings, out, control="pressure", pressure_scale=pc,
+                            petsc_options=petsc_options, xdmf=False, log=log, name="cycle")
+        tracer._resumed = False
+        tracer._write_csv([], "w")
+        leg_now = [0]
+        tracer.progress = lambda rec: keep(rec, leg_now[0])
+
+        def emit(pt, leg):
+            leg_now[0] = tracer.branch = leg
+            tracer._emit(pt)
+
+        def on_critical(entry, state, tangent):
+            if entry["type"] == "fold":
+                return [tangent]
+            _, vecs = tracer.cont.critical_modes(state, 1)
+            modes = [(v, tracer.problem.displacement_of(v)) for v in vecs]
+            entry["l"] = int(np.argmax(tracer.projector.power(modes[0][1])[0][1:]) + 1)
+            return [critical_direction(modes, tracer.projector)]
+
+        def on_jump(entry, before):
+            entry["index_before"] = len(loop.points) - 1     # the last point traced before the jump
+            entry["index_after"] = len(loop.points)          # the landing state, emitted next
+
+        try:
+            res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
+                            on_critical=on_critical, on_jump=on_jump, max_steps=c["max_steps"],
+                            locate_tol=settings["locate_tol"], petsc_options=petsc_options,
+                            admissible=lambda v: v > 0)
+        finally:
+            tracer.destroy()
+        for j in res["jumps"]:
+            j["pressure_ratio"] = j["pressure"] / pc
+        loop.jumps, loop.summary = res["jumps"], res
+        return loop
+
+    if not scene.asks("path"):
+        raise ValueError("trace_loop: the scene has neither [analysis.cycle] nor [analysis.path]")
+    tracer = PathTracer(model, scene["analysis.path"], out, control=scene["load"]["control"], pressure_scale=pc,
+                        petsc_options=petsc_options, xdmf=False, log=log, progress=keep)
+    try:
+        loop.summary = tracer.run()
+    except SolverError:
+        if not loop.points:
+            raise
+        loop.summary = dict(tracer.summary(), stop="solver failure (points so far kept)")
+    finally:
+        tracer.destroy()
+    loop.critical = tracer.critical
+    return loop

@@ -1,0 +1,168 @@
+"""The Platonic demos' driver: a defected shell through its loop, with pictures and a summary.
+
+:func:`platonic_demo` does what ``fem-shells run`` does with a defected scene (mesh, rest
+metric ω, metric ramp, then ``[analysis.cycle]`` or ``[analysis.path]``) but keeps every
+converged state (:func:`fem_shells.analyses.loop.trace_loop`) to render the shell at numbered
+states afterwards; it prints a short summary and writes into ``out``:
+
+* ``loop.png``: P–V loop with numbered states and jumps, Q_l and |W_l| along the loop;
+* ``states.png``: the shell at the numbered states coloured by the stretching and by the
+  bending energy density (log scale; serial runs only: the render needs the whole mesh);
+* ``summary.json``: jumps (p/p_c), the numbered states, the final W_l beside the ideal
+  solid's and the fingerprint (W at the lowest even l where the solid's Q_l is non-zero).
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+#: the ideal solid's Q_l below this is a zero of its symmetry (the fingerprint l is the first above)
+SOLID_Q_ZERO = 1e-3
+
+
+def fingerprint_l(solid: str, lmax: int = 12) -> int:
+    """The lowest even l > 0 at which ``solid``'s Q_l does not vanish (6 for the icosahedral
+    solids, 4 for the octahedral and tetrahedral ones; W_l of odd l vanishes identically)."""
+    from fem_shells.shapes.platonic import solid_spectrum
+
+    q = solid_spectrum(solid, "surface", lmax=lmax)["Q"]
+    return min(l for l in range(2, lmax + 1, 2) if q[l] > SOLID_Q_ZERO)
+
+
+def numbered_states(points, jumps, count: int = 8) -> list:
+    """Indices of up to ``count`` states to look at: the first and last points, the last
+    point before and the first after every jump, the highest pressure, the rest spread
+    evenly along the loop."""
+    n = len(points)
+    keep = {0, n - 1, int(np.argmax([p["pressure"] for p in points]))}
+    for j in jumps:
+        keep |= {j["index_before"], min(j["index_after"], n - 1)}
+    for i in np.linspace(0, n - 1, count).round().astype(int):
+        if len(keep) >= count:
+            break
+        if all(abs(int(i) - k) > max(n // (2 * count), 1) for k in keep):
+            keep.add(int(i))
+    return sorted(keep)[:max(count, len(keep))]
+
+
+def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False, states: int | None = None,
+                  comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+    """Run the defected ``scene_path`` through its loop; compare the final shape with ``solid``.
+
+    Returns the summary dict (also written to ``out/summary.json``)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from fem_shells import io
+    from fem_shells.analyses.defects import branch_indicator, ramp_rest_metric
+    from fem_shells.analyses.equilibrium import energy_densities
+    from fem_shells.analyses.loop import trace_loop
+    from fem_shells.io.plots import plot_loop, render_states
+    from fem_shells.run import build_model
+    from fem_shells.scene import load_scene
+    from fem_shells.shapes.platonic import solid_spectrum
+
+    out = Path(out)
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    comm.barrier()
+    log = io.setup_logging(out / "log.txt" if comm.rank == 0 else None, comm)
+    scene = load_scene(scene_path, overrides)
+    derived = scene.derived()
+    pc = derived["p_c_classical"]
+    say = print if comm.rank == 0 else (lambda *a, **k: None)
+    say(f"{solid} shell: γ = {derived['fvk']:.4g}, h/R = {derived['aspect_ratio']:.3g}, "
+        f"R/a = {derived['lattice_ratio']:.3g}, p_c = 4√(κY)/R² = {pc:.4g}")
+    t0 = time.perf_counter()
+    columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn())
+    with Progress(*columns, disable=comm.rank != 0, transient=True) as bar:
+        task = bar.add_task("mesh and rest metric ω", total=None)
+        model = build_model(scene, comm)
+        disclinations = scene.disclinations()
+        d = scene["defects"]
+
+        def ramp_progress(record):
+            if record.get("converged"):
+                bar.update(task, total=1.0, completed=record["parameter"],
+                           description=f"rest metric ramp, t = {record['parameter']:.3g}")
+
+        ramp = ramp_rest_metric(model, disclinations, d["ramp_steps"], d["branch"], d["seed_amplitude"],
+                                progress=ramp_progress)
+    cells = comm.allreduce(model.mesh.topology.index_map(2).size_local)
+    say(f"mesh {cells} cells; rest metric ramped in {len(ramp.steps)} steps "
+        f"({ramp.newton_iterations} Newton iterations), {time.perf_counter() - t0:.0f} s")
+
+    t1 = time.perf_counter()
+    expected = scene["analysis.cycle"]["max_steps"] if scene.asks("cycle") else scene["analysis.path"]["max_steps"]
+    with Progress(*columns, disable=comm.rank != 0, transient=True) as bar:
+        task = bar.add_task("loop", total=None)
+
+        def on_point(rec):
+            leg = ("unloading" if rec["leg"] else "loading") if scene.asks("cycle") else "path"
+            bar.update(task, advance=1, description=f"{leg}: p/p_c = {rec['pressure_ratio']:+.3f}, "
+                       f"V/V0 = {rec['volume_ratio']:.4f}, W_{lw} = {_fmt(rec['W'][lw])}")
+
+        lw = fingerprint_l(solid)
+        loop = trace_loop(model, scene, out, on_point=on_point, log=log)
+    say(f"loop: {len(loop.points)} points in {time.perf_counter() - t1:.0f} s (of at most {expected})")
+
+    ideal = solid_spectrum(solid, "surface", lmax=12)
+    final = loop.points[-1]
+    numbered = numbered_states(loop.points, loop.jumps, states or (3 if small else 8))
+    jumps = [{"type": j["type"], "leg": "loading" if j["leg"] == 0 else "unloading",
+              "pressure_ratio": j["pressure"] / pc, "volume_ratio_before": j["volume_ratio_before"],
+              "volume_ratio_after": j["volume_ratio_after"], "l": j.get("l")} for j in loop.jumps]
+    summary = {"solid": solid, "parameters": {k: derived[k] for k in ("fvk", "aspect_ratio", "lattice_ratio",
+                                                                      "p_c_classical")},
+               "cells": cells, "points": len(loop.points), "jumps": jumps,
+               "branch_radial_excess": branch_indicator(model, disclinations),
+               "numbered": [{"n": n, "index": i, "pressure_ratio": loop.points[i]["pressure_ratio"],
+                             "volume_ratio": loop.points[i]["volume_ratio"], "stable": loop.points[i]["stable"],
+                             f"W{lw}": loop.points[i]["W"][lw]} for n, i in enumerate(numbered, 1)],
+               "final": {"pressure_ratio": final["pressure_ratio"], "volume_ratio": final["volume_ratio"],
+                         "Q": final["Q"], "W": final["W"]},
+               "ideal": {"Q": list(ideal["Q"]), "W": list(ideal["W"])},
+               "fingerprint": {"l": lw, "W": final["W"][lw], "ideal": ideal["W"][lw],
+                               "ratio": (final["W"][lw] / ideal["W"][lw]) if final["W"][lw] is not None else None},
+               "wall_seconds": {"setup_and_ramp": t1 - t0, "loop": time.perf_counter() - t1}}
+
+    if comm.rank == 0:
+        plot_loop(loop.points, numbered, out / "loop.png", pc,
+                  jumps=[(j["pressure"], j["volume_ratio_before"], j["volume_ratio_after"]) for j in loop.jumps],
+                  title=f"{solid} shell, γ = {derived['fvk']:.4g}, R/a = {derived['lattice_ratio']:.3g}")
+    if comm.size == 1:
+        panels = []
+        for n, i in enumerate(numbered, 1):
+            loop.restore(i)
+            rho = energy_densities(model)
+            u = model.displacement()
+            p = loop.points[i]
+            panels.append((f"({n}) p/p_c = {p['pressure_ratio']:.2f}, V/V0 = {p['volume_ratio']:.3f}", u,
+                           {"stretching": rho["stretching"], "bending": rho["bending"]}))
+        render_states(panels, out / "states.png", title=f"{solid} shell: energy density per reference area")
+        loop.restore(len(loop.points) - 1)
+    io.write_json_atomic(out / "summary.json", summary, comm)
+
+    for j in jumps:
+        say(f"jump ({j['leg']}, {j['type']}{', l = ' + str(j['l']) if j['l'] else ''}): "
+            f"p = {j['pressure_ratio']:.4f} p_c, V/V0 {j['volume_ratio_before']:.4f} -> {j['volume_ratio_after']:.4f}")
+    if not jumps:
+        say("no jump along this loop")
+    say(f"final state: p/p_c = {final['pressure_ratio']:.4f}, V/V0 = {final['volume_ratio']:.4f}")
+    say("       l " + "".join(f"{l:>9d}" for l in range(2, 13)))
+    say("shell W_l" + "".join(f"{_fmt(final['W'][l]):>9}" for l in range(2, 13)))
+    say(f"{solid[:9]:>9}" + "".join(f"{_fmt(ideal['W'][l]):>9}" for l in range(2, 13)))
+    fp = summary["fingerprint"]
+    say(f"fingerprint: W_{lw} = {_fmt(fp['W'])}, {solid} {fp['ideal']:+.4f}"
+        + (f" (ratio {fp['ratio']:.3f})" if fp["ratio"] is not None else ""))
+    say(f"wrote {out / 'loop.png'}" + (f", {out / 'states.png'}" if comm.size == 1 else "")
+        + f" and {out / 'summary.json'}")
+    return summary
+
+
+def _fmt(w) -> str:
+    return "undef." if w is None or (isinstance(w, float) and math.isnan(w)) else f"{w:+.4f}"
+
