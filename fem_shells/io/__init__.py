@@ -207,12 +207,28 @@ def write_fields(path: str | Path, mesh, functions, comm: MPI.Comm = MPI.COMM_WO
     return written
 
 
+def quiet_jit_logging() -> None:
+    """No compiler command lines on a cold JIT cache unless FEM_SHELLS_JIT_LOG=1.
+
+    ffcx puts a stderr handler on the root logger (``logging.basicConfig()`` at import) and
+    cffi's build sets the root level to INFO (distutils' ``set_verbosity(1)``) for every
+    compile, so each gcc command line reached the console; the root handlers' own level
+    (which nothing resets) is raised to WARNING instead."""
+    root = logging.getLogger()
+    if not root.handlers:
+        logging.basicConfig()             # the handler ffcx would add, made here (ffcx's call is then a no-op)
+    if os.environ.get("FEM_SHELLS_JIT_LOG") != "1":
+        for handler in root.handlers:
+            handler.setLevel(logging.WARNING)
+
+
 def setup_logging(log_file: str | Path | None, comm: MPI.Comm = MPI.COMM_WORLD) -> logging.Logger:
     """The ``fem_shells`` logger: console (rich) and ``log_file`` on rank 0, silent elsewhere."""
     logger = logging.getLogger("fem_shells")
     logger.handlers.clear()
     logger.propagate = False
     logging.getLogger().setLevel(logging.WARNING)  # quiet ffcx's JIT chatter on the root logger
+    quiet_jit_logging()
     if comm.rank != 0:
         logger.addHandler(logging.NullHandler())
         return logger
