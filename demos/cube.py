@@ -1,12 +1,15 @@
-# # The cubic shell: the octahedron's dual from the same six defects
+# # The cubic shell: the octahedron's dual, from the cube's own cone set
 #
 # The paper's cube shell carries the six four-fold disclinations (charge +2,
 # deficit 2π/3) of its octahedron shell on a (P,P) instead of a (P,0)
-# lattice. An isotropic continuum has no lattice orientation; what stands in
-# for it here is the branch: the same six cone points of the rest metric
-# pushed *inward* (dimples at the octahedron's vertices = the cube's face
-# centres). The cube's own cone set (8 × π/2 at its vertices, `layout =
-# "cube_cones"`) is the other stand-in, compared in docs/results.md.
+# lattice. An isotropic continuum has no lattice orientation, so the same six
+# cone points give the same rest metric and the same octahedron. Two
+# stand-ins were tried (docs/results.md): the six defects seeded *inward*
+# (dimples at the cube's face centres) — here they turn outward again during
+# the metric ramp and the shell is an octahedron (W_4 = +0.1593) — and the
+# cube's own cone set, eight cone points of deficit π/2 at its vertices
+# (`layout = "cube_cones"`; not a lattice defect, Σ s = 4π still). The
+# second gives the cube, and this demo runs it.
 #
 # The demo: γ = 188, the sphere's rest curvature, a loading–unloading cycle,
 # the P–V loop with numbered states, Q_l and |W_l| along it, renders
@@ -37,8 +40,8 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "c
 # -
 
 # ## The scene
-# `scenes/cube.toml`: the octahedral layout (core a = 0.15 R) with
-# `branch = "inward"`, γ = 188, a cycle to 1.2 p_c. The small run coarsens
+# `scenes/cube.toml`: the `cube_cones` layout (core a = 0.15 R), outward
+# branch, γ = 188, a cycle to 1.2 p_c. The small run coarsens
 # mesh and cores and loads to 0.3 p_c only.
 
 SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
@@ -61,7 +64,7 @@ wall = time.perf_counter() - t0
 
 # ## What it shows
 # The final W_4 beside the cube's −0.1593: a negative W_4 is the cube, a
-# positive one the octahedron (the defects went outward after all).
+# positive one the octahedron.
 
 if MPI.COMM_WORLD.rank == 0:
     print(f"wall time {wall:.0f} s")

@@ -1,15 +1,17 @@
-# # The dodecahedral shell: the icosahedron's dual from the same twelve defects
+# # The dodecahedral shell: the icosahedron's dual, from its own cone set
 #
 # The paper's dodecahedron shell has the same twelve five-fold disclinations
 # as its icosahedron shell; only the lattice differs, (P,P) instead of
 # (P,0): the lattice lines run between the defects differently, and the
 # shell facets into the dual solid. An isotropic continuum has no lattice
-# lines, so it cannot see that difference. What stands in for it here is
-# the side to which the defects buckle: the same twelve cone points of the
-# rest metric (deficit π/3 each) pushed *inward* (dimples at the icosahedron's
-# vertices = the dodecahedron's face centres) instead of outward. The other
-# stand-in, the dodecahedron's own cone set (20 × π/5 at its vertices,
-# `layout = "dodecahedron_cones"`), is compared in docs/results.md.
+# lines: the same twelve cone points (deficit π/3) give the same rest metric
+# and the icosahedron. Two stand-ins were tried (docs/results.md): the twelve
+# defects seeded *inward* (dimples at the dodecahedron's face centres) — here
+# they turn outward again during the metric ramp and the shell is an
+# icosahedron (W_6 = −0.1698) — and the dodecahedron's own cone set, twenty
+# cone points of deficit π/5 at its vertices (`layout =
+# "dodecahedron_cones"`; no triangular lattice has such a defect, but
+# Σ s = 4π still). The second gives the dodecahedron; this demo runs it.
 #
 # As in demos/icosahedron.py (γ = 188, the sphere's rest curvature): the
 # shell through a loading–unloading cycle, the P–V loop with numbered states,
@@ -42,12 +44,12 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "d
 # -
 
 # ## The scene
-# `scenes/dodecahedron.toml`: the icosahedral layout (core a = 0.1 R) with
-# `branch = "inward"` (the ramp's seed is a dimple at every defect), γ = 188,
-# a cycle to 1.2 p_c. The small run coarsens mesh and cores and loads to
+# `scenes/dodecahedron.toml`: the `dodecahedron_cones` layout (core
+# a = 0.1 R, a third of the 0.73 rad between neighbouring vertices), outward
+# branch, γ = 188, a cycle to 1.2 p_c. The small run coarsens mesh and cores and loads to
 # 0.3 p_c only.
 
-SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
+SMALL = ["mesh.size=0.5", "defects.core=0.24", "mesh.core_size=0.2", "defects.ramp_steps=3",
          "analysis.cycle.p_max=16.5", "analysis.cycle.p_step=5.5"]     # p_c = 54.8: to 0.3 p_c
 overrides = SMALL if small else []
 
@@ -67,8 +69,8 @@ wall = time.perf_counter() - t0
 
 # ## What it shows
 # The summary lists the jumps and the final W_l beside the dodecahedron's;
-# a positive W_6 near +0.1698 is the dodecahedron, a negative one would be
-# the icosahedron (the defects went outward after all).
+# a positive W_6 near +0.1698 is the dodecahedron, a negative one the
+# icosahedron.
 
 if MPI.COMM_WORLD.rank == 0:
     print(f"wall time {wall:.0f} s")

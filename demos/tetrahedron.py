@@ -17,7 +17,7 @@
 # invariant is the cubic one.
 #
 # Run: `.venv/bin/python demos/tetrahedron.py` (full size), `--small` (or
-# `FEM_SHELLS_DEMO_SMALL=1`): coarse, deflated to V/V0 = 0.95 only, the
+# `FEM_SHELLS_DEMO_SMALL=1`): coarse, four deflation steps only, the
 # size the test suite runs. Output in `results/demos/tetrahedron/` or
 # `$FEM_SHELLS_DEMO_OUT`.
 
@@ -41,10 +41,13 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "t
 # ## The scene
 # `scenes/tetrahedron.toml`: the tetrahedral layout (core a = 0.15 R),
 # outward branch, γ = 188, volume control, `[analysis.path]` until
-# V/V0 = 0.8. The small run coarsens mesh and cores and stops at 0.95.
+# V/V0 = 0.8. V0 is the reference sphere's volume: the faceted shell at
+# p = 0 already encloses less (a tetrahedron of the sphere's area holds half
+# its volume; this shell, rounded by bending, about 0.89 V0 on the coarse
+# mesh). The small run coarsens mesh and cores and takes four steps.
 
 SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
-         "analysis.path.until_volume_ratio=0.95", "analysis.path.ds=0.05", "analysis.path.ds_max=0.05"]
+         "analysis.path.max_steps=4", "analysis.path.ds=0.05", "analysis.path.ds_max=0.05"]
 overrides = SMALL if small else []
 
 # ## The run

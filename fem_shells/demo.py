@@ -96,7 +96,6 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
         f"({ramp.newton_iterations} Newton iterations), {time.perf_counter() - t0:.0f} s")
 
     t1 = time.perf_counter()
-    expected = scene["analysis.cycle"]["max_steps"] if scene.asks("cycle") else scene["analysis.path"]["max_steps"]
     with Progress(*columns, disable=comm.rank != 0, transient=True) as bar:
         task = bar.add_task("loop", total=None)
 
@@ -107,7 +106,7 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
 
         lw = fingerprint_l(solid)
         loop = trace_loop(model, scene, out, on_point=on_point, log=log)
-    say(f"loop: {len(loop.points)} points in {time.perf_counter() - t1:.0f} s (of at most {expected})")
+    say(f"loop: {len(loop.points)} points in {time.perf_counter() - t1:.0f} s")
 
     ideal = solid_spectrum(solid, "surface", lmax=12)
     final = loop.points[-1]

@@ -172,8 +172,10 @@ def render_states(panels, filename: str | Path, title: str = "", window=(360, 38
     where the energy concentrates, light up).
     """
     import pyvista
+    from vtkmodules.vtkCommonCore import vtkLogger
 
     pyvista.OFF_SCREEN = True
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_OFF)   # "bad X server connection": off screen is meant
     labels = list(panels[0][2])
     ncol, nrow = len(panels), len(labels)
     plotter = pyvista.Plotter(shape=(nrow, ncol), off_screen=True,
@@ -191,8 +193,8 @@ def render_states(panels, filename: str | Path, title: str = "", window=(360, 38
             plotter.add_mesh(grid.extract_surface(algorithm="dataset_surface", nonlinear_subdivision=2),
                              scalars=label, cmap="inferno", clim=(lo, hi), smooth_shading=False,
                              show_scalar_bar=False)
-            plotter.add_text(caption if r == 0 else f"{label}: log10 from {lo:.1f} to {hi:.1f}" if k == 0 else label,
-                             font_size=10, position="upper_edge")
+            scale = f"{label}, log10 {lo:.1f} to {hi:.1f}" if k == 0 else label
+            plotter.add_text(f"{caption}\n{scale}" if r == 0 else scale, font_size=8, position="upper_edge")
             plotter.view_isometric()
     if title:
         plotter.subplot(nrow - 1, 0)
