@@ -9,12 +9,16 @@
 # by the stretching and the bending energy density, and the final W_l beside
 # the ideal tetrahedron's.
 #
-# Fingerprint: Q_3 is the tetrahedron's largest harmonic, but W_3 vanishes
-# identically (the Wigner 3j symbol (3 3 3; m1 m2 m3) is antisymmetric, so
-# every odd-l W_l is 0 for every shape; the paper's "W_3 = 0 because the
-# tetrahedron is self-dual" is not the reason). The lowest non-zero one is
-# W_4 = +0.1593: the octahedron's, since the tetrahedral group's one l = 4
-# invariant is the cubic one.
+# Fingerprint: Q_3 is the tetrahedron's largest harmonic — the only class
+# with odd l — but W_3 vanishes identically (the Wigner 3j symbol
+# (3 3 3; m1 m2 m3) is antisymmetric, so every odd-l W_l is 0 for every
+# shape; the paper's "W_3 = 0 because the tetrahedron is self-dual" is not
+# the reason). The lowest non-zero one is W_4, |W_4| = 0.1593: the
+# tetrahedral group's one l = 4 invariant is the cubic one. Its *sign* is no
+# class mark here: x → −x turns a tetrahedron into its dual and leaves every
+# even-l coefficient as it is, so both signs are tetrahedral. It tells the
+# flat-faced polyhedron (+0.1593) from a sphere with four bumps at its
+# vertices (−0.1593, the cube's sign), and the faceted shell is the second.
 #
 # Run: `.venv/bin/python demos/tetrahedron.py` (full size), `--small` (or
 # `FEM_SHELLS_DEMO_SMALL=1`): coarse, four deflation steps only, the
@@ -65,7 +69,9 @@ demo = platonic_demo(ROOT / "scenes" / "tetrahedron.toml", "tetrahedron", out, o
 wall = time.perf_counter() - t0
 
 # ## What it shows
-# The final W_4 beside the tetrahedron's +0.1593, and Q_3 the largest Q_l.
+# The final W_4 beside the tetrahedron's +0.1593 (equal in size, opposite in
+# sign: the shell is a sphere with four cones, not the flat-faced solid), and
+# Q_3 the largest Q_l.
 
 if MPI.COMM_WORLD.rank == 0:
     print(f"wall time {wall:.0f} s")

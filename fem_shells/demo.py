@@ -20,8 +20,9 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-#: the ideal solid's Q_l below this is a zero of its symmetry (the fingerprint l is the first above)
-SOLID_Q_ZERO = 1e-3
+#: the ideal solid's Q_l below this is a zero of its symmetry (round-off: 1e-16; the fingerprint l
+#: is the first above; the tetrahedron's smallest non-zero even one is Q_4 = 8e-4)
+SOLID_Q_ZERO = 1e-8
 
 
 def fingerprint_l(solid: str, lmax: int = 12) -> int:
