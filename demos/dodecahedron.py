@@ -1,0 +1,76 @@
+# # The dodecahedral shell: the icosahedron's dual, from its own cone set
+#
+# The paper's dodecahedron shell has the same twelve five-fold disclinations
+# as its icosahedron shell; only the lattice differs, (P,P) instead of
+# (P,0): the lattice lines run between the defects differently, and the
+# shell facets into the dual solid. An isotropic continuum has no lattice
+# lines: the same twelve cone points (deficit π/3) give the same rest metric
+# and the icosahedron. Two stand-ins were tried (docs/results.md): the twelve
+# defects seeded *inward* (dimples at the dodecahedron's face centres) — here
+# they turn outward again during the metric ramp and the shell is an
+# icosahedron (W_6 = −0.1698) — and the dodecahedron's own cone set, twenty
+# cone points of deficit π/5 at its vertices (`layout =
+# "dodecahedron_cones"`; no triangular lattice has such a defect, but
+# Σ s = 4π still). The second gives the dodecahedron; this demo runs it.
+#
+# As in demos/icosahedron.py (γ = 188, the sphere's rest curvature): the
+# shell through a loading–unloading cycle, the P–V loop with numbered states,
+# Q_l and |W_l| along it, renders coloured by the stretching and the bending
+# energy density, and the final W_l beside the ideal dodecahedron's. Its
+# fingerprint: W_6 = +0.1698, the icosahedron's magnitude with the opposite
+# sign (the two solids share their symmetry group; the sign of the one l = 6
+# invariant says which of them the shape is).
+#
+# Run: `.venv/bin/python demos/dodecahedron.py` (full size; tens of minutes),
+# `--small` (or `FEM_SHELLS_DEMO_SMALL=1`): a coarse shell loaded to 0.3 p_c
+# only, the size the test suite runs. Pictures and a summary go to
+# `results/demos/dodecahedron/` or `$FEM_SHELLS_DEMO_OUT`.
+
+# +
+import os
+import sys
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fem_shells.demo import platonic_demo  # noqa: E402
+
+small = "--small" in sys.argv or os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
+out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "dodecahedron"))
+# -
+
+# ## The scene
+# `scenes/dodecahedron.toml`: the `dodecahedron_cones` layout (core
+# a = 0.1 R, a third of the 0.73 rad between neighbouring vertices), outward
+# branch, γ = 188, a cycle to 1.2 p_c. The small run coarsens mesh and cores and loads to
+# 0.3 p_c only.
+
+SMALL = ["mesh.size=0.5", "defects.core=0.24", "mesh.core_size=0.2", "defects.ramp_steps=3",
+         "analysis.cycle.p_max=16.5", "analysis.cycle.p_step=5.5"]     # p_c = 54.8: to 0.3 p_c
+overrides = SMALL if small else []
+
+# ## The run
+# `platonic_demo` does what `fem-shells run` does with this scene, keeping
+# every converged state in memory: mesh refined at the cores (the defects
+# are mesh nodes), ω from the P2 Poisson problem Δ_S ω = 1/R² − Σ s_k ρ_a,
+# the metric ramped in at p = 0 (ω → tω, seeded on the scene's branch),
+# then the loop by pseudo-arclength continuation; where the branch loses
+# stability (MUMPS inertia) the critical point is located and the shell
+# jumps to the stable state of lower enthalpy at that pressure.
+
+t0 = time.perf_counter()
+demo = platonic_demo(ROOT / "scenes" / "dodecahedron.toml", "dodecahedron", out, overrides=overrides,
+                     small=small)
+wall = time.perf_counter() - t0
+
+# ## What it shows
+# The summary lists the jumps and the final W_l beside the dodecahedron's;
+# a positive W_6 near +0.1698 is the dodecahedron, a negative one the
+# icosahedron.
+
+if MPI.COMM_WORLD.rank == 0:
+    print(f"wall time {wall:.0f} s")
