@@ -371,8 +371,8 @@ class ArcLengthContinuation:
         """(neg, zero, pos) of J by MUMPS LDLᵀ at the current state.
 
         The LDLᵀ solver is kept from point to point: J's sparsity pattern never changes,
-        so PETSc refactors numerically and MUMPS's symbolic analysis (ordering, about
-        half of a first LDLᵀ of the shell tangent, docs/benchmarks.md) is done once.
+        so PETSc refactors numerically and MUMPS's symbolic analysis (ordering; up to a
+        quarter of a first LDLᵀ of the shell tangent, docs/benchmarks.md) is done once.
         ``assemble=False``: J is already the tangent at this state (just assembled by
         ``_tangent``), so neither it nor the bordering's LU of it is redone."""
         if not assemble:
