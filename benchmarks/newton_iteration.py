@@ -186,7 +186,7 @@ def table(results, args, t_total, versions):
              f"--gamma {args.gamma:g}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
              f"{platform.node()} {platform.machine()}, 2 cores shared with ~6 other jobs (load {versions['load']}), so "
              "compare ratios within one run; "
-             f"{versions['stack']}; total {t_total:.0f} s). Stress-free sphere γ = {args.gamma:g}, P2 geometry, "
+             f"{versions['stack']}" + ("" if args.from_json else f"; total {t_total:.0f} s") + f"). Stress-free sphere γ = {args.gamma:g}, P2 geometry, "
              "P2 × HHJ1, quadrature 4, MUMPS LU. Newton: pressure control 0.4 → 0.5 p_c from an equilibrium; "
              "times are the maximum over ranks; share = fraction of the Newton solve's wall time."
              + (" The workers ran by hand (`--worker --json`, the 1- and 2-rank runs partly at the same time) "
@@ -302,6 +302,8 @@ def main():
     from petsc4py import PETSc
     versions = {"stack": f"dolfinx {dolfinx.__version__}, PETSc {'.'.join(map(str, PETSc.Sys.getVersion()))} + MUMPS, "
                          "OpenMPI", "load": f"{load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end"}
+    if args.from_json:
+        versions["load"] = f"{load:.1f} when rendered"
     lines = table(results, args, time.perf_counter() - t0, versions)
     print("\n".join(lines))
     Path(ROOT / "docs" / "newton_iteration.json").write_text(json.dumps(results, indent=1))
