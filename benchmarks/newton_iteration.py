@@ -260,8 +260,8 @@ def table(results, args, t_total, versions):
         n_max = n1 * ((target - base) / (c * m1)) ** (1.0 / a) if c > 0 else float("nan")
         lines += ["", f"Memory growth (serial, {n0} → {n1} dofs): MUMPS MB ∝ dofs^{a:.2f}; peak RSS = "
                   f"{base:.0f} MB + {c:.2f} × MUMPS MB. Extrapolated, 24 GB of RSS is reached at ≈ {n_max:.2g} dofs "
-                  "(one LU factor held; the path's solver holds one at a time, the inertia's LDLᵀ is built and "
-                  "freed)."]
+                  "(Newton: one LU factor held; a path holds the bordering's LU and the kept LDLᵀ of its "
+                  "stability check, about half an LU more: ≈ 0.8 of that size)."]
     return lines
 
 
