@@ -261,7 +261,7 @@ def table(results, args, t_total, versions):
         lines += ["", f"Memory growth (serial, {n0} → {n1} dofs): MUMPS MB ∝ dofs^{a:.2f}; peak RSS = "
                   f"{base:.0f} MB + {c:.2f} × MUMPS MB. Extrapolated, 24 GB of RSS is reached at ≈ {n_max:.2g} dofs "
                   "(Newton: one LU factor held; a path holds the bordering's LU and the kept LDLᵀ of its "
-                  "stability check, about half an LU more: ≈ 0.8 of that size)."]
+                  "stability check, about half an LU more: ≈ 1.5^(−1/a) ≈ 0.7 of that size)."]
     return lines
 
 
