@@ -494,7 +494,7 @@ ONSETS = ("linearised", "path")
 
 
 def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: float = 1e-4,
-                   max_iterations: int = 10, petsc_options=None, progress=None, restore: bool = True,
+                   max_iterations: int = 12, petsc_options=None, progress=None, restore: bool = True,
                    **kw) -> BucklingResult:
     r"""The onset along the nonlinear path: re-linearise about the equilibrium at the current
     estimate of the critical pressure until the estimate stops moving.
