@@ -197,15 +197,17 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
         with stage("rest_metric"), _timed(timings, "rest_metric"):
             results["defects"]["ramp"] = _ramp(scene, model, disclinations, petsc_options, log)
         computed.append("rest_metric")
-        results["defects"]["branch"] = _branch(model, disclinations)
+        results["defects"]["branch"] = _branch(model, disclinations, scene["defects"]["branch"])
         results.flush()
     if scene.asks("equilibrium"):
         with stage("equilibrium"), _timed(timings, "equilibrium"):
             results["equilibrium"] = _equilibrium(scene, model, petsc_options, log)
         computed.append("equilibrium")
         if disclinations:
-            results["defects"]["branch"] = _branch(model, disclinations)
+            results["defects"]["branch"] = _branch(model, disclinations, scene["defects"]["branch"])
         results.flush()
+    if disclinations:
+        _check_branch(results, log)
     if scene.asks("path"):
         with stage("path"), _timed(timings, "path"):
             _path(scene, model, out, petsc_options, results, log, resume)
@@ -484,12 +486,24 @@ def _ramp(scene: Scene, model, disclinations, petsc_options, log) -> dict:
             "energy": energy}
 
 
-def _branch(model, disclinations) -> dict:
-    """Which way the defects went: the radial displacement at them minus its mean (> 0: outward)."""
-    from fem_shells.analyses.defects import branch_indicator
+def _branch(model, disclinations, requested: str = "none") -> dict:
+    """Which way the defects went: per site the radial displacement minus its mean (> 0: out).
+    ``side``: "outward"/"inward" when every site agrees, else "mixed"; ``requested``: the seed asked for."""
+    from fem_shells.analyses.defects import site_radial_excess
 
-    value = branch_indicator(model, disclinations)
-    return {"radial_excess": value, "side": "outward" if value > 0 else "inward"}
+    sites = site_radial_excess(model, disclinations)
+    side = "outward" if all(v > 0 for v in sites) else "inward" if all(v < 0 for v in sites) else "mixed"
+    return {"radial_excess": sum(sites) / len(sites), "site_radial_excess": sites, "side": side,
+            "requested": requested}
+
+
+def _check_branch(results, log) -> None:
+    """Warn when the run did not end on the branch its seed asked for."""
+    b = results["defects"]["branch"]
+    if b["requested"] != "none" and b["side"] != b["requested"]:
+        _warn(results, log, f"defects.branch = {b['requested']!r} asked for, the run ended {b['side']} "
+                            f"(site radial excess {', '.join(f'{v:.3g}' for v in b['site_radial_excess'])}); "
+                            "see docs/theory.md, Branches, for where the inward branch exists")
 
 
 def _buckling(scene: Scene, model, petsc_options):

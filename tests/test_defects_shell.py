@@ -18,7 +18,7 @@ import pytest
 import dolfinx
 
 from fem_shells.analyses import metric as am
-from fem_shells.analyses.defects import ramp_rest_metric
+from fem_shells.analyses.defects import ramp_rest_metric, seed_displacement
 from fem_shells.mesh import sphere_mesh
 from fem_shells.physics import metric as pm
 from fem_shells.physics.defects import layout_disclinations
@@ -81,7 +81,7 @@ def test_icosahedral_shell_is_round_at_gamma_20_and_an_icosahedron_at_gamma_5000
 def test_seed_is_radial_at_the_defects_and_the_indicator_reads_its_sign(branch, sign):
     """The seed ±εRψx̂ is ±εR x̂ at each defect, zero half-way to the next one; the branch
     indicator of a model displaced by it has its sign and magnitude εR(1 − mean ψ)."""
-    from fem_shells.analyses.defects import branch_indicator, seed_displacement, seed_radius
+    from fem_shells.analyses.defects import branch_indicator, seed_radius
 
     d = layout_disclinations("octahedral")
     eps, R = 0.01, 1.0
@@ -96,3 +96,28 @@ def test_seed_is_radial_at_the_defects_and_the_indicator_reads_its_sign(branch, 
     model.set_displacement(seed)
     value = branch_indicator(model, d)
     assert sign * value > 0.5 * eps and sign * value < eps
+
+
+def test_recorded_branch_needs_every_site_and_a_missed_branch_is_warned(tmp_path):
+    """results["defects"]["branch"]: "inward" only if every site is dimpled in (radial
+    displacement below the area mean), "mixed" otherwise; a run that asked for another
+    branch than it ended on gets a warning naming both."""
+    import logging
+
+    from fem_shells import io
+    from fem_shells.run import _branch, _check_branch
+
+    d = layout_disclinations("octahedral")
+    eps, R = 0.01, 1.0
+    mesh = sphere_mesh(R, 0.35, 2, refine_points=[x.position for x in d], core_size=0.1, node_points=True)
+    model = ShellModel(mesh, ShellParameters(bending_model="none"))
+    model.set_displacement(seed_displacement(d, R, -eps))
+    inward = _branch(model, d, "outward")
+    assert inward["side"] == "inward" and all(v < 0 for v in inward["site_radial_excess"])
+    results = io.Results(tmp_path / "results.json", defects={"branch": inward})
+    _check_branch(results, logging.getLogger("test"))
+    assert len(results.data["warnings"]) == 1 and "'outward' asked for, the run ended inward" in results["warnings"][0]
+    # one site pushed out, the other five in: neither branch
+    model.set_displacement(lambda x: seed_displacement(d[:1], R, 20 * eps)(x) + seed_displacement(d, R, -eps)(x))
+    mixed = _branch(model, d, "inward")
+    assert mixed["side"] == "mixed" and mixed["site_radial_excess"][0] > 0 > max(mixed["site_radial_excess"][1:])

@@ -14,9 +14,10 @@ b = 1 − cos(w/R), w = half the smallest defect distance), + for "outward",
 nudged state lies, which does not change the state while the symmetric
 (spherical) branch is the only one.
 
-The branch a state is on: ``branch_indicator`` = mean over the defects of
-the radial displacement u·x̂ at the defect node, minus its area mean
-(∫u·x̂ dA / ∫dA); > 0: outward.
+The branch a state is on: ``site_radial_excess`` = per defect the radial
+displacement u·x̂ at the defect node minus its area mean (∫u·x̂ dA / ∫dA),
+``branch_indicator`` its mean; > 0: outward. A state is on the inward branch
+only if every site is dimpled in (all excesses < 0).
 """
 from __future__ import annotations
 
@@ -63,8 +64,9 @@ def seed_displacement(disclinations, radius: float, amplitude: float):
     return shape
 
 
-def branch_indicator(model, disclinations) -> float:
-    """Radial displacement at the defect nodes minus its area mean (length; > 0: outward)."""
+def site_radial_excess(model, disclinations) -> list:
+    """Per defect: the radial displacement u·x̂ at its node minus the area mean ∫u·x̂ dA / ∫dA
+    (length; > 0: the site stands out of the mean sphere, < 0: dimpled in)."""
     mesh, comm = model.mesh, model.comm
     u = model.displacement()
     V = u.function_space
@@ -86,7 +88,12 @@ def branch_indicator(model, disclinations) -> float:
     dx = model.dx
     integral = lambda f: comm.allreduce(dolfinx.fem.assemble_scalar(dolfinx.fem.form(f)), op=MPI.SUM)  # noqa: E731
     mean = integral(ufl.dot(model.u, xhat) * dx) / integral(1.0 * dx)
-    return float(np.mean(radial_at_sites) - mean)
+    return [float(r - mean) for r in radial_at_sites]
+
+
+def branch_indicator(model, disclinations) -> float:
+    """Mean over the defects of :func:`site_radial_excess` (length; > 0: outward)."""
+    return float(np.mean(site_radial_excess(model, disclinations)))
 
 
 def _start_from_uniform_equilibrium(model) -> None:
