@@ -64,8 +64,8 @@ def observed_rate(rows, key):
 
 def table(rows, vary):
     ref = rows[-1]
-    lines = [f"| h | core element | dofs | energy | rel. error | Q_3 | error | Q_4 | error | Q_6 | error "
-             f"| Newton (cutbacks) | wall (s) |", "|" + "---|" * 13]
+    lines = ["| h | core element | dofs | energy | rel. error | Q_3 | error | Q_4 | error | Q_6 | error "
+             "| Newton (cutbacks) | wall (s) |", "|" + "---|" * 13]
     for r in rows:
         lines.append(
             f"| {r['h']:g} | {r['core_size']:g} | {r['dofs']} | {r['energy']:.6e} | "
