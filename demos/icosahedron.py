@@ -57,7 +57,7 @@ SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ram
 # `--demo` (what `make demo` runs): the whole loop, snap included, on a mesh
 # coarse enough to finish in minutes.
 DEMO = ["mesh.size=0.35", "defects.core=0.2", "mesh.core_size=0.1", "defects.ramp_steps=4",
-        "analysis.cycle.p_step=2.74"]                                  # 0.05 p_c
+        "analysis.cycle.p_step=4.39"]          # 0.08 p_c (the jumps are located to 10⁻³ of a step)
 overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
 
 # ## The run
