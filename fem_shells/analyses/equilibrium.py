@@ -34,7 +34,6 @@ def energy_densities(model) -> dict:
     complementary form ½ σ:A⁻¹σ, equal to the Koiter density at an equilibrium (σ solved).
     """
     import dolfinx.fem
-    import numpy as np
     import ufl
 
     V0 = compat.function_space(model.mesh, ("DG", 0))   # one dof per cell, owned with its cell
