@@ -209,7 +209,8 @@ def render_states(panels, filename: str | Path, title: str = "", window=(360, 38
 def plot_loop(points, numbered, filename: str | Path, pressure_scale: float, jumps=(), ls=(2, 4, 6, 8, 10, 12),
               title: str = "") -> Path:
     """Three panels along a loop: P–V (stable solid, unstable dashed, jumps as arrows, the
-    numbered states circled), Q_l and |W_l| against the point index (numbered states marked).
+    numbered states circled), Q_l (every l in the range of ``ls``, odd l dotted) and |W_l|
+    (the even ``ls``) against the point index (numbered states marked).
 
     points: loop records with "pressure", "volume_ratio", "stable", "Q", "W" (lists from l = 0);
     numbered: indices into points; jumps: (p, V_before, V_after)."""
@@ -240,12 +241,13 @@ def plot_loop(points, numbered, filename: str | Path, pressure_scale: float, jum
     ax.set_ylabel("p / p_c")
     ax.legend(fontsize=8)
     idx = np.arange(len(points))
-    for l in ls:
-        colour = plt.cm.viridis((l - min(ls)) / max(max(ls) - min(ls), 1))
+    colour = lambda l: plt.cm.viridis((l - min(ls)) / max(max(ls) - min(ls), 1))  # noqa: E731
+    for l in range(min(ls), max(ls) + 1):        # every l for Q (odd l: the tetrahedron's Q_3)
         q = [p["Q"][l] if l < len(p["Q"]) else np.nan for p in points]
+        axq.semilogy(idx, np.maximum(q, 1e-8), label=f"Q{l}", color=colour(l), ls="-" if l % 2 == 0 else ":")
+    for l in ls:                                 # W_l of odd l vanishes identically
         w = [abs(p["W"][l]) if l < len(p["W"]) and p["W"][l] is not None else np.nan for p in points]
-        axq.semilogy(idx, np.maximum(q, 1e-8), label=f"Q{l}", color=colour)
-        axw.plot(idx, w, label=f"|W{l}|", color=colour)
+        axw.plot(idx, w, label=f"|W{l}|", color=colour(l))
     for ax2 in (axq, axw):
         for n, i in enumerate(numbered, 1):
             ax2.axvline(i, color="0.8", lw=0.8, zorder=0)
