@@ -9,7 +9,8 @@
 # onto a round sphere, is prestressed: it facets into an icosahedron.
 #
 # This demo follows the paper's Fig. 3: the defected shell (γ = Y R²/κ = 188,
-# the paper's p_c = 4√(κY)/R² ≈ 230 shell, rest curvature of the sphere) is
+# the paper's quoted γ — in our bending convention its shells have γ = 376, see
+# docs/evolver.md and scenes/icosahedral_cycle.toml — rest curvature of the sphere) is
 # loaded by an external pressure up to where its icosahedral branch loses
 # stability, snaps to a squashed state, is unloaded, and snaps back. We read
 #
