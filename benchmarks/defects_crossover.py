@@ -277,8 +277,8 @@ def summary(sweep_csv=None):
         with open(sweep_csv) as f:
             points = [r for r in csv.DictReader(f) if r["status"] == "ok" and r["asphericity"]]
         print()
-        print("| sweep: core a | R/a | γ | A | class | branch indicator | γ_0 | γ_A |")
-        print("|---|---|---|---|---|---|---|---|")
+        print("| sweep: core a | R/a | γ | A | class | branch indicator | γ_0 | γ_A | γ× (fit: n, A∞) |")
+        print("|---|---|---|---|---|---|---|---|---|")
         folder = Path(sweep_csv).parent / "points"
 
         def branch(r):
@@ -290,9 +290,15 @@ def summary(sweep_csv=None):
             g, a = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
             ga = threshold_crossing(g, a) if len(g) > 1 else None
             g0 = sign_change(g, [p[3] for p in pts])
+            gr, ar = rising(g, a)
+            fit = "—"
+            if len(gr) >= 4:
+                gc, n, ainf, _ = crossover_fit(gr, ar)
+                fit = f"{gc:.3g} ({n:.2f}, {ainf:.2e})"
             ax[0].loglog(g, a, "s--", mfc="none", label=f"sweep, a = {core:g} (own ramp): γ_A = {fmt(ga)}")
             for gi, ai, c, b in pts:
-                print(f"| {core:g} | {1 / core:.3g} | {gi:.4g} | {ai:.3e} | {c} | {b:+.4f} | {fmt(g0)} | {fmt(ga)} |")
+                print(f"| {core:g} | {1 / core:.3g} | {gi:.4g} | {ai:.3e} | {c} | {b:+.4f} | {fmt(g0)} | {fmt(ga)} "
+                      f"| {fit} |")
     from fem_shells.shapes import classify
     a_ico = classify.reference("icosahedron").asphericity
     ax[0].axhline(a_ico, color="k", lw=0.8, label="icosahedron")

@@ -77,10 +77,12 @@ def test_icosahedral_shell_is_round_at_gamma_20_and_an_icosahedron_at_gamma_5000
     assert facet_sp["W"][6] == pytest.approx(ideal["W"][6], abs=0.01)
 
 
+@pytest.mark.slow
 def test_icosahedral_crossover_ends_on_a_coarse_mesh():
-    """CI-sized version of the test above (h = 0.3, a = 0.15: 1754 cells): round at γ = 20
-    (spherical by shapes.classify: A below a tenth of the icosahedron's), an icosahedron at
-    γ = 5000 (classified so, W_6 within 0.01 of the solid's, computed from geometry)."""
+    """The test above on the coarsest mesh that resolves the cores (h = 0.3, a = 0.15: 1754
+    cells), judged by shapes.classify: spherical at γ = 20 (A below a tenth of the
+    icosahedron's), polyhedral (icosahedron) at γ = 5000 with W_6 within 0.01 of the solid's.
+    Still over 2 CPU-minutes (ramp + 8 γ steps): slow, not CI-sized."""
     from fem_shells.shapes import classify
     from fem_shells.shapes.platonic import solid_spectrum
 
