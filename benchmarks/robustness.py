@@ -205,14 +205,37 @@ def probe(name: str) -> dict:
 NOTES = """## The other hard cases
 
 - **Self-intersection.** There is no contact model: after every converged
-  equilibrium step the deformed surface (P1 sub-triangulation of the P2 mesh) is
-  tested for self-intersection (`fem_shells/shapes/intersection.py`: a uniform
-  bounding-volume grid, then segment–triangle tests); a crossing stops the run
-  (exit 3) with a message naming the step, load and place, and the last state
-  without intersection is kept (state, pressure, shape.xdmf). Cost: 0.1 s for
-  1.4k triangles, ~1 s for 12k, ~3 s for 48k on this (loaded) machine.
-  Tests: `tests/test_intersection.py` (two triangles; a sphere whose cap is pushed
-  through the opposite cap; a run stopped at a forced crossing).
+  equilibrium step, and at every traced point and every jump landing of a cycle, the
+  deformed surface (P1 sub-triangulation of the P2 mesh) is tested for
+  self-intersection (`fem_shells/shapes/intersection.py`: a uniform bounding-volume
+  grid, then segment–triangle tests); a crossing stops the run (exit 3) with a message
+  naming the step, load and place, and the last state without intersection is kept
+  (state, pressure, shape.xdmf). Cost: 0.1 s for 1.4k triangles, ~1 s for 12k, ~3 s
+  for 48k on this (loaded) machine. Tests: `tests/test_intersection.py`.
+- **Snap-through with a large jump.** The stress-free sphere under pressure control
+  (`[analysis.cycle]`, γ = 10³, h = 0.6) loses stability near 0.87 p_c, and every
+  landing of its jump runs the surface through itself: the cycle stops with exit 3,
+  `SelfIntersectionError` in results.json["failure"] (stage, load, points), cycle.csv
+  up to the jump and the last traced state without crossing as shape.xdmf
+  (`tests/test_intersection.py::test_sphere_cycle_jump_through_itself_stops_with_exit_3`).
+  The defected cycle (a stable buckled landing) was not run here (no machine time).
+- **Two defects at the minimal distance.** The scene refuses two defects closer than
+  2a (geodesic): the rest metric's source of a defect is spread over a cap of geodesic
+  radius a (`physics/metric.py`, ρ_a), so at 2a the caps touch and closer they overlap.
+  `tests/test_robust_run.py::test_defect_pair_minimal_distance_is_two_cores`: 2a(1 + 1e-9)
+  resolves, a core 2e-6 larger is refused naming defects.core (exit 2). The run of
+  that scene is the `pair_2a` case.
+- **Crash safety.** `tests/test_crash_safety.py`: the process kills itself (as kill -9
+  would, `tests/scripts/kill_at.py`) half way through a checkpoint's array file, just
+  before an atomic rename, or after an XDMF step was written but not committed; then
+  `--resume`. The resumed folder holds exactly the files of an uninterrupted run, each
+  readable (json, npz, csv, the XDMF and the .h5 it names), with the same path.csv and
+  the same displacement at every XDMF step to 1e-9 (2 kills in CI; 5 seeded moments,
+  one a wall-clock kill -9 from outside, as the slow test). Found and fixed: the path's
+  XDMF series was appended in place, and an .h5 open for writing is corrupt after a
+  kill (HDF5 "bad object header"), so `--resume` died; now each step is appended to a
+  copy and committed by renaming the .xdmf (`io.append_series_step`), the checkpoint is
+  the commit point of a path point, and `--resume` removes cut-short temporaries.
 - **Determinism.** `tests/test_determinism.py`: two serial runs of the same scene
   (γ = 10³, equilibrium at p_c/2, 5 buckling modes, spectroscopy) give identical
   results.json numbers and shape arrays, bit for bit; `mpirun -n 2` agrees to
@@ -222,9 +245,6 @@ NOTES = """## The other hard cases
   argument list gives exit 0 or a one-line message with exit 2. Found and fixed:
   overflowing shell numbers (R = 1e300), and names or arguments holding newlines or other
   line boundaries (\\x1e): messages now escape every non-printable character.
-- **Not here (other issues' work):** tetrahedral defects with a = R/50 and two
-  defects at the minimal distance need the defected rest metric (defects work);
-  `kill -9` + `--resume` needs the path trace (continuation work).
 """
 
 

@@ -5,7 +5,7 @@ there, as kill -9 would): half way through writing a checkpoint's array file, ju
 before an atomic rename (of a checkpoint, results.json or the XDMF series), and after
 an XDMF step was written but not committed.  The resumed folder must hold exactly the
 files of an uninterrupted run, each readable, with the same path (path.csv) and the same
-displacement at every XDMF step.  CI kills twice; the seeded study of five random
+displacement at every XDMF step.  CI kills three times; the seeded study of five random
 moments (one a wall-clock kill from outside) is marked slow.
 """
 import csv
@@ -99,7 +99,7 @@ def _kill_and_resume(scene, out, moment, n):
     assert main(["run", "--resume", str(out)]) == 0
 
 
-@pytest.mark.parametrize("moment,n", [("savez", 3), ("xdmf", 4)])
+@pytest.mark.parametrize("moment,n", [("savez", 3), ("replace", 13), ("xdmf", 4)])
 def test_kill_then_resume(reference, tmp_path, moment, n):
     scene, ref = reference
     out = tmp_path / f"{moment}{n}"

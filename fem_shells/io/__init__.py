@@ -209,7 +209,7 @@ def remove_temporaries(folder: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -> N
 #: writes other names adds them here so that a rerun into the folder removes them.
 OUTPUT_PATTERNS = ["results.json", "scene.toml", "log.txt", "*.xdmf", "*.h5", "*.csv", "*.png", "*.bp",
                    "*-checkpoint.json", "*-checkpoint-*.npz", ".*.tmp.npz",
-                   ".tmp-*", ".results.json.*", ".scene.toml.*"]
+                   ".tmp-*", ".results.json.*", ".scene.toml.*", ".*-checkpoint.json.*"]
 
 
 #: a sweep's own files in a point's folder (fem_shells.sweep): left alone, neither refused nor removed
