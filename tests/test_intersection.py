@@ -82,17 +82,19 @@ fvk = 1000.0
 [mesh]
 size = 0.6
 [analysis.cycle]
-p_step = 0.0
+p_step = 126.5
 max_steps = 60
 """
 
 
+@pytest.mark.slow
 def test_sphere_cycle_jump_through_itself_stops_with_exit_3(tmp_path, capsys):
     """The stress-free sphere under pressure control has no stable buckled state: past its
     onset every descent of the jump runs the surface through itself (there is no contact).
     The cycle stops with exit status 3, a message naming the crossing, the failure in
     results.json, the traced points up to the jump, and the last traced state without
-    intersection as shape.xdmf (its volume that of the last point before the jump)."""
+    intersection as shape.xdmf.  (Slow: the descents of the jump, up to 400 pseudo-transient
+    steps per direction and sign, take minutes on a loaded machine.)"""
     import csv
 
     from fem_shells import io
