@@ -12,12 +12,13 @@ to :class:`~fem_shells.solvers.continuation.ArcLengthContinuation`:
     on u (the condensed stiffness) — whose count decides stability.
 
 :class:`PathTracer` runs the path point by point: every converged point goes to
-``path.csv`` (appended as found), to ``path.xdmf`` (displacement time series,
-t = index of the point in path.csv) and to a checkpoint (per-rank ``path-checkpoint-RANK-STEP.npz`` of the
+``path.csv`` (appended as found), to a checkpoint (per-rank ``path-checkpoint-RANK-STEP.npz`` of the
 owned continuation variables, then ``path-checkpoint.json`` with the records so
-far, each written atomically; the json is the commit point), so
-``resume=True`` continues a killed run from its last checkpoint with the same
-path.  Critical points: a sign change of dp/ds (dV/ds under volume control) is
+far, each written atomically; the json is the commit point) and then to ``path.xdmf``
+(displacement time series, t = index of the point in path.csv; appended copy-on-write,
+its .h5 named ``path-INDEX.h5``, see io.append_series_step), so ``resume=True``
+continues a killed run from its last checkpoint with the same path (writing the
+checkpointed point's XDMF step if the kill came before it) and no corrupt file.  Critical points: a sign change of dp/ds (dV/ds under volume control) is
 a fold; a change of the negative count without it is a bifurcation.  Both are
 located (:meth:`~fem_shells.solvers.continuation.ArcLengthContinuation.locate`)
 and classified by the spherical-harmonic content of their mode (the tangent
