@@ -127,6 +127,12 @@ lmax = 8
 }
 
 
+def nan_free(raw: str, results: dict) -> bool:
+    """No NaN/inf in the stages that ran (results.json writes them as null)."""
+    ran = [results[k] for k in ("equilibrium", "buckling", "spectroscopy") if k in results]
+    return "NaN" not in raw and "null" not in json.dumps(ran)
+
+
 def run_case(name: str) -> dict:
     text, scene_text = CASES[name]
     scene = resolve(apply_overrides(_flatten_sections(tomllib.loads(scene_text)), []))
@@ -143,8 +149,7 @@ def run_case(name: str) -> dict:
     row = {"case": name, "what": text, "outcome": outcome, "wall_s": round(wall, 1),
            "dofs": results.get("mesh", {}).get("dofs"),
            # NaN/inf are written as null: none in the numbers of the stages
-           "nan_free": "NaN" not in raw and "null" not in json.dumps([results.get(k) for k in
-                                                                      ("equilibrium", "buckling", "spectroscopy")]),
+           "nan_free": nan_free(raw, results),
            "timings": {k: round(v, 1) for k, v in results.get("timings", {}).items()},
            "warnings": results.get("warnings", [])}
     eq = results.get("equilibrium")
