@@ -49,7 +49,6 @@ import scipy.sparse as sps
 import ufl
 import basix
 import basix.ufl_wrapper
-from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx

@@ -63,7 +63,6 @@ class Timer:
 
 def worker(args):
     from mpi4py import MPI
-    from petsc4py import PETSc
     from fem_shells.analyses.path import ShellPathProblem
     from fem_shells.mesh import sphere_mesh
     from fem_shells.physics.shell import ShellModel, ShellParameters

@@ -3,7 +3,6 @@ import json
 
 import numpy as np
 import pytest
-from mpi4py import MPI
 
 from fem_shells.shapes.intersection import p1_triangles, self_intersections
 
