@@ -65,7 +65,8 @@ print(json.dumps({"stack": compat.STACK, "petsc": ".".join(map(str, PETSc.Sys.ge
                   "assembly": min(assembly), "factor_and_solve": min(factor), "newton_wall": t_newton,
                   "newton_iterations": res.newton_iterations, "volume_ratio": res.volume_ratio,
                   "stretching": res.energy["stretching"], "bending": res.energy["bending"],
-                  "dx_norm": x.norm(), "eigen_wall": t_eigen,
+                  "compliance": b.dot(x), "x_norm": x.norm(),
+                  "x_u_norm": float((x.getArray()[model.u_space[2]] ** 2).sum() ** 0.5), "eigen_wall": t_eigen,
                   "first_level": first["pressure"] / params.critical_pressure, "first_l": first["l"]}))
 """
 
@@ -109,11 +110,13 @@ def main():
     row("V/V0 at p = p_c/2", "volume_ratio", ".12f")
     row("stretching energy", "stretching", ".10e")
     row("bending energy", "bending", ".10e")
-    row("‖K⁻¹ dV/dw‖ at the rest state", "dx_norm", ".12e")
-    keys = ("volume_ratio", "stretching", "bending", "dx_norm", "first_level")
+    row("dV/dwᵀ K⁻¹ dV/dw at the rest state", "compliance", ".12e")
+    row("‖x‖, x = K⁻¹ dV/dw, all dofs", "x_norm", ".12e")
+    row("‖x‖ over the displacement dofs", "x_u_norm", ".12e")
+    keys = ("volume_ratio", "stretching", "bending", "compliance", "x_u_norm", "first_level")
     rel = max(abs(a[k] - b[k]) / abs(a[k]) for k in keys)
-    lines += ["", f"Largest relative difference of the five numbers (V/V0, energies, ‖K⁻¹ dV/dw‖, "
-              f"lowest level): {rel:.1e}. Time ratios (current / Debian 12): "
+    lines += ["", f"Largest relative difference of the six invariants (V/V0, energies, dV/dwᵀ K⁻¹ dV/dw, "
+              f"‖x_u‖, lowest level; not ‖x‖ over all dofs: the σ coefficients are in each basix's HHJ basis): {rel:.1e}. Time ratios (current / Debian 12): "
               + ", ".join(f"{k} {b[k] / a[k]:.2f}" for k in ("assembly", "factor_and_solve", "newton_wall",
                                                            "eigen_wall")) + ".", ""]
     md = ROOT / "docs" / "stacks.md"
