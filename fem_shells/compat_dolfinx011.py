@@ -73,6 +73,12 @@ def create_vector(form):
     return dolfinx.fem.petsc.create_vector(form.function_spaces[0])
 
 
+
+def assemble_matrix(form, bcs=None, diagonal: float = 1.0):
+    """Assembled PETSc matrix of a compiled bilinear ``form``; Dirichlet rows/columns zeroed with
+    ``diagonal`` on the diagonal (the keyword is ``diagonal`` in 0.5, ``diag`` in 0.11)."""
+    return dolfinx.fem.petsc.assemble_matrix(form, bcs or [], diag=diagonal)
+
 # -- meshes ---------------------------------------------------------------------
 def geometry_degree(mesh) -> int:
     return mesh.geometry.cmaps[0].degree

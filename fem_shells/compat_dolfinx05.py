@@ -71,6 +71,12 @@ def create_vector(form):
     return dolfinx.fem.petsc.create_vector(form)
 
 
+
+def assemble_matrix(form, bcs=None, diagonal: float = 1.0):
+    """Assembled PETSc matrix of a compiled bilinear ``form``; Dirichlet rows/columns zeroed with
+    ``diagonal`` on the diagonal (the keyword is ``diagonal`` in 0.5, ``diag`` in 0.11)."""
+    return dolfinx.fem.petsc.assemble_matrix(form, bcs or [], diagonal=diagonal)
+
 # -- meshes ---------------------------------------------------------------------
 def geometry_degree(mesh) -> int:
     return mesh.geometry.cmap.degree

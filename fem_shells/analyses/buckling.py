@@ -472,8 +472,7 @@ def displacement_mass_matrix(model):
         v, _ = ufl.split(ufl.TestFunction(model.space))
     else:
         u, v = ufl.TrialFunction(model.space), ufl.TestFunction(model.space)
-    M = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(ufl.inner(u, v) * model.dx), model.bcs,
-                                          diagonal=0.0)
+    M = compat.assemble_matrix(dolfinx.fem.form(ufl.inner(u, v) * model.dx), model.bcs, diagonal=0.0)
     M.assemble()
     return M
 

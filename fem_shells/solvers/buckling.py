@@ -10,7 +10,7 @@ generalized_eigen(A, B, nev, target)
     form.  The eigenvalues of the symmetric pencil are real; any imaginary
     parts are returned so that a caller can check them.  Rows of constrained
     dofs must carry 1 on A's diagonal and 0 in B (dolfinx
-    ``assemble_matrix(..., bcs, diagonal=0.0)`` for B): they become infinite
+    ``compat.assemble_matrix(..., bcs, diagonal=0.0)`` for B): they become infinite
     eigenvalues, i.e. θ = 1/(λ - target) = 0 after the shift-and-invert,
     and are never returned.  So do the dofs on which B vanishes (moments).
 
