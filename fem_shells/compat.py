@@ -59,6 +59,7 @@ collapse = _stack.collapse                        # (V_collapsed, 1-D dof map) o
 interpolation_points = _stack.interpolation_points
 petsc_vec = _stack.petsc_vec                      # f.vector / f.x.petsc_vec
 create_vector = _stack.create_vector              # PETSc Vec for a compiled linear form
+atan2 = _stack.atan2                              # UFL atan_2 / atan2
 assemble_matrix = _stack.assemble_matrix          # (form, bcs, diagonal): the bc diagonal keyword differs
 geometry_degree = _stack.geometry_degree
 geometry_dofmap = _stack.geometry_dofmap          # (cells, nodes) array

@@ -77,6 +77,13 @@ def assemble_matrix(form, bcs=None, diagonal: float = 1.0):
     ``diagonal`` on the diagonal (the keyword is ``diagonal`` in 0.5, ``diag`` in 0.11)."""
     return dolfinx.fem.petsc.assemble_matrix(form, bcs or [], diagonal=diagonal)
 
+
+def atan2(y, x):
+    """UFL's two-argument arctangent (``ufl.atan_2`` in 2022.2, ``ufl.atan2`` in 2026)."""
+    import ufl
+
+    return ufl.atan_2(y, x)
+
 # -- meshes ---------------------------------------------------------------------
 def geometry_degree(mesh) -> int:
     return mesh.geometry.cmap.degree

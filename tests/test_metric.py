@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 import pytest
+
+_trapezoid = getattr(np, "trapezoid", None) or np.trapz   # numpy 2 renamed trapz
 import ufl
 from mpi4py import MPI
 
@@ -41,7 +43,7 @@ def test_regularised_green_function_solves_its_poisson_equation():
     assert np.allclose(G[far], np.log(u[far]) / (4 * math.pi), rtol=0, atol=1e-14)
     u0 = np.linspace(0, b, 20001)
     x0 = np.stack([np.sqrt(u0 * (2 - u0)), np.zeros_like(u0), 1 - u0], axis=1) * R
-    assert 2 * math.pi * R**2 * np.trapz(pm.core_density(x0, (0, 0, 1), a, R), u0) == pytest.approx(1.0, rel=1e-6)
+    assert 2 * math.pi * R**2 * _trapezoid(pm.core_density(x0, (0, 0, 1), a, R), u0) == pytest.approx(1.0, rel=1e-6)
 
 
 def test_fem_and_closed_form_omega_converge_at_the_p2_rate():

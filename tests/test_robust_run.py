@@ -8,6 +8,8 @@ import os
 
 import numpy as np
 import pytest
+
+from fem_shells import compat
 from petsc4py import PETSc
 
 from fem_shells import io
@@ -135,7 +137,7 @@ def test_xdmf_pair_is_never_mixed(tmp_path, monkeypatch):
     import dolfinx.fem
 
     mesh = sphere_mesh(1.0, 0.5, 2, comm=MPI.COMM_SELF)
-    V = dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", 2))
+    V = compat.lagrange_space(mesh, 2, 3)
     u = dolfinx.fem.Function(V, name="displacement")
     path = tmp_path / "shape.xdmf"
     io.write_xdmf(path, mesh, [u], MPI.COMM_SELF)

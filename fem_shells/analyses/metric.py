@@ -43,7 +43,7 @@ def _positions(disclinations):
 
 def scalar_space(mesh, degree: int | None = None):
     """Lagrange space of ω (degree: the mesh's geometry degree, at least 2 where possible)."""
-    return dolfinx.fem.FunctionSpace(mesh, ("Lagrange", degree or mesh.geometry.cmap.degree))
+    return compat.lagrange_space(mesh, degree or compat.geometry_degree(mesh))
 
 
 def fem_omega(V, disclinations, core: float, radius: float, petsc_options=None,

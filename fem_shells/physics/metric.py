@@ -45,6 +45,8 @@ import math
 
 import numpy as np
 import ufl
+
+from fem_shells import compat
 from petsc4py import PETSc
 
 import dolfinx.fem
@@ -161,7 +163,7 @@ def ufl_cutoff(mesh, site, inner, outer, radius: float):
     """χ = 1 within geodesic distance ``inner`` of ``site`` (a unit-vector Constant), 0 beyond
     ``outer``, a C¹ smoothstep in between (distance r = R·atan2(|x̂×n|, x̂·n))."""
     xhat, n = _ufl_xhat(mesh), site
-    r = radius * ufl.atan_2(ufl.sqrt(ufl.dot(ufl.cross(xhat, n), ufl.cross(xhat, n)) + 1e-300), ufl.dot(xhat, n))
+    r = radius * compat.atan2(ufl.sqrt(ufl.dot(ufl.cross(xhat, n), ufl.cross(xhat, n)) + 1e-300), ufl.dot(xhat, n))
     t = (r - inner) / (outer - inner)
     step = 1.0 - t**2 * (3.0 - 2.0 * t)
     return ufl.conditional(ufl.lt(r, inner), 1.0, ufl.conditional(ufl.gt(r, outer), 0.0, step))
