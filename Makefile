@@ -50,7 +50,7 @@ $(STAMP): .apt-done pyproject.toml constraints.txt requirements.txt
 # the icosahedral shell's loading-unloading loop on a coarse mesh (demos/icosahedron.py --demo):
 # prints the jump pressures in units of p_c and where the P-V plot and the renders are
 demo: setup
-	$(VPY) demos/icosahedron.py --demo
+	$(VPY) demos/icosahedron.py --small
 
 test-all: setup
 	$(VPY) -m pytest -q -m "slow or not slow"

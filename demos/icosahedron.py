@@ -23,9 +23,10 @@
 # 4. the final W_l beside the ideal icosahedron's, computed from geometry.
 #
 # Run: `.venv/bin/python demos/icosahedron.py` (full size; tens of minutes),
-# `--demo` (`make demo`): the same loop on a coarse mesh, minutes;
-# `--small` (or `FEM_SHELLS_DEMO_SMALL=1`): a coarse shell loaded to 0.3 p_c
-# only, the size the test suite runs. Pictures and a summary go to
+# `--demo`: the same loop, snap included, on a coarse mesh (today more than
+# 15 min: the jump's pseudo-transient relaxation dominates, docs/results.md);
+# `--small` (or `FEM_SHELLS_DEMO_SMALL=1`; what `make demo` and the test suite
+# run): a coarse shell loaded to 0.3 p_c and back, below its snap, about a minute. Pictures and a summary go to
 # `results/demos/icosahedron/` or `$FEM_SHELLS_DEMO_OUT`.
 
 # +
@@ -55,8 +56,8 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "i
 
 SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
          "analysis.cycle.p_max=16.5", "analysis.cycle.p_step=5.5"]     # p_c = 54.8: to 0.3 p_c
-# `--demo` (what `make demo` runs): the whole loop, snap included, on a mesh
-# coarse enough to finish in minutes.
+# `--demo`: the whole loop, snap included, on a coarse mesh (`make demo` runs
+# `--small`: docs/results.md, "The default demo").
 DEMO = ["mesh.size=0.35", "defects.core=0.2", "mesh.core_size=0.1", "defects.ramp_steps=4",
         "analysis.cycle.p_step=4.39"]          # 0.08 p_c (the jumps are located to 10⁻³ of a step)
 overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
