@@ -26,7 +26,7 @@
 # `--demo`: the same loop, snap included, on a coarse mesh (today more than
 # 15 min: the jump's pseudo-transient relaxation dominates, docs/results.md);
 # `--small` (or `FEM_SHELLS_DEMO_SMALL=1`; what `make demo` and the test suite
-# run): a coarse shell loaded to 0.3 p_c and back, below its snap, about a minute. Pictures and a summary go to
+# run): a coarse shell loaded past 0.3 p_c (to 0.4 p_c) and back, below its snap, about a minute. Pictures and a summary go to
 # `results/demos/icosahedron/` or `$FEM_SHELLS_DEMO_OUT`.
 
 # +
