@@ -109,7 +109,8 @@ def _check_cycle(results, rows):
     return first_up, first_down
 
 
-@pytest.mark.slow   # not yet run to the end (the shared machine ran at load ≈ 50); unmark when it is < 90 s
+@pytest.mark.slow   # fails today (105 s idle): at the seven-fold crossing (0.80 p_c) the jump along one
+                    # critical mode relaxes, for both signs, onto a saddle with 6 negative directions
 def test_defected_cycle_small(tmp_path):
     """A coarse icosahedral shell (γ = 376, the paper's, R = 1): snap, pop-back, memory."""
     pc = 4 * 1e4 / np.sqrt(376.0)           # 4√(κY)/R², κ = Y R²/γ, Y = 10⁴ (the default)
