@@ -71,6 +71,7 @@ vtk_mesh = _stack.vtk_mesh
 write_vtx = _stack.write_vtx
 petsc_option_used = _stack.petsc_option_used
 wait_for_concurrent_jit = _stack.wait_for_concurrent_jit     # (seconds) JIT cache lock wait
+jit_timeout = _stack.jit_timeout                             # () -> that wait now, in seconds
 patch_ffcx_hessian = _stack.patch_ffcx_hessian
 patch_ufl_mixed_hessian = _stack.patch_ufl_mixed_hessian
 

@@ -201,11 +201,9 @@ def test_one_group_of_two_ranks_gives_the_serial_results(serial, scene, tmp_path
 
 
 def test_a_sweep_waits_for_forms_other_processes_compile():
-    """dolfinx 0.5 waits 10 s for a form another process compiles; sweeps wait JIT_WAIT."""
-    import dolfinx.jit
-
+    """dolfinx waits 10 s for a form another process compiles; sweeps wait JIT_WAIT."""
     from fem_shells import compat
     from fem_shells.sweep import JIT_WAIT
 
     compat.wait_for_concurrent_jit(JIT_WAIT)
-    assert dolfinx.jit.get_parameters()["timeout"] == JIT_WAIT
+    assert compat.jit_timeout() == JIT_WAIT

@@ -15,6 +15,7 @@ from mpi4py import MPI
 
 import dolfinx
 
+from fem_shells import compat
 from fem_shells.analyses.defects import branch_indicator, seed_displacement
 from fem_shells.analyses.metric import measured_deficits, rest_conformal_factor
 from fem_shells.mesh import sphere_mesh
@@ -26,7 +27,7 @@ d = layout_disclinations("tetrahedral")
 core = 0.3
 mesh = sphere_mesh(1.0, 0.35, 2, refine_points=[x.position for x in d], core_size=0.15, comm=comm,
                    node_points=True)
-imap = dolfinx.fem.FunctionSpace(mesh, ("Lagrange", 2)).dofmap.index_map
+imap = compat.lagrange_space(mesh, 2).dofmap.index_map
 dof0_shared = comm.allreduce(int(imap.size_local > 0 and imap.local_range[0] != 0
                                  and 0 in np.asarray(imap.ghosts)), op=MPI.SUM)
 out = {"dof0_shared": bool(dof0_shared)}
