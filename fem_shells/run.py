@@ -595,10 +595,8 @@ def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: b
 def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
     """[analysis.cycle]: load to p_max, unload to 0 under pressure control, jumping where the branch
     loses stability (analyses/cycle.py); cycle.csv, cycle.xdmf, cycle_jumps.xdmf, cycle.png."""
-    import numpy as np
-
     from fem_shells.analyses.cycle import run_cycle
-    from fem_shells.analyses.path import PathTracer, critical_direction
+    from fem_shells.analyses.path import PathTracer, cycle_settings
     from fem_shells.io.plots import plot_path
     from fem_shells.solvers.errors import SolverError
     from fem_shells.solvers.newton import solve_equilibrium
@@ -606,10 +604,7 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
     if not scene.asks("equilibrium"):
         solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
     c, pc = scene["analysis.cycle"], scene.derived()["p_c_classical"]
-    ds = (c["p_step"] or 0.05 * pc) / pc
-    settings = {"ds": ds, "ds_min": 1e-6 * ds, "ds_max": ds, "target_iterations": 4, "max_steps": c["max_steps"],
-                "until_pressure": 0.0, "until_volume_ratio": 0.0, "direction": "increasing", "switch": False, "switch_ds": ds,
-                "locate_tol": 1e-3 * ds}
+    settings = cycle_settings(c, pc)
     lmax_q = scene["analysis.spectroscopy"]["lmax"] if scene.asks("spectroscopy") else None
     tracer = PathTracer(model, settings, out, control="pressure", pressure_scale=pc, petsc_options=petsc_options,
                         lmax_q=lmax_q, xdmf=scene["output"]["xdmf"], log=log, name="cycle")
@@ -629,14 +624,6 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
             crossed.append((volume_ratio, found))
         return found is None
 
-    def on_critical(entry, state, tangent):
-        if entry["type"] == "fold":
-            return [tangent]
-        _, vecs = tracer.cont.critical_modes(state, 1)
-        modes = [(v, tracer.problem.displacement_of(v)) for v in vecs]
-        entry["l"] = int(np.argmax(tracer.projector.power(modes[0][1])[0][1:]) + 1)
-        return [critical_direction(modes, tracer.projector)]
-
     def on_jump(entry, before):
         crossed.clear()   # refused landings of a jump that then found a good one
         jump_states.append((tracer.problem.displacement_of(before), model.displacement()))
@@ -646,7 +633,7 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
 
     try:
         res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
-                        on_critical=on_critical, on_jump=on_jump, max_steps=c["max_steps"],
+                        on_critical=tracer.jump_directions, on_jump=on_jump, max_steps=c["max_steps"],
                         locate_tol=settings["locate_tol"], petsc_options=petsc_options, admissible=admissible)
     except SolverError as err:
         if crossed:   # every landing the jump found went through the surface

@@ -13,10 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from fem_shells.analyses.cycle import run_cycle
-from fem_shells.analyses.path import PathTracer, critical_direction
+from fem_shells.analyses.path import PathTracer, cycle_settings
 from fem_shells.solvers.errors import SolverError
 
 
@@ -65,13 +63,9 @@ def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int =
 
     if scene.asks("cycle"):
         c = scene["analysis.cycle"]
-        ds = (c["p_step"] or 0.05 * pc) / pc
-        settings = {"ds": ds, "ds_min": 1e-6 * ds, "ds_max": ds, "target_iterations": 4,
-                    "max_steps": c["max_steps"], "until_pressure": 0.0, "until_volume_ratio": 0.0,
-                    "direction": "increasing", "switch": False, "switch_ds": ds, "locate_tol": 1e-3 * ds}
+        settings = cycle_settings(c, pc)
         tracer = PathTracer(model, settings, out, control="pressure", pressure_scale=pc,
                             petsc_options=petsc_options, xdmf=False, log=log, name="cycle")
-        tracer._resumed = False
         tracer._write_csv([], "w")
         leg_now = [0]
         tracer.progress = lambda rec: keep(rec, leg_now[0])
@@ -80,21 +74,13 @@ def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int =
             leg_now[0] = tracer.branch = leg
             tracer._emit(pt)
 
-        def on_critical(entry, state, tangent):
-            if entry["type"] == "fold":
-                return [tangent]
-            _, vecs = tracer.cont.critical_modes(state, 1)
-            modes = [(v, tracer.problem.displacement_of(v)) for v in vecs]
-            entry["l"] = int(np.argmax(tracer.projector.power(modes[0][1])[0][1:]) + 1)
-            return [critical_direction(modes, tracer.projector)]
-
         def on_jump(entry, before):
             entry["index_before"] = len(loop.points) - 1     # the last point traced before the jump
             entry["index_after"] = len(loop.points)          # the landing state, emitted next
 
         try:
             res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
-                            on_critical=on_critical, on_jump=on_jump, max_steps=c["max_steps"],
+                            on_critical=tracer.jump_directions, on_jump=on_jump, max_steps=c["max_steps"],
                             locate_tol=settings["locate_tol"], petsc_options=petsc_options,
                             admissible=lambda v: v > 0)
         finally:

@@ -112,6 +112,16 @@ def critical_direction(modes, projector):
     return d
 
 
+def cycle_settings(cycle: dict, pressure_scale: float) -> dict:
+    """The tracer settings of a loading–unloading cycle ([analysis.cycle]): arc steps of
+    ``p_step`` (default 0.05 p_c) in units of ``pressure_scale``, fixed, critical points located
+    to 10⁻³ of a step."""
+    ds = (cycle["p_step"] or 0.05 * pressure_scale) / pressure_scale
+    return {"ds": ds, "ds_min": 1e-6 * ds, "ds_max": ds, "target_iterations": 4, "max_steps": cycle["max_steps"],
+            "until_pressure": 0.0, "until_volume_ratio": 0.0, "direction": "increasing", "switch": False,
+            "switch_ds": ds, "locate_tol": 1e-3 * ds}
+
+
 class PathTracer:
     """Trace the path of ``model`` from its current equilibrium; write as it goes into ``out``.
 
@@ -389,6 +399,17 @@ class PathTracer:
         if self.stop:
             return self.stop(pt)
         return None
+
+    def jump_directions(self, entry, state, tangent):
+        """Where a cycle's jump perturbs the located critical ``state``: the path tangent at a
+        fold; at a bifurcation the first critical mode (:func:`critical_direction`), whose l is
+        recorded in ``entry``."""
+        if entry["type"] == "fold":
+            return [tangent]
+        _, vecs = self.cont.critical_modes(state, 1)
+        modes = [(v, self.problem.displacement_of(v)) for v in vecs]
+        entry["l"] = int(np.argmax(self.projector.power(modes[0][1])[0][1:]) + 1)
+        return [critical_direction(modes, self.projector)]
 
     def destroy(self):
         self.cont.destroy()
