@@ -11,12 +11,12 @@ writes the table to docs/benchmarks.md (section "BLAS under MUMPS").
 """
 import json
 import os
-import re
 import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
 REFERENCE = "/usr/lib/x86_64-linux-gnu/blas:/usr/lib/x86_64-linux-gnu/lapack"
 
 CHILD = r"""
@@ -59,10 +59,7 @@ def main():
              f"| default: `{blas}` | {opt['factor_and_solve']:.2f} |", "",
              f"Ratio: {ref['factor_and_solve'] / opt['factor_and_solve']:.1f}×. This is why the "
              "Makefile installs `libopenblas0-pthread`.", ""]
-    md = ROOT / "docs" / "benchmarks.md"
-    text = md.read_text() if md.exists() else "# Benchmarks\n\n"
-    text = re.sub(r"## BLAS under MUMPS.*?(?=\n## |\Z)", "", text, flags=re.S).rstrip() + "\n\n"
-    md.write_text(text + "\n".join(lines))
+    write_section(ROOT / "docs" / "benchmarks.md", lines)
     print("\n".join(lines))
 
 

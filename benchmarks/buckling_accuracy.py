@@ -10,7 +10,6 @@ docs/buckling_accuracy.png and the fitted rate to docs/buckling_rate.json.
 """
 import argparse
 import json
-import re
 import sys
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ import numpy as np
 from mpi4py import MPI
 
 ROOT = Path(__file__).resolve().parents[1]
+from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
 sys.path.insert(0, str(ROOT))
 
 from fem_shells.physics import theory  # noqa: E402
@@ -102,11 +102,7 @@ def main(argv=None):
               "On P1 geometry the P2 elements see flat facets: far larger errors on coarse meshes, and a "
               "pre-asymptotic fall that is not a rate to rely on. P1 × HHJ0 on P1 geometry "
               "converges at about h²: 1.3% at 9264 dofs, where P2 × HHJ1 on P2 geometry has 0.12%."]
-    section = "\n".join(lines) + "\n"
-    md = ROOT / "docs" / "benchmarks.md"
-    text = md.read_text() if md.exists() else "# Benchmarks\n\n"
-    text = re.sub(r"## Linear buckling: accuracy vs time.*?(?=\n## |\Z)", "", text, flags=re.S).rstrip() + "\n\n"
-    md.write_text(text + section)
+    write_section(ROOT / "docs" / "benchmarks.md", lines)
 
     import matplotlib
     matplotlib.use("Agg")

@@ -18,7 +18,6 @@ that ``linear_buckling`` asks (nev = 2l+1 + 2γ^{1/4} + 3).  In the same run:
 Writes the table into docs/benchmarks.md (section "Eigen-solve in factorisations").
 """
 import argparse
-import re
 import time
 from pathlib import Path
 
@@ -30,6 +29,7 @@ import dolfinx
 from fem_shells import compat
 
 ROOT = Path(__file__).resolve().parents[1]
+from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
 
 
 def factorisation_time(K, kind):
@@ -123,10 +123,7 @@ def main():
               "above a level is detected and the solve repeated about 0. A smaller subspace "
               "(ncv = nev + 20) restarts more; a larger one (3 nev) restarts less and costs more "
               "orthogonalisation per restart; the machine's load decides between them here.", ""]
-    md = ROOT / "docs" / "benchmarks.md"
-    text = md.read_text()
-    text = re.sub(r"## Eigen-solve in factorisations.*?(?=\n## |\Z)", "", text, flags=re.S).rstrip() + "\n\n"
-    md.write_text(text + "\n".join(lines))
+    write_section(ROOT / "docs" / "benchmarks.md", lines)
     print("\n".join(lines))
 
 

@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import re
 import sys
 import time
 from pathlib import Path
@@ -55,6 +54,7 @@ import dolfinx
 import dolfinx.fem
 
 ROOT = Path(__file__).resolve().parents[1]
+from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
 sys.path.insert(0, str(ROOT))
 
 from fem_shells import compat  # noqa: E402
@@ -388,10 +388,7 @@ def main():
     lines = write(results, args, t_total)
     print("\n".join(lines))
     if not args.no_write:
-        md = ROOT / "docs" / "benchmarks.md"
-        text = md.read_text()
-        text = re.sub(r"## Hybridised HHJ.*?(?=\n## |\Z)", "", text, flags=re.S).rstrip() + "\n\n"
-        md.write_text(text + "\n".join(lines) + "\n")
+        write_section(ROOT / "docs" / "benchmarks.md", lines)
 
 
 if __name__ == "__main__":

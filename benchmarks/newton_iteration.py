@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import re
 import resource
 import subprocess
 import sys
@@ -41,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
 sys.path.insert(0, str(ROOT))
 
 
@@ -307,10 +307,7 @@ def main():
     print("\n".join(lines))
     Path(ROOT / "docs" / "newton_iteration.json").write_text(json.dumps(results, indent=1))
     if not args.no_write:
-        md = ROOT / "docs" / "benchmarks.md"
-        text = md.read_text()
-        text = re.sub(r"## Newton iteration, continuation step, MPI.*?(?=\n## |\Z)", "", text, flags=re.S).rstrip()
-        md.write_text(text + "\n\n" + "\n".join(lines) + "\n")
+        write_section(ROOT / "docs" / "benchmarks.md", lines)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ docs/benchmarks.md (section "Arc-length correctors on the shell").
 """
 import json
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -21,6 +20,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
 SCENE = ROOT / "scenes" / "sphere_path.toml"
 CORRECTORS = ("bordered", "newtonal")
 
@@ -68,13 +68,7 @@ def main():
     section = "\n".join(lines)
     print(section)
     if "--write" in sys.argv:
-        md = ROOT / "docs" / "benchmarks.md"
-        text = md.read_text()
-        if "## Arc-length correctors on the shell" in text:
-            text = re.sub(r"## Arc-length correctors on the shell.*?(?=\n## |\Z)", lambda _: section, text, flags=re.S)
-        else:
-            text = text.rstrip() + "\n\n" + section
-        md.write_text(text.rstrip() + "\n")
+        write_section(ROOT / "docs" / "benchmarks.md", lines)
 
 
 if __name__ == "__main__":

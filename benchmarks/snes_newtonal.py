@@ -18,7 +18,6 @@ critical points located by the sign changes of dλ/ds, then interpolated. Writes
 table to docs/stacks.md (section "SNESNEWTONAL on an exact fold").
 """
 import math
-import re
 import sys
 import time
 from pathlib import Path
@@ -29,6 +28,7 @@ from fem_shells import compat  # noqa: F401  (loads the stack, MPI first)
 from petsc4py import PETSc
 
 ROOT = Path(__file__).resolve().parents[1]
+from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
 EA, L, H = 1.0, 1.0, 0.5
 L0 = math.hypot(L, H)
 K = EA / L0**3
@@ -151,13 +151,7 @@ def main():
     section = "\n".join(lines)
     print(section)
     if "--write" in sys.argv:
-        md = ROOT / "docs" / "stacks.md"
-        text = md.read_text()
-        if "## SNESNEWTONAL on an exact fold" in text:
-            text = re.sub(r"## SNESNEWTONAL on an exact fold.*?(?=\n## |\Z)", lambda _: section, text, flags=re.S)
-        else:
-            text = text.rstrip() + "\n\n" + section
-        md.write_text(text.rstrip() + "\n")
+        write_section(ROOT / "docs" / "stacks.md", lines)
 
 
 if __name__ == "__main__":

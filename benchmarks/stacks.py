@@ -15,12 +15,12 @@ Writes the table into docs/stacks.md (section "Same problem on both stacks").
 """
 import json
 import os
-import re
 import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
 STACKS = {"Debian 12 (.venv)": ROOT / ".venv/bin/python", "current (.venv-current)": ROOT / ".venv-current/bin/python"}
 
 CHILD = r"""
@@ -119,15 +119,8 @@ def main():
               f"‖x_u‖, lowest level; not ‖x‖ over all dofs: the σ coefficients are in each basix's HHJ basis): {rel:.1e}. Time ratios (current / Debian 12): "
               + ", ".join(f"{k} {b[k] / a[k]:.2f}" for k in ("assembly", "factor_and_solve", "newton_wall",
                                                            "eigen_wall")) + ".", ""]
-    md = ROOT / "docs" / "stacks.md"
-    text = md.read_text()
-    section = "\n".join(lines)
-    if "## Same problem on both stacks" in text:
-        text = re.sub(r"## Same problem on both stacks.*?(?=\n## |\Z)", lambda _: section, text, flags=re.S)
-    else:
-        text = text.rstrip() + "\n\n" + section
-    md.write_text(text.rstrip() + "\n")
-    print(section)
+    write_section(ROOT / "docs" / "stacks.md", lines)
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":
