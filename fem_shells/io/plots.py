@@ -49,11 +49,7 @@ def render_modes(panels, filename: str | Path, amplitude: float = 0.15, title: s
     if title:
         plotter.subplot(0, 0)
         plotter.add_text(title, font_size=9, position="lower_left")
-    filename = Path(filename)
-    filename.parent.mkdir(parents=True, exist_ok=True)
-    plotter.screenshot(str(filename))
-    plotter.close()
-    return filename
+    return _save_render(plotter, filename)
 
 
 PHASE_COLOURS = {"spherical": "tab:blue", "polyhedral": "tab:green", "buckled": "tab:red"}
@@ -106,11 +102,7 @@ def phase_diagram(records, x: str, y: str | None, filename: str | Path, label: s
         ax.set_yticks([])
     ax.legend(fontsize=8, loc="best")
     ax.set_title(title + (f" (labels: {AXIS_NAMES.get(label, label)})" if label else ""), fontsize=9)
-    filename = Path(filename)
-    filename.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(filename, dpi=120)
-    plt.close(fig)
-    return filename
+    return _save_figure(fig, filename, dpi=120)
 
 
 def plot_path(points, critical, filename: str | Path, pressure_scale: float = 1.0, jumps=()) -> Path:
@@ -199,11 +191,7 @@ def render_states(panels, filename: str | Path, title: str = "", window=(360, 38
     if title:
         plotter.subplot(nrow - 1, 0)
         plotter.add_text(title, font_size=8, position="lower_left")
-    filename = Path(filename)
-    filename.parent.mkdir(parents=True, exist_ok=True)
-    plotter.screenshot(str(filename))
-    plotter.close()
-    return filename
+    return _save_render(plotter, filename)
 
 
 def plot_loop(points, numbered, filename: str | Path, pressure_scale: float, jumps=(), ls=(2, 4, 6, 8, 10, 12),
@@ -260,8 +248,24 @@ def plot_loop(points, numbered, filename: str | Path, pressure_scale: float, jum
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
+    return _save_figure(fig, filename, dpi=100)
+
+
+def _save_render(plotter, filename) -> Path:
+    """Screenshot ``plotter`` to ``filename`` (its folder made) and close it."""
     filename = Path(filename)
     filename.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(filename, dpi=100)
+    plotter.screenshot(str(filename))
+    plotter.close()
+    return filename
+
+
+def _save_figure(fig, filename, dpi: int) -> Path:
+    """Save the matplotlib ``fig`` to ``filename`` (its folder made) and close it."""
+    import matplotlib.pyplot as plt
+
+    filename = Path(filename)
+    filename.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(filename, dpi=dpi)
     plt.close(fig)
     return filename
