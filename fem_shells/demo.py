@@ -61,7 +61,7 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
     from fem_shells.analyses.defects import branch_indicator, ramp_rest_metric
     from fem_shells.analyses.equilibrium import energy_densities
     from fem_shells.analyses.loop import trace_loop
-    from fem_shells.io.plots import plot_loop, render_states
+    from fem_shells.io.plots import jump_arrow, plot_loop, render_states
     from fem_shells.run import build_model
     from fem_shells.scene import load_scene
     from fem_shells.shapes.platonic import solid_spectrum
@@ -113,7 +113,8 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
     final = loop.points[-1]
     numbered = numbered_states(loop.points, loop.jumps, states or (3 if small else 8))
     jumps = [{"type": j["type"], "leg": "loading" if j["leg"] == 0 else "unloading",
-              "pressure_ratio": j["pressure"] / pc, "volume_ratio_before": j["volume_ratio_before"],
+              "pressure_ratio": j["pressure"] / pc, "pressure_after_ratio": j["pressure_after"] / pc,
+              "volume_ratio_before": j["volume_ratio_before"],
               "volume_ratio_after": j["volume_ratio_after"], "l": j.get("l")} for j in loop.jumps]
     summary = {"solid": solid, "parameters": {k: derived[k] for k in ("fvk", "aspect_ratio", "lattice_ratio",
                                                                       "p_c_classical")},
@@ -131,7 +132,7 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
 
     if comm.rank == 0:
         plot_loop(loop.points, numbered, out / "loop.png", pc,
-                  jumps=[(j["pressure"], j["volume_ratio_before"], j["volume_ratio_after"]) for j in loop.jumps],
+                  jumps=[jump_arrow(j) for j in loop.jumps],
                   title=f"{solid} shell, γ = {derived['fvk']:.4g}, R/a = {derived['lattice_ratio']:.3g}")
     if comm.size == 1:
         panels = []
@@ -148,7 +149,8 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
 
     for j in jumps:
         say(f"jump ({j['leg']}, {j['type']}{', l = ' + str(j['l']) if j['l'] else ''}): "
-            f"p = {j['pressure_ratio']:.4f} p_c, V/V0 {j['volume_ratio_before']:.4f} -> {j['volume_ratio_after']:.4f}")
+            f"p/p_c {j['pressure_ratio']:.4f} -> {j['pressure_after_ratio']:.4f}, "
+            f"V/V0 {j['volume_ratio_before']:.4f} -> {j['volume_ratio_after']:.4f}")
     if not jumps:
         say("no jump along this loop")
     say(f"final state: p/p_c = {final['pressure_ratio']:.4f}, V/V0 = {final['volume_ratio']:.4f}")

@@ -593,20 +593,23 @@ def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: b
 
 
 def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
-    """[analysis.cycle]: load to p_max, unload to 0 under pressure control, jumping where the branch
+    """[analysis.cycle]: load to p_max and unload to 0 under pressure control, or deflate to v_min and
+    reinflate to the start's volume under volume control ([load] control), jumping where the branch
     loses stability (analyses/cycle.py); cycle.csv, cycle.xdmf, cycle_jumps.xdmf, cycle.png."""
     from fem_shells.analyses.cycle import run_cycle
     from fem_shells.analyses.path import PathTracer, cycle_settings
-    from fem_shells.io.plots import plot_path
+    from fem_shells.io.plots import jump_arrow, plot_path
     from fem_shells.solvers.errors import SolverError
     from fem_shells.solvers.newton import solve_equilibrium
 
     if not scene.asks("equilibrium"):
         solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
     c, pc = scene["analysis.cycle"], scene.derived()["p_c_classical"]
+    control = scene["load"]["control"]
+    v_start = model.volume() / model.reference_volume
     settings = cycle_settings(c, pc)
     lmax_q = scene["analysis.spectroscopy"]["lmax"] if scene.asks("spectroscopy") else None
-    tracer = PathTracer(model, settings, out, control="pressure", pressure_scale=pc, petsc_options=petsc_options,
+    tracer = PathTracer(model, settings, out, control=control, pressure_scale=pc, petsc_options=petsc_options,
                         lmax_q=lmax_q, xdmf=scene["output"]["xdmf"], log=log, name="cycle")
     tracer._write_csv([], "w")
     jump_states = []
@@ -627,14 +630,16 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
     def on_jump(entry, before):
         crossed.clear()   # refused landings of a jump that then found a good one
         jump_states.append((tracer.problem.displacement_of(before), model.displacement()))
-        log.info("cycle: jump (%s) at p = %.6g = %.4f p_c: V/V0 %.5f -> %.5f, Π %.6g -> %.6g", entry["type"],
-                 entry["pressure"], entry["pressure"] / pc, entry["volume_ratio_before"], entry["volume_ratio_after"],
-                 entry["potential_before"], entry["potential_after"])
+        log.info("cycle: jump (%s) from p = %.6g = %.4f p_c, V/V0 = %.5f to p = %.6g, V/V0 = %.5f; potential "
+                 "%.6g -> %.6g", entry["type"], entry["pressure"], entry["pressure"] / pc, entry["volume_ratio_before"],
+                 entry["pressure_after"], entry["volume_ratio_after"], entry["potential_before"],
+                 entry["potential_after"])
 
     try:
         res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
                         on_critical=tracer.jump_directions, on_jump=on_jump, max_steps=c["max_steps"],
-                        locate_tol=settings["locate_tol"], petsc_options=petsc_options, admissible=admissible)
+                        locate_tol=settings["locate_tol"], admissible=admissible, log=log, v_min=c["v_min"],
+                        v_max=v_start)
     except SolverError as err:
         if crossed:   # every landing the jump found went through the surface
             guard.restore()
@@ -649,11 +654,13 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
             plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc)
     for j in res["jumps"]:
         j["pressure_ratio"] = j["pressure"] / pc
-    for key in ("upper_jump_pressure", "lower_jump_pressure", "hysteresis"):
+    for key in ("upper_jump_pressure", "lower_jump_pressure") + (("hysteresis",) if control == "pressure" else ()):
         res[key + "_ratio"] = res[key] / pc if res[key] is not None else None
+    for j in res["jumps"]:
+        j["pressure_after_ratio"] = j["pressure_after"] / pc
     if model.comm.rank == 0 and tracer.points:
         plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc,
-                  jumps=[(j["pressure"], j["volume_ratio_before"], j["volume_ratio_after"]) for j in res["jumps"]])
+                  jumps=[jump_arrow(j) for j in res["jumps"]])
     if scene["output"]["xdmf"] and jump_states:
         funcs = []
         for i, (before, after) in enumerate(jump_states):

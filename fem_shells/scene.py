@@ -157,6 +157,8 @@ SCHEMA: dict[str, list[Field]] = {
         Field("amplitude", NUMBER, 0.02, "1", "size of the perturbation along the critical mode at a jump (arc norm)",
               low=0.0),
         Field("max_steps", int, 400, "1", "continuation steps over the whole cycle", low=0),
+        Field("v_min", NUMBER, 0.75, "1", "load.control = 'volume': V/V0 at the end of the deflation leg (the "
+              "reinflation leg ends at the start's V/V0)", low=0.0, high=1.0),
     ],
     "analysis.spectroscopy": [
         Field("lmax", int, 12, "1", f"largest l of Q_l and W_l (1 to {LMAX_LIMIT})", low=0,
@@ -336,6 +338,9 @@ def _check_consistency(scene: Scene, given: dict) -> None:
                              "under volume control give volume_ratio")
         if "pressure" in eq and "pressure_ratio" in eq:
             raise SceneError("analysis.equilibrium.pressure and pressure_ratio: give one of them")
+    if scene.asks("cycle") and load["control"] == "volume" and scene["analysis.cycle"]["p_max"]:
+        raise SceneError("analysis.cycle.p_max: needs load.control = 'pressure'; a volume-controlled "
+                         "cycle deflates to analysis.cycle.v_min")
 
 
 def _is_number(value) -> bool:

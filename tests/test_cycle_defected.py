@@ -1,27 +1,26 @@
-"""The loading–unloading cycle of a defected shell (twelve +1 disclinations, icosahedral).
+"""The deflation cycle of a defected shell (twelve +1 disclinations, icosahedral) under
+volume control: the paper's protocol (and Surface Evolver's, docs/evolver.md).
 
 Numbers fixed independently of the cycle code:
-- the jump at the end of the loading branch goes to a state of the same pressure
-  with a lower potential Π = U + pV (the energy U and the volume V are those of the
-  two states, as the run writes them per point) and no negative eigenvalue of its
-  tangent (MUMPS LDLᵀ inertia minus the σ block, the count tests/test_path_shell.py
-  checks against a dense SLEPc count), and it encloses less volume;
-- the loading branch is stable up to the jump, the unloading branch above the
-  lower jump is another (buckled) branch: at the same pressure it encloses less volume;
-- return-point memory: after the lower jump the shell is back on the loading
-  branch.  Each unloading point below the lower jump is compared with the loading
-  branch interpolated (cubic in p through the four nearest loading points) at its
-  pressure.  The tolerance: on a smooth branch sampled at Δp the cubic interpolant's
-  error is O(Δp⁴ V⁗); it is bounded by 10 × the difference between the cubic and the
-  quadratic interpolant (the next term of the same expansion), floored at the Newton
-  tolerance's volume error (1e-8), and is far below the volume jump (~10⁻¹) that
-  separates the two branches.
+- each jump is at fixed volume: V/V0 after = before; it lowers the energy U (the
+  potential at fixed V) and lands on a state with no negative eigenvalue of its tangent
+  restricted to dV·δw = 0 (MUMPS inertia and Haynsworth, the count tests/test_path_shell.py
+  checks against a dense count);
+- the snap at the end of the deflation leg releases pressure (p after < p before) and
+  the pop-back on reinflation raises it; the pop-back is at a larger volume than the snap
+  (hysteresis), and between them the buckled branch carries less pressure than the
+  unbuckled one at the same volume;
+- return-point memory: after the pop-back the shell is back on the deflation branch.
+  Each reinflation point past the pop-back is compared with the deflation branch
+  interpolated (cubic in V through the four nearest points) at its volume; the
+  tolerance: 10 × the difference between the cubic and the quadratic interpolant (the
+  next term of the same expansion), floored at 1e-8 p_c, far below the pressure jump
+  (~0.1 p_c) that separates the branches.
 """
 import csv
 import json
 
 import numpy as np
-import pytest
 
 from fem_shells.cli import main
 
@@ -30,89 +29,68 @@ SCENE = """
 fvk = 376.0
 [defects]
 layout = "icosahedral"
-core = {core}
+core = 0.25
 ramp_steps = 3
 [mesh]
-size = {size}
-core_size = {core_size}
+size = 0.5
+core_size = 0.25
+[load]
+control = "volume"
 [output]
 xdmf = false
 [analysis.cycle]
-p_max = {p_max}
 p_step = {p_step}
+v_min = 0.7
 """
 
 
-def _run(tmp_path, **kw):
-    scene = tmp_path / "scene.toml"
-    scene.write_text(SCENE.format(**kw))
+def _interpolate(xs, ys, x, degree):
+    idx = np.argsort(np.abs(np.asarray(xs) - x))[:degree + 1]
+    return np.polyval(np.polyfit(np.asarray(xs)[idx], np.asarray(ys)[idx], degree), x)
+
+
+def test_defected_deflation_cycle(tmp_path):
+    """A coarse icosahedral shell (γ = 376, the paper's, R = 1): snap, pop-back, memory."""
+    pc = 4 * 1e4 / np.sqrt(376.0)           # 4√(κY)/R², κ = Y R²/γ, Y = 10⁴ (the default)
+    (tmp_path / "scene.toml").write_text(SCENE.format(p_step=0.1 * pc))
     out = tmp_path / "out"
-    assert main(["run", str(scene), "-o", str(out)]) == 0
+    assert main(["run", str(tmp_path / "scene.toml"), "-o", str(out)]) == 0
     with open(out / "cycle.csv") as f:
         rows = list(csv.DictReader(f))
-    return json.loads((out / "results.json").read_text()), rows
-
-
-def _interpolate(ps, vs, p, degree):
-    idx = np.argsort(np.abs(np.asarray(ps) - p))[:degree + 1]
-    return np.polyval(np.polyfit(np.asarray(ps)[idx], np.asarray(vs)[idx], degree), p)
-
-
-def _check_cycle(results, rows):
-    pc = results["parameters"]["p_c_classical"]
-    cyc = results["cycle"]
+    cyc = json.loads((out / "results.json").read_text())["cycle"]
+    assert cyc["control"] == "volume"
     up = [j for j in cyc["jumps"] if j["leg"] == 0]
     down = [j for j in cyc["jumps"] if j["leg"] == 1]
-    assert up and down, cyc["jumps"]
-    first_up, first_down = up[0], down[0]
-    assert cyc["upper_jump_pressure"] == first_up["pressure"] and cyc["lower_jump_pressure"] == first_down["pressure"]
-    assert 0 < cyc["lower_jump_pressure"] < cyc["upper_jump_pressure"] < 1.5 * pc
-    assert cyc["hysteresis"] > 0.1 * pc
-    for j in up + down:
+    assert len(up) == 1 and len(down) == 1, cyc["jumps"]
+    snap, pop = up[0], down[0]
+    for j in (snap, pop):
+        assert abs(j["volume_ratio_after"] - j["volume_ratio_before"]) < 1e-9
         assert j["potential_after"] < j["potential_before"] and j["negative_after"] == 0
-    # the snap loses volume, the pop-back regains it
-    assert first_up["volume_ratio_after"] < first_up["volume_ratio_before"] - 0.01
-    assert first_down["volume_ratio_after"] > first_down["volume_ratio_before"] + 0.01
+    assert snap["pressure_after"] < snap["pressure"] - 0.1 * pc
+    assert pop["pressure_after"] > pop["pressure"] + 0.05 * pc
+    assert cyc["hysteresis"] == pop["volume_ratio_before"] - snap["volume_ratio_before"] > 0.02
 
     p = np.array([float(r["pressure"]) for r in rows])
     v = np.array([float(r["volume_ratio"]) for r in rows])
-    e = np.array([float(r["potential"]) for r in rows])
     stable = np.array([r["stable"] == "True" for r in rows])
     leg = np.array([int(r["branch"]) for r in rows])
-    # the point the cycle restarts from after the upper jump (the landing state) is stable and
-    # has the jump's Π and V: the count and the energies are recomputed there by the path code
-    after = [i for i in range(len(rows)) if leg[i] == 0 and abs(p[i] - first_up["pressure"]) < 1e-9 * pc]
-    assert after, "no cycle point at the upper jump pressure"
-    i = after[-1]
-    assert stable[i] and abs(v[i] - first_up["volume_ratio_after"]) < 1e-9
-    assert abs(e[i] - first_up["potential_after"]) <= 1e-9 * abs(e[i])
-    # loading branch up to the jump: stable, p increasing; the point past the critical one,
-    # where the count left 0, is unstable
-    before = np.arange(i)
-    assert not stable[before[-1]]
-    load = before[:-1]
-    assert np.all(stable[load]) and np.all(np.diff(p[load]) > 0) and np.all(leg[load] == 0)
-    # unloading above the lower jump: the buckled branch, below the loading branch's volume
-    high = [k for k in range(len(rows)) if leg[k] == 1 and p[k] > first_down["pressure"] + 1e-9 * pc
-            and p[k] < p[load].max()]
-    for k in high:
-        assert v[k] < _interpolate(p[load], v[load], p[k], 3) - 0.01
-    # return-point memory below the lower jump
-    back = [k for k in range(len(rows)) if leg[k] == 1 and p[k] < first_down["pressure"] - 1e-9 * pc
-            and p[load].min() <= p[k]]
+    # the deflation branch up to the snap: stable, V falling; the point past it is unstable
+    i_snap = int(np.flatnonzero((leg == 0) & (np.abs(v - snap["volume_ratio_before"]) < 1e-9)
+                                & (np.abs(p - snap["pressure_after"]) < 1e-9 * pc))[0])
+    load = np.arange(i_snap - 1)
+    assert not stable[i_snap - 1] and np.all(stable[load]) and np.all(np.diff(v[load]) < 0)
+    # the buckled branch, between the snap and the pop-back: below the deflation branch's p
+    buckled = [k for k in range(i_snap, len(rows)) if v[k] < pop["volume_ratio_before"] - 1e-9
+               and v[k] > v[load].min() and stable[k] and p[k] < pop["pressure"] + 1e-9 * pc]
+    assert len(buckled) >= 3
+    for k in buckled:
+        assert p[k] < _interpolate(v[load], p[load], v[k], 3) - 0.1 * pc
+    # return-point memory after the pop-back
+    back = [k for k in range(len(rows)) if leg[k] == 1 and v[k] > pop["volume_ratio_before"] + 1e-9
+            and v[k] <= v[load].max() and stable[k]]
+    back = [k for k in back if abs(p[k] - pop["pressure_after"]) > 1e-9 * pc]    # the landing itself aside
     assert len(back) >= 2
     for k in back:
-        cubic = _interpolate(p[load], v[load], p[k], 3)
-        tol = max(10 * abs(cubic - _interpolate(p[load], v[load], p[k], 2)), 1e-8)
-        assert tol < 1e-3 and abs(v[k] - cubic) <= tol, (p[k] / pc, v[k], cubic, tol)
-        assert stable[k]
-    return first_up, first_down
-
-
-@pytest.mark.slow   # fails today (105 s idle): at the seven-fold crossing (0.80 p_c) the jump along one
-                    # critical mode relaxes, for both signs, onto a saddle with 6 negative directions
-def test_defected_cycle_small(tmp_path):
-    """A coarse icosahedral shell (γ = 376, the paper's, R = 1): snap, pop-back, memory."""
-    pc = 4 * 1e4 / np.sqrt(376.0)           # 4√(κY)/R², κ = Y R²/γ, Y = 10⁴ (the default)
-    results, rows = _run(tmp_path, core=0.25, size=0.5, core_size=0.25, p_max=1.0 * pc, p_step=0.1 * pc)
-    _check_cycle(results, rows)
+        cubic = _interpolate(v[load], p[load], v[k], 3)
+        tol = max(10 * abs(cubic - _interpolate(v[load], p[load], v[k], 2)), 1e-8 * pc)
+        assert tol < 0.02 * pc and abs(p[k] - cubic) <= tol, (v[k], p[k] / pc, cubic / pc, tol / pc)

@@ -199,3 +199,11 @@ def test_euler_scene_layout(tmp_path):
     assert found[0].position == pytest.approx((1.0, 0.0, 0.0), abs=1e-12)   # +z turned by Ry(90°)
     again = load_scene(_write(tmp_path, to_toml(scene), "again.toml"))
     assert again.data == scene.data
+
+
+def test_volume_controlled_cycle_refuses_p_max():
+    """A volume-controlled cycle deflates to v_min; a p_max there is a mistake, named."""
+    with pytest.raises(SceneError, match=r"analysis\.cycle\.p_max: needs load\.control = 'pressure'"):
+        load_scene(None, ["load.control=volume", "analysis.cycle.p_max=1.0"])
+    scene = load_scene(None, ["load.control=volume", "analysis.cycle.v_min=0.8"])
+    assert scene["analysis.cycle"]["v_min"] == 0.8

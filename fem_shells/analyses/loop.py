@@ -64,7 +64,8 @@ def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int =
     if scene.asks("cycle"):
         c = scene["analysis.cycle"]
         settings = cycle_settings(c, pc)
-        tracer = PathTracer(model, settings, out, control="pressure", pressure_scale=pc,
+        v_start = model.volume() / model.reference_volume
+        tracer = PathTracer(model, settings, out, control=scene["load"]["control"], pressure_scale=pc,
                             petsc_options=petsc_options, xdmf=False, log=log, name="cycle")
         tracer._write_csv([], "w")
         leg_now = [0]
@@ -81,8 +82,8 @@ def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int =
         try:
             res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
                             on_critical=tracer.jump_directions, on_jump=on_jump, max_steps=c["max_steps"],
-                            locate_tol=settings["locate_tol"], petsc_options=petsc_options,
-                            admissible=lambda v: v > 0)
+                            locate_tol=settings["locate_tol"], admissible=lambda v: v > 0, log=log,
+                            v_min=c["v_min"], v_max=v_start)
         finally:
             tracer.destroy()
         for j in res["jumps"]:

@@ -105,9 +105,15 @@ def phase_diagram(records, x: str, y: str | None, filename: str | Path, label: s
     return _save_figure(fig, filename, dpi=120)
 
 
+def jump_arrow(jump: dict):
+    """A cycle jump (analyses/cycle.py) as the ((V/V0, p) before, (V/V0, p) after) of its arrow."""
+    return ((jump["volume_ratio_before"], jump["pressure"]),
+            (jump["volume_ratio_after"], jump.get("pressure_after", jump["pressure"])))
+
+
 def plot_path(points, critical, filename: str | Path, pressure_scale: float = 1.0, jumps=()) -> Path:
     """P–V curve (p/p_s against V/V0; stable points solid, unstable dashed, by branch), critical
-    points marked by type, the cycle's ``jumps`` [(p, V_before, V_after)] as arrows, and the Q_l
+    points marked by type, the cycle's ``jumps`` [((V, p) before, (V, p) after)] as arrows, and the Q_l
     along the path (second panel) when the points carry them."""
     import matplotlib
 
@@ -133,8 +139,8 @@ def plot_path(points, critical, filename: str | Path, pressure_scale: float = 1.
                 mfc="none", color="k", ms=8)
         ax.annotate(f"{c['type']} l={c.get('l')}", (c["volume_ratio"], c["pressure"] / pressure_scale),
                     textcoords="offset points", xytext=(5, 5), fontsize=8)
-    for p, v0, v1 in jumps:
-        ax.annotate("", (v1, p / pressure_scale), (v0, p / pressure_scale), arrowprops={"arrowstyle": "->"})
+    for (v0, p0), (v1, p1) in jumps:
+        ax.annotate("", (v1, p1 / pressure_scale), (v0, p0 / pressure_scale), arrowprops={"arrowstyle": "->"})
     ax.set_xlabel("V/V0")
     ax.set_ylabel("p / p_c")
     ax.legend(fontsize=8)
@@ -201,7 +207,7 @@ def plot_loop(points, numbered, filename: str | Path, pressure_scale: float, jum
     (the even ``ls``) against the point index (numbered states marked).
 
     points: loop records with "pressure", "volume_ratio", "stable", "Q", "W" (lists from l = 0);
-    numbered: indices into points; jumps: (p, V_before, V_after)."""
+    numbered: indices into points; jumps: ((V, p) before, (V, p) after)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -219,8 +225,8 @@ def plot_loop(points, numbered, filename: str | Path, pressure_scale: float, jum
         ax.plot(v[[i, i + 1]], pr[[i, i + 1]], "-" if both else "--", color="C0" if both else "C3", lw=1.5)
     ax.plot(v[stable], pr[stable], ".", color="C0", ms=4, label="stable")
     ax.plot(v[~stable], pr[~stable], ".", color="C3", ms=4, label="unstable")
-    for p, v0, v1 in jumps:
-        ax.annotate("", (v1, p / pressure_scale), (v0, p / pressure_scale),
+    for (v0, p0), (v1, p1) in jumps:
+        ax.annotate("", (v1, p1 / pressure_scale), (v0, p0 / pressure_scale),
                     arrowprops={"arrowstyle": "->", "ls": ":", "color": "k"})
     for n, i in enumerate(numbered, 1):
         ax.plot(v[i], pr[i], "o", mfc="none", mec="k", ms=11)

@@ -541,13 +541,17 @@ class ArcLengthContinuation:
         self.p.pressure.value = self.p0
 
     # -- the path ------------------------------------------------------------
-    def start(self, direction=+1.0, its=0) -> PathPoint:
+    def start(self, direction=+1.0, its=0, by="pressure") -> PathPoint:
         """The current state (an equilibrium) as the first point; the initial tangent is the
-        one with sign(dp/ds) = ``direction``."""
+        one with sign(dp/ds) = ``direction`` (``by="volume"``: sign(dV/ds) = ``direction``)."""
         compat.petsc_vec(self.p.state).copy(self.w0)
         self.p0 = float(self.p.pressure.value)
         self._u1.set(0.0)
-        self._tangent(self._u1, direction * self.ps)
+        self._tangent(self._u1, self.ps)
+        sign = self.tp if by == "pressure" else self.dV.dot(self.tw)
+        if sign * direction < 0:
+            self.tw.scale(-1.0)
+            self.tp = -self.tp
         self.last = self._point(its)
         return self.last
 

@@ -1,0 +1,97 @@
+"""The fixed-pressure descent (solvers/descent.py) lands on minima, not on saddles.
+
+A mixed two-well problem with the structure of the HHJ shell: displacements (x, y) and
+one "moment" s, Lagrangian L = s q(x) − s²/2 + (y² − 1)²/4 + p V with q = (x² − 1)/√2 and
+the "volume" V = y.  At s = q(x), p = 0 it is the energy U = (x² − 1)²/4 + (y² − 1)²/4:
+minima at (±1, ±1), saddles at (0, ±1) and (±1, 0), the maximum at (0, 0).  Its tangent
+has one negative eigenvalue from the s block (saddle = 1), the others are those of the
+condensed Hessian.
+
+From (0, 0.01) the residual's x part s q'(0) is exactly 0, so every Newton-like step
+keeps x = 0 and a descent alone ends on the saddle (0, 1).  The descent must find the
+saddle's unstable direction (x) and push off it onto the minimum (1, 1) (sign: the
+largest entry of the pushed mode is positive), U = 0.
+
+At fixed volume V = y = 1/2 the pressure is the multiplier: the constrained minima are
+x = ±1 with p = y − y³ = 3/8 (from R_y = y³ − y + p = 0); x = 0 is a constrained saddle.
+"""
+import math
+from types import SimpleNamespace
+
+import pytest
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from fem_shells.solvers.descent import descend
+from fem_shells.solvers.errors import SolverError
+
+SQ2 = math.sqrt(2.0)
+
+
+class TwoWells:
+    saddle_negatives = 1
+
+    def __init__(self, x, y):
+        self.comm = MPI.COMM_SELF
+        vec = PETSc.Vec().createSeq(3, comm=self.comm)
+        vec.setArray([x, y, (x * x - 1) / SQ2])
+        self.state = SimpleNamespace(vector=vec, x=SimpleNamespace(petsc_vec=vec, scatter_forward=lambda: None))
+        self.pressure = SimpleNamespace(value=0.0)
+
+    def values(self):
+        return [float(v) for v in self.state.vector.getArray(readonly=True)]
+
+    def assemble_residual(self, b=None):
+        b = b or self.state.vector.duplicate()
+        x, y, s = self.values()
+        b.setArray([s * SQ2 * x, y**3 - y + self.pressure.value, (x * x - 1) / SQ2 - s])
+        return b
+
+    def assemble_dvolume(self, b=None):
+        b = b or self.state.vector.duplicate()
+        b.setArray([0.0, 1.0, 0.0])
+        return b
+
+    def volume(self):
+        return self.values()[1]
+
+    def assemble_jacobian(self, A=None):
+        if A is None:
+            A = PETSc.Mat().createAIJ((3, 3), nnz=3, comm=self.comm)
+        x, y, s = self.values()
+        A.setValues([0, 1, 2], [0, 1, 2], [s * SQ2, 0, SQ2 * x, 0, 3 * y * y - 1, 0, SQ2 * x, 0, -1])
+        A.assemble()
+        return A
+
+    def weight(self):
+        w = self.state.vector.duplicate()
+        w.setArray([1.0, 1.0, 0.0])
+        return w
+
+
+def test_descent_pushes_off_the_symmetric_saddle():
+    prob = TwoWells(0.0, 0.01)
+    stats = descend(prob, prob.weight(), saddle=1, atol=1e-12, amplitude=0.05)
+    x, y, s = prob.values()
+    assert stats["rounds"] == 1 and stats["negative"] == 0
+    assert abs(x - 1) < 1e-10 and abs(y - 1) < 1e-10 and abs(s) < 1e-10
+
+
+def test_descent_without_pushes_reports_the_saddle():
+    """With no push allowed the descent stops on (0, 1) and says so (one negative direction)."""
+    prob = TwoWells(0.0, 0.01)
+    with pytest.raises(SolverError, match="1 negative directions"):
+        descend(prob, prob.weight(), saddle=1, atol=1e-12, max_rounds=0)
+    x, y, _ = prob.values()
+    assert x == 0.0 and abs(y - 1) < 1e-10
+
+
+def test_descent_at_fixed_volume_finds_the_constrained_minimum():
+    """At V = y = 1/2 from x = 0 (p = 0, off equilibrium): the constrained saddle x = 0 is
+    left by one push, the landing is x = 1, y = 1/2 and the multiplier p = 3/8."""
+    prob = TwoWells(0.0, 0.5)
+    stats = descend(prob, prob.weight(), saddle=1, atol=1e-12, amplitude=0.05, volume=0.5)
+    x, y, s = prob.values()
+    assert stats["rounds"] == 1 and stats["negative"] == 0
+    assert abs(x - 1) < 1e-10 and abs(y - 0.5) < 1e-12 and abs(s) < 1e-10
+    assert abs(prob.pressure.value - 0.375) < 1e-10
