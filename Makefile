@@ -47,10 +47,10 @@ $(STAMP): .apt-done pyproject.toml constraints.txt requirements.txt
 	@$(VPY) -c "import dolfinx, petsc4py, slepc4py, gmsh, numpy, site; assert numpy.__version__ == '$$(grep ^numpy== constraints.txt | cut -d= -f3)'; assert not site.ENABLE_USER_SITE"
 	@touch $@
 
-# the icosahedral shell's loading-unloading loop on a coarse mesh (demos/icosahedron.py --demo):
-# prints the jump pressures in units of p_c and where the P-V plot and the renders are
+# the icosahedral shell's deflation loop, snap and pop-back, on a coarse mesh (demos/icosahedron.py --demo):
+# prints the jumps (volume, pressure before and after, in p_c) and where the P-V plot and the renders are
 demo: setup
-	$(VPY) demos/icosahedron.py --small
+	$(VPY) demos/icosahedron.py --demo
 
 test-all: setup
 	$(VPY) -m pytest -q -m "slow or not slow"

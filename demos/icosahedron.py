@@ -1,4 +1,4 @@
-# # The icosahedral shell: a loading–unloading loop
+# # The icosahedral shell: a deflation loop
 #
 # A crystalline shell made of a triangular lattice cannot close on a sphere
 # without topological defects: Euler's theorem asks for twelve five-fold
@@ -10,12 +10,13 @@
 #
 # This demo follows the paper's Fig. 3: the defected shell (γ = Y R²/κ = 188,
 # the paper's quoted γ — in our bending convention its shells have γ = 376, see
-# docs/evolver.md and scenes/icosahedral_cycle.toml — rest curvature of the sphere) is
-# loaded by an external pressure up to where its icosahedral branch loses
-# stability, snaps to a squashed state, is unloaded, and snaps back. We read
+# docs/evolver.md and scenes/icosahedral_deflation.toml — rest curvature of the sphere) is
+# deflated under volume control, the pressure its Lagrange multiplier, until its
+# icosahedral branch loses stability; it snaps at fixed volume to a buckled state of
+# much lower pressure, is deflated further, reinflated, and pops back. We read
 #
-# 1. the pressure–volume loop with numbered states and the two jump pressures
-#    in units of p_c;
+# 1. the pressure–volume loop with numbered states, the two jumps (volume, and
+#    pressure before and after, in units of p_c);
 # 2. the shape spectrum Q_l and |W_l| along the loop: W_6 is the icosahedral
 #    fingerprint, l = 2 and 4 appear at the snap;
 # 3. renders of the shell at the numbered states coloured by the stretching
@@ -23,10 +24,10 @@
 # 4. the final W_l beside the ideal icosahedron's, computed from geometry.
 #
 # Run: `.venv/bin/python demos/icosahedron.py` (full size; tens of minutes),
-# `--demo`: the same loop, snap included, on a coarse mesh (today more than
-# 15 min: the jump's pseudo-transient relaxation dominates, docs/results.md);
-# `--small` (or `FEM_SHELLS_DEMO_SMALL=1`; what `make demo` and the test suite
-# run): a coarse shell loaded past 0.3 p_c (to 0.4 p_c) and back, below its snap, about a minute. Pictures and a summary go to
+# `--demo` (what `make demo` runs): the same loop, snap and pop-back included, on a
+# coarse mesh, a few minutes; `--small` (or `FEM_SHELLS_DEMO_SMALL=1`; what the test
+# suite runs): a coarse shell deflated to V/V0 = 0.93 and back, before its snap, about
+# a minute. Pictures and a summary go to
 # `results/demos/icosahedron/` or `$FEM_SHELLS_DEMO_OUT`.
 
 # +
@@ -49,17 +50,18 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "i
 # ## The scene
 # `scenes/icosahedron.toml` holds the shell: R = 1, Y = 188, γ = 188 (κ = 1),
 # ν = 1/3, `rest_curvature = "sphere"`, the `icosahedral` layout with core
-# a = 0.1 R (lattice ratio R/a = 10), the outward branch (cones), and an
-# `[analysis.cycle]` to p_max = 1.2 p_c in steps of 0.04 p_c. The small run
-# coarsens the mesh and the cores and stops the loading at 0.3 p_c, before
-# the snap: the shell is faceted already, which is what the test checks.
+# a = 0.1 R (lattice ratio R/a = 10), the outward branch (cones), volume control
+# (`[load] control = "volume"`) and an `[analysis.cycle]` down to V/V0 = 0.7 in arc
+# steps of 0.05. The small run coarsens the mesh and the cores and stops the
+# deflation at V/V0 = 0.93, before the snap: the shell is faceted already, which is
+# what the test checks.
 
 SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
-         "analysis.cycle.p_max=16.5", "analysis.cycle.p_step=5.5"]     # p_c = 54.8: to 0.3 p_c
-# `--demo`: the whole loop, snap included, on a coarse mesh (`make demo` runs
-# `--small`: docs/results.md, "The default demo").
-DEMO = ["mesh.size=0.35", "defects.core=0.2", "mesh.core_size=0.1", "defects.ramp_steps=4",
-        "analysis.cycle.p_step=4.39"]          # 0.08 p_c (the jumps are located to 10⁻³ of a step)
+         "analysis.cycle.v_min=0.93", "analysis.cycle.p_step=5.48"]    # arc steps of 0.1
+# `--demo`: the whole loop, snap and pop-back included, on a coarse mesh (what
+# `make demo` runs: docs/results.md, "The default demo").
+DEMO = ["mesh.size=0.5", "defects.core=0.25", "mesh.core_size=0.15", "defects.ramp_steps=3",
+        "analysis.cycle.p_step=5.48"]          # arc steps of 0.1 (the jumps are located to 10⁻³ of a step)
 overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
 
 # ## The run
@@ -68,8 +70,9 @@ overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
 # are mesh nodes), ω from the P2 Poisson problem Δ_S ω = 1/R² − Σ s_k ρ_a,
 # the metric ramped in at p = 0 (ω → tω, seeded on the scene's branch),
 # then the loop by pseudo-arclength continuation; where the branch loses
-# stability (MUMPS inertia) the critical point is located and the shell
-# jumps to the stable state of lower enthalpy at that pressure.
+# stability (MUMPS inertia, on dV·δw = 0 under volume control) the critical
+# point is located and the shell jumps, at that volume, to the stable state of
+# lower energy (a descent that pushes off any saddle it meets).
 
 t0 = time.perf_counter()
 demo = platonic_demo(ROOT / "scenes" / "icosahedron.toml", "icosahedron", out, overrides=overrides,

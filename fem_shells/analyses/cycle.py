@@ -18,7 +18,10 @@ p, U at fixed V — is not the critical state itself (|ΔV|/V0, resp. |Δp|/p_s,
 amplitude²) and is admissible — for the shell, encloses a positive volume without
 crossing itself (the model has no self-contact: the stress-free sphere under pressure has
 no stable buckled state and its descent runs through itself to V < 0, which is refused
-with a SolverError); the leg then continues from it.
+with a SolverError); the leg then continues from it.  A loss of stability found in the step
+that passes the leg's end is not jumped from: the leg ends there.  The leg restarts from a
+landing with a quarter of the step (measured: a full 0.15 step off the icosahedral shell's
+snapped state converged onto the inflated branch at V/V0 = 1.11).
 
 ``run_cycle`` knows no shells: it drives an ArcLengthContinuation and reports
 through callbacks, so tests pose it on a problem with an exact answer.
@@ -66,7 +69,8 @@ def run_cycle(cont, p_max=None, p_min=0.0, amplitude=0.02, emit=None, on_critica
             steps += 1
             if emit:
                 emit(pt, leg)
-            if prev.negative(control) == 0 and pt.negative(control) > 0:
+            past = (level(pt) - target) * direction >= 0
+            if prev.negative(control) == 0 and pt.negative(control) > 0 and not past:
                 fold = cont.fold_indicator(prev) * cont.fold_indicator(pt) < 0
                 cp, state, tangent, tp = cont.locate("fold" if fold else "bifurcation", tol=locate_tol)
                 entry = {"type": "fold" if fold else "bifurcation", "pressure": cp.pressure,
@@ -75,11 +79,14 @@ def run_cycle(cont, p_max=None, p_min=0.0, amplitude=0.02, emit=None, on_critica
                 jumps.append(_jump(cont, prob, cp, state, directions, amplitude, entry, admissible, log))
                 if on_jump:
                     on_jump(jumps[-1], state)
+                # restart with a quarter step (it grows back as Newton converges): a full step off
+                # a landing far from the branch traced so far can converge onto another branch
+                cont.ds = max(0.25 * cont.ds, cont.ds_min)
                 pt = cont.start(direction, by=by)
                 if emit:
                     emit(pt, leg)
                 continue
-            if (level(pt) - target) * direction >= 0:
+            if past:       # the leg's end (a loss of stability in this last step is not jumped from)
                 break
         else:
             raise SolverError(f"cycle: {max_steps} steps without reaching {by} {target:.6g} (leg {leg})")
