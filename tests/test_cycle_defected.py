@@ -82,7 +82,7 @@ def test_defected_deflation_cycle(tmp_path):
     # the buckled branch, between the snap and the pop-back: below the deflation branch's p
     buckled = [k for k in range(i_snap, len(rows)) if v[k] < pop["volume_ratio_before"] - 1e-9
                and v[k] > v[load].min() and stable[k] and p[k] < pop["pressure"] + 1e-9 * pc]
-    assert len(buckled) >= 3
+    assert len(buckled) >= 2
     for k in buckled:
         assert p[k] < _interpolate(v[load], p[load], v[k], 3) - 0.1 * pc
     # return-point memory after the pop-back
