@@ -427,17 +427,15 @@ def render(data: dict):
       "reports W_2 ≈ −0.233 for its oblate return branch: the same magnitude, the opposite sign "
       "convention for W_2 (its W_6 of the icosahedron, −0.1697, has our sign).\n")
     w("## What is not here\n")
-    w("The FEM half of the comparison (our shell with the same twelve disclinations at the "
-      "matched γ = 376 (our convention) and core, taken through the same deflation protocol "
-      "under volume control, timed in the same run as Evolver, P–V curves overlaid) is not "
-      "here yet. The pieces exist on main (the defected rest metric, `analyses/path.py` and "
-      "`analyses/cycle.py`; the icosahedral cycle scene comes from the continuation work), but "
-      "the run was not made: on the shared 2-core machine (load ≈ 50 during the performance "
-      "session) the 8 Newton iterations to one loaded equilibrium of the 57k-dof shell took 12 min, and a fair timing against "
-      "Evolver needs both in one run on a quiet machine. No FEM numbers are shown rather than "
-      "numbers of a different problem. Comparable today: the calibration (κ_E = 2κ, Y and ν "
-      "exact), the linearised levels of the stress-free sphere against the `sphere`-rest "
-      "cycle, and the spectra.\n")
+    w("The FEM half of the comparison: our shell with the same twelve disclinations at the matched "
+      "γ = 376 (our convention) and core, taken through the same deflation protocol under volume "
+      "control (`scenes/icosahedral_deflation.toml`), is in docs/results.md, \"The icosahedral loop\", "
+      "beside this table: it snaps at V/V0 = 0.8334 (Evolver: 0.83 → 0.82) from 0.770 to 0.285 p_c "
+      "(Evolver, rest sphere: 0.909 → 0.349) and pops back at V/V0 = 0.8928 (Evolver: 0.87 → 0.88) "
+      "from 0.332 to 0.471 p_c (0.450 → 0.623), converged in mesh and step to ~1e-3. Not here yet: "
+      "both timed in the same run on a quiet machine, and the P–V curves overlaid in one figure "
+      "(the FEM cycle took 307–376 s for 22–37 points on one core with another run beside it; this "
+      "table's Evolver (8,0) cycle 735 s for 51 states, measured in another session).\n")
     (DOCS / "evolver.md").write_text("\n".join(md))
     print(f"wrote {DOCS / 'evolver.md'}")
 
