@@ -654,7 +654,7 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
             plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc)
     for j in res["jumps"]:
         j["pressure_ratio"] = j["pressure"] / pc
-    for key in ("upper_jump_pressure", "lower_jump_pressure") + (("hysteresis",) if control == "pressure" else ()):
+    for key in ("upper_jump_pressure", "lower_jump_pressure", "hysteresis"):
         res[key + "_ratio"] = res[key] / pc if res[key] is not None else None
     for j in res["jumps"]:
         j["pressure_after_ratio"] = j["pressure_after"] / pc

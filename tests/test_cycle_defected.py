@@ -68,7 +68,8 @@ def test_defected_deflation_cycle(tmp_path):
         assert j["potential_after"] < j["potential_before"] and j["negative_after"] == 0
     assert snap["pressure_after"] < snap["pressure"] - 0.1 * pc
     assert pop["pressure_after"] > pop["pressure"] + 0.05 * pc
-    assert cyc["hysteresis"] == pop["volume_ratio_before"] - snap["volume_ratio_before"] > 0.02
+    assert cyc["hysteresis_volume_ratio"] == pop["volume_ratio_before"] - snap["volume_ratio_before"] > 0.02
+    assert cyc["hysteresis"] == snap["pressure"] - pop["pressure"] > 0.1 * pc
 
     p = np.array([float(r["pressure"]) for r in rows])
     v = np.array([float(r["volume_ratio"]) for r in rows])

@@ -48,9 +48,9 @@ def run_cycle(cont, p_max=None, p_min=0.0, amplitude=0.02, emit=None, on_critica
     tangent); on_jump(entry, state_before) after each accepted jump (the problem is at the
     landing state); admissible(volume_ratio) -> bool refuses landings (the shell: V > 0); log: a
     logger for the descent's pushes off saddles.  Returns {"control", "jumps": [...],
-    "upper_jump_pressure", "lower_jump_pressure", "hysteresis"} (pressure control: p_upper − p_lower;
-    volume control also "upper_jump_volume_ratio", "lower_jump_volume_ratio" and the hysteresis
-    in V/V0, V_lower − V_upper)."""
+    "upper_jump_pressure", "lower_jump_pressure", "hysteresis" = p_upper − p_lower (the pressures
+    before the jumps); volume control also "upper_jump_volume_ratio", "lower_jump_volume_ratio" and
+    "hysteresis_volume_ratio" = V_lower − V_upper)."""
     prob = cont.p
     control = cont.control
     if control == "pressure":
@@ -94,13 +94,12 @@ def run_cycle(cont, p_max=None, p_min=0.0, amplitude=0.02, emit=None, on_critica
     down = [j for j in jumps if j["leg"] == 1]
     out = {"control": control, "jumps": jumps, "upper_jump_pressure": up[0]["pressure"] if up else None,
            "lower_jump_pressure": down[0]["pressure"] if down else None}
-    if control == "pressure":
-        out["hysteresis"] = out["upper_jump_pressure"] - out["lower_jump_pressure"] if up and down else None
-    else:
+    out["hysteresis"] = out["upper_jump_pressure"] - out["lower_jump_pressure"] if up and down else None
+    if control == "volume":
         out["upper_jump_volume_ratio"] = up[0]["volume_ratio_before"] if up else None
         out["lower_jump_volume_ratio"] = down[0]["volume_ratio_before"] if down else None
-        out["hysteresis"] = (out["lower_jump_volume_ratio"] - out["upper_jump_volume_ratio"]
-                             if up and down else None)
+        out["hysteresis_volume_ratio"] = (out["lower_jump_volume_ratio"] - out["upper_jump_volume_ratio"]
+                                          if up and down else None)
     return out
 
 
