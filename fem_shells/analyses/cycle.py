@@ -13,9 +13,10 @@ path was going; the first critical mode at a bifurcation, both signs tried) by
 energy-decreasing pseudo-transient solve with its pushes off saddles
 (:func:`fem_shells.solvers.descent.descend`).  A jump is accepted only when the landing
 state is an equilibrium with negative count 0 (MUMPS inertia; under volume control the
-count on dV·δw = 0) and a lower potential than the critical state — Π = U + pV at fixed
-p, U at fixed V — is not the critical state itself (|ΔV|/V0, resp. |Δp|/p_s, > 10 ×
-amplitude²) and is admissible — for the shell, encloses a positive volume without
+count on dV·δw = 0) and a potential lower than the critical state's — Π = U + pV at fixed
+p, U at fixed V — by more than 10⁻⁹ of it (so it is not the critical state itself, whose
+potential a return would reproduce to round-off; a nearby landing off a weak, supercritical
+bifurcation is accepted) and is admissible — for the shell, encloses a positive volume without
 crossing itself (the model has no self-contact: the stress-free sphere under pressure has
 no stable buckled state and its descent runs through itself to V < 0, which is refused
 with a SolverError); the leg then continues from it.  A loss of stability found in the step
@@ -133,14 +134,11 @@ def _jump(cont, prob, cp, state, directions, amplitude, entry, admissible, log):
             p_after = float(prob.pressure.value)
             pi_after = _potential(prob, p_after, control)
             v = prob.volume() / cont.v0
-            if control == "pressure":
-                moved = abs(v - cp.volume_ratio) > 10 * amplitude**2
-            else:
-                moved = abs(p_after - p) > 10 * amplitude**2 * cont.ps
-            moved = moved and (admissible is None or admissible(v))
+            # lower by more than round-off: a return to the critical state itself has its potential
+            lower = pi_after < pi_before - 1e-9 * abs(pi_before)
             neg = inertia if control == "pressure" else stats["negative"]
             tried.append({"negative": neg, "potential_after": pi_after, "volume_ratio": v, "pressure": p_after})
-            if neg == 0 and pi_after < pi_before and moved:
+            if neg == 0 and lower and (admissible is None or admissible(v)):
                 entry.update(volume_ratio_after=v, pressure_after=p_after, potential_before=pi_before,
                              potential_after=pi_after, negative_after=neg, descent_iterations=stats["iterations"],
                              descent_factorisations=stats["factorisations"], descent_pushes=stats["rounds"])
