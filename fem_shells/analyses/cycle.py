@@ -130,13 +130,12 @@ def _jump(cont, prob, cp, state, directions, amplitude, entry, admissible, log):
             except SolverError as err:
                 tried.append(str(err))
                 continue
-            inertia = cont._inertia()[0] - cont.saddle
             p_after = float(prob.pressure.value)
             pi_after = _potential(prob, p_after, control)
             v = prob.volume() / cont.v0
             # lower by more than round-off: a return to the critical state itself has its potential
             lower = pi_after < pi_before - 1e-9 * abs(pi_before)
-            neg = inertia if control == "pressure" else stats["negative"]
+            neg = stats["negative"]          # the landing's count, read by the descent's own LDLᵀ of J
             tried.append({"negative": neg, "potential_after": pi_after, "volume_ratio": v, "pressure": p_after})
             if neg == 0 and lower and (admissible is None or admissible(v)):
                 entry.update(volume_ratio_after=v, pressure_after=p_after, potential_before=pi_before,

@@ -46,7 +46,7 @@ from petsc4py import PETSc
 
 from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
-from fem_shells.solvers.linear import LinearSolver
+from fem_shells.solvers.linear import LinearSolver, inertia_ldlt
 
 
 @dataclass
@@ -397,17 +397,7 @@ class ArcLengthContinuation:
 
     def _ldlt_inertia(self):
         if self._inertia_ksp is None:
-            ksp = PETSc.KSP().create(self.comm)
-            ksp.setOperators(self.J)
-            ksp.setType("preonly")
-            pc = ksp.getPC()
-            pc.setType("cholesky")
-            pc.setFactorSolverType("mumps")
-            pc.setFactorSetUpSolverType()
-            F = pc.getFactorMatrix()
-            F.setMumpsIcntl(13, 1)     # inertia in parallel needs the root node sequential
-            F.setMumpsIcntl(24, 1)     # null pivots counted (INFOG(28))
-            self._inertia_ksp = ksp
+            self._inertia_ksp = inertia_ldlt(self.comm, self.J)
         ksp = self._inertia_ksp
         ksp.setOperators(self.J)
         ksp.setUp()

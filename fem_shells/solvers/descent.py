@@ -35,13 +35,14 @@ unstable equilibrium to the stable state at the same pressure (or volume).
 """
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
-from petsc4py import PETSc
 
 from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
+from fem_shells.solvers.linear import inertia_ldlt
 
 
 def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_it=400, ghosts=None,
@@ -63,7 +64,7 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
     g = z2 = None
     if volume is not None:
         g, z2 = problem.assemble_dvolume(), R.duplicate()
-    ldlt = _ldlt(problem.comm, J)
+    ldlt = inertia_ldlt(problem.comm, J)
 
     def volume_error():
         return 0.0 if volume is None else problem.volume() - volume
@@ -135,7 +136,7 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
                 tau /= 4.0
                 continue
             c = volume_error()
-            if log:
+            if log and log.isEnabledFor(logging.DEBUG):     # the volume is an assembly: only when shown
                 log.debug("descent %d: tau %.3g, |R| %.3g -> %.3g, step %.3g%s, p %.6g, V %.6g", stats["iterations"],
                           tau, r, r_new, step, " (shortened)" if scale < 1 else "", problem.pressure.value,
                           problem.volume())
@@ -151,21 +152,6 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
         for o in (J, R, d, w_old, Md, g, z2):
             if o is not None:
                 o.destroy()
-
-
-def _ldlt(comm, J):
-    """KSP preonly + MUMPS LDLᵀ with the inertia available (also in parallel)."""
-    ksp = PETSc.KSP().create(comm)
-    ksp.setOperators(J)
-    ksp.setType("preonly")
-    pc = ksp.getPC()
-    pc.setType("cholesky")
-    pc.setFactorSolverType("mumps")
-    pc.setFactorSetUpSolverType()
-    F = pc.getFactorMatrix()
-    F.setMumpsIcntl(13, 1)     # inertia in parallel needs the root node sequential
-    F.setMumpsIcntl(24, 1)     # null pivots detected (not a failed factorisation)
-    return ksp
 
 
 def _factor(ksp, A, stats) -> int:

@@ -74,3 +74,21 @@ class LinearSolver:
         for name in self._set_options:
             db.delValue(name)
         self._set_options = []
+
+
+def inertia_ldlt(comm, A) -> PETSc.KSP:
+    """KSP preonly + MUMPS LDLᵀ of the symmetric (indefinite) A whose factor gives A's inertia,
+    also in parallel; kept by the caller across refactorisations (MUMPS's symbolic analysis is
+    done once, A's sparsity pattern being fixed).  After ``setOperators(A); setUp()``:
+    ``getPC().getFactorMatrix().getInertia()`` → (negative, zero, positive)."""
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOperators(A)
+    ksp.setType("preonly")
+    pc = ksp.getPC()
+    pc.setType("cholesky")
+    pc.setFactorSolverType("mumps")
+    pc.setFactorSetUpSolverType()
+    F = pc.getFactorMatrix()
+    F.setMumpsIcntl(13, 1)     # inertia in parallel needs the root node sequential
+    F.setMumpsIcntl(24, 1)     # null pivots detected and counted (INFOG(28)), not a failed factorisation
+    return ksp
