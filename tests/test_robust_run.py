@@ -188,6 +188,19 @@ def test_rank0_write_error_reaches_every_rank():
     assert len(lines) == 2 and all("OSError" in line and "Permission denied" in line for line in lines), lines
 
 
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_series_appended_step_by_step_reads_back_exactly(ranks):
+    """io.append_series_step on 1 and 2 ranks: 4 committed steps, step k = k·x to round-off
+    at every node (P2 interpolates it exactly), one .h5 left beside the .xdmf, no temporaries."""
+    from conftest import ROOT, mpirun
+
+    proc = mpirun([ROOT / "tests" / "scripts" / "series_mpi_case.py"], n=ranks, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(next(l for l in proc.stdout.splitlines() if l.startswith("RESULT "))[7:])
+    assert result["steps"] == 4 and result["error"] < 1e-12, result
+    assert result["files"] == ["path-00003.h5", "path.xdmf"], result
+
+
 def test_slepc_options_reach_the_eigensolver(tmp_path, capfd):
     """`-- -eps_monitor` is accepted and the buckling EPS monitors; a misspelt -eps_ option
     is refused before any work (exit 2)."""
