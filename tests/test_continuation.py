@@ -146,3 +146,29 @@ def test_arch_cycle_jumps_at_both_folds():
         assert j["potential_after"] < j["potential_before"]
     assert prob.pressure.value <= -1.0 and float(compat.petsc_vec(prob.state).getArray()[0]) < 0
     cont.destroy()
+
+
+def test_bifurcation_located_by_bisection_on_the_count():
+    """The pitchfork of tests/pitchfork_problem.py at p* = 1 exactly: the count (0 → 1) brackets
+    it and bisection halves the bracket at every corrected point, so it ends within 1e-10 in
+    arc after ceil(log2(ds/1e-10)) points; the bracket's far end is past p* by less than that,
+    still on the fundamental path v = 0, and the eigenvalue interpolation 1 − p³ → 0 between
+    the bracket's ends is exact to O(bracket²)."""
+    from pitchfork_problem import BIFURCATION_P, PitchforkProblem
+
+    prob = PitchforkProblem()
+    cont = ArcLengthContinuation(prob, pressure_scale=1.0, ds=0.3, ds_max=0.3)
+    prev = cont.start()
+    while True:
+        pt = cont.step()
+        if pt.negative_pressure > 0:
+            break
+        prev = pt
+    assert prev.pressure < BIFURCATION_P < pt.pressure
+    cp, state, tangent, tp = cont.locate("bifurcation", tol=1e-10)
+    assert cp.negative_pressure == 1 and cp.extra["bracket"] <= 1e-10
+    assert cp.extra["evaluations"] == math.ceil(math.log2(pt.ds / 1e-10))
+    assert 0 < cp.pressure - BIFURCATION_P < 1e-9, cp.pressure     # arc = √2 Δp on this path
+    assert abs(cp.extra["interpolated"]["pressure"] - BIFURCATION_P) < 1e-12
+    assert abs(float(state.getArray()[1])) < 1e-12
+    cont.destroy()

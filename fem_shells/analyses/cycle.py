@@ -75,7 +75,8 @@ def run_cycle(cont, p_max=None, p_min=0.0, amplitude=0.02, emit=None, on_critica
                 fold = cont.fold_indicator(prev) * cont.fold_indicator(pt) < 0
                 cp, state, tangent, tp = cont.locate("fold" if fold else "bifurcation", tol=locate_tol)
                 entry = {"type": "fold" if fold else "bifurcation", "pressure": cp.pressure,
-                         "volume_ratio_before": cp.volume_ratio, "leg": leg}
+                         "volume_ratio_before": cp.volume_ratio, "leg": leg,
+                         "locate_evaluations": cp.extra.get("evaluations"), "locate_bracket": cp.extra.get("bracket")}
                 directions = (on_critical(entry, state, tangent) if on_critical else None) or [tangent]
                 jumps.append(_jump(cont, prob, cp, state, directions, amplitude, entry, admissible, log))
                 if on_jump:

@@ -289,7 +289,7 @@ class PathTracer:
                  "volume_ratio": at["volume_ratio"], "arclength": at["arclength"], "step": pt.step,
                  "located_pressure": cp.pressure, "eigenvalues_at_bracket": at.get("eigenvalues"),
                  "negative_before": prev.negative(self.control), "negative_after": pt.negative(self.control),
-                 "bracket": cp.extra.get("bracket")}
+                 "bracket": cp.extra.get("bracket"), "locate_evaluations": cp.extra.get("evaluations")}
         modes = []
         if kind == "fold":
             modes = [(tangent, self.problem.displacement_of(tangent))]

@@ -170,6 +170,8 @@ class ArcLengthContinuation:
         self.ps = float(pressure_scale)
         self.ds, self.ds_min, self.ds_max = float(ds), float(ds_min), float(ds_max)
         self.target_iterations, self.max_cutbacks = int(target_iterations), int(max_cutbacks)
+        self.count_guard_ds = max(1e-2 * self.ds, self.ds_min)   # see step()
+        self.count_jumps_refused = 0
         self.augmented = augmented
         self.saddle = int(getattr(problem, "saddle_negatives", 0))
         x = compat.petsc_vec(problem.state)
@@ -546,7 +548,31 @@ class ArcLengthContinuation:
         return self.last
 
     def step(self) -> PathPoint:
-        """One predictor–corrector step with adaptive ds (cutback on failure)."""
+        """One predictor–corrector step with adaptive ds (cutback on failure).
+
+        A step whose negative count (under the control) changes by more than one is taken
+        back and halved, down to ``count_guard_ds``: a single loss of stability changes it
+        by one, so a larger change is a jump onto another branch, or a multiplet crossing
+        that only an exactly symmetric problem makes simultaneous (then the step is taken
+        once it is that short).  Measured on the coarse icosahedral shell of
+        tests/test_cycle_defected.py: a step of 0.067 passed the fold in V of the icosahedral
+        branch (V/V0 = 0.8363, p = 0.782 p_c; count 0 → 1 in steps of 0.005) and converged on
+        a state of count 7 at V/V0 = 0.8306, another branch."""
+        snap = self._snapshot()
+        index, before = self.step_index, self.last
+        while True:
+            pt = self._step_once()
+            change = abs(pt.negative(self.control) - before.negative(self.control))
+            if change <= 1 or pt.ds <= self.count_guard_ds:
+                for v in (snap["w"], snap["tw"]):
+                    v.destroy()
+                return pt
+            self._restore_snapshot(snap)
+            self.step_index = index
+            self.ds = max(0.5 * pt.ds, self.ds_min)
+            self.count_jumps_refused += 1
+
+    def _step_once(self) -> PathPoint:
         ds = self.ds
         newtonal = self.corrector == "newtonal" and self.tp != 0.0   # a branch switch (tp = 0) stays bordered
         for cut in range(self.max_cutbacks + 1):
@@ -607,15 +633,19 @@ class ArcLengthContinuation:
         self._restore_last()
         self.p.assemble_dvolume(self.dV)
 
-    def _at(self, sigma):
-        """Corrected point at arc σ from the previous point along its tangent: the state is left
-        there; returns (fold indicator, PathPoint) with the tangent oriented by the previous one."""
+    def _at(self, sigma, base=None):
+        """Corrected point at arc σ from the previous point: the state is left there; returns
+        (fold indicator, PathPoint).  The predictor starts from ``base`` (a converged point
+        between, a dict w, tw, p, tp, sigma: its state, unit tangent and arc from the previous
+        point; default the previous point itself) along its tangent, by σ − base["sigma"], and
+        the new tangent is oriented by base's."""
         prev = self._prev
-        prev["w"].copy(self.w0)
-        prev["tw"].copy(self.tw)
-        self.p0, self.tp = prev["p"], prev["tp"]
-        its = self._correct(sigma)
-        self._tangent(prev["tw"], prev["tp"])
+        base = base or {"w": prev["w"], "tw": prev["tw"], "p": prev["p"], "tp": prev["tp"], "sigma": 0.0}
+        base["w"].copy(self.w0)
+        base["tw"].copy(self.tw)
+        self.p0, self.tp = base["p"], base["tp"]
+        its = self._correct(sigma - base["sigma"])
+        self._tangent(base["tw"], base["tp"])
         self.arclength = prev["arclength"] + sigma
         pt = self._point(its)
         return self.fold_indicator(pt), pt
@@ -624,87 +654,123 @@ class ArcLengthContinuation:
         """Locate the critical point between the previous and the last point.
 
         kind "fold": the zero of the fold indicator (dp/ds, or dV/ds under volume
-        control) by the Illinois (regula falsi) method; "bifurcation": the change of
-        the negative count by bisection.  ``tol``: bracket width in arc length.
-        Returns (PathPoint at the critical point, its state copy, tangent copy); the
-        continuation is left at the last point as before."""
+        control) by the Illinois (regula falsi) method; "bifurcation": the change of the
+        negative count by bisection (:meth:`_locate_bifurcation`).  ``tol``:
+        bracket width in arc length.  Returns (PathPoint at the critical point, its state
+        copy, tangent copy, t_p); the continuation is left at the last point as before.
+        ``extra``: "bracket" (its final width) and "evaluations" (points corrected)."""
+        if kind == "bifurcation":
+            return self._locate_bifurcation(tol, max_evaluations)
         snap = self._snapshot()
         last = self.last
-        n_a = self._prev["point"].negative(self.control)
         a, b = 0.0, last.ds
         ga, gb = self.fold_indicator(self._prev["point"]), self.fold_indicator(last)
         best = (b, last)
-        pa = self._prev["point"]
-        state_a, state_b = self._prev["w"].copy(), snap["w"].copy()
         current = None
         side = 0
+        evaluations = 0
         for _ in range(max_evaluations):
             if b - a <= tol:
                 break
-            if kind == "fold":
-                m = (a * gb - b * ga) / (gb - ga)
-                if not a < m < b:
-                    m = 0.5 * (a + b)
-            else:
+            m = (a * gb - b * ga) / (gb - ga)
+            if not a < m < b:
                 m = 0.5 * (a + b)
-            # at a bifurcation the extended Jacobian is singular too: Newton's basin shrinks
-            # to nothing close to it; a failed point is replaced by one farther from it
-            for m in (m, a + 0.35 * (b - a), a + 0.65 * (b - a)):
-                try:
-                    gm, pt = self._at(m)
-                    break
-                except SolverError:
-                    pt = None
+            m, pt = self._at_or_near(a, b, m)
+            evaluations += 1
             current = m
             if pt is None:
-                current = None
                 break
-            if kind == "fold":
-                best = (m, pt)
-                if abs(gm) <= 1e-12:
-                    break
-                if (gm > 0) == (ga > 0):
-                    a, ga = m, gm
-                    if side == -1:
-                        gb *= 0.5
-                    side = -1
-                else:
-                    b, gb = m, gm
-                    if side == +1:
-                        ga *= 0.5
-                    side = +1
+            best = (m, pt)
+            gm = self.fold_indicator(pt)
+            if abs(gm) <= 1e-12:
+                break
+            if (gm > 0) == (ga > 0):
+                a, ga = m, gm
+                if side == -1:
+                    gb *= 0.5
+                side = -1
             else:
-                if pt.negative(self.control) == n_a:
-                    a, pa = m, pt
-                    state_a.destroy()
-                    state_a = compat.petsc_vec(self.p.state).copy()
-                else:
-                    b, best = m, (m, pt)
-                    state_b.destroy()
-                    state_b = compat.petsc_vec(self.p.state).copy()
+                b, gb = m, gm
+                if side == +1:
+                    ga *= 0.5
+                side = +1
         sigma, pt = best
         if sigma != current:     # leave the state at the reported point
             _, pt = self._at(sigma)
-        state, tangent = compat.petsc_vec(self.p.state).copy(), self.tw.copy()
-        tp = self.tp
-        if kind == "bifurcation":
-            # the bracket ends are regular points; the eigenvalue of J crossing 0 is linear in
-            # the arc there: interpolate its zero (error O(bracket²))
-            ga = min(self.critical_modes(state_a, 1, vectors=False)[0])
-            kb = max(pt.negative(self.control) - n_a, 1)
-            gb = min(self.critical_modes(state_b, kb + 1, vectors=False)[0])
-            if ga > 0 > gb:
-                t = ga / (ga - gb)
-                pt.extra["interpolated"] = {"arclength": pa.arclength + t * (pt.arclength - pa.arclength),
-                                            "pressure": pa.pressure + t * (pt.pressure - pa.pressure),
-                                            "volume_ratio": pa.volume_ratio + t * (pt.volume_ratio
-                                                                                   - pa.volume_ratio),
-                                            "eigenvalues": [ga, gb]}
-        state_a.destroy()
-        state_b.destroy()
-        pt.extra["bracket"] = b - a
+            evaluations += 1
+        state, tangent, tp = compat.petsc_vec(self.p.state).copy(), self.tw.copy(), self.tp
+        pt.extra.update(bracket=b - a, evaluations=evaluations)
         self._restore_snapshot(snap)
         return pt, state, tangent, tp
+
+    def _at_or_near(self, a, b, m, bases=None):
+        """The corrected point at arc m in (a, b), or, where Newton fails there (at a
+        bifurcation the extended Jacobian is singular too and Newton's basin shrinks to
+        nothing close to it), at 0.35 or 0.65 of the bracket: (arc, PathPoint), or (None, None)
+        if all three fail.  ``bases``: the bracket ends as :meth:`_at` bases (the nearer one
+        predicts); default: predict from the previous point."""
+        for m in (m, a + 0.35 * (b - a), a + 0.65 * (b - a)):
+            base = bases and min(bases, key=lambda e: abs(e["sigma"] - m))
+            try:
+                return m, self._at(m, base)[1]
+            except SolverError:
+                pass
+        return None, None
+
+    def _locate_bifurcation(self, tol, max_evaluations):
+        """The bifurcation between the previous point (negative count n_a) and the last, by
+        bisection on the count (a point with count n_a is before it) to a bracket of ``tol``.
+        Each corrector predicts from the nearer bracket end, so its predictor error shrinks
+        with the bracket.  (Measured on the coarse icosahedral shell of
+        tests/test_cycle_defected.py, on a bracket that a step had stretched across two
+        branches before step() refused such steps: predicted from the previous point, Newton
+        failed in 20 iterations at every point tried within 0.02 arc of the crossing, and the
+        bisection stopped at a bracket of 0.022, a third of the step; from the nearer end all
+        10 points converged, in 1–6 iterations.)
+        (A secant on the lowest eigenvalues of J nearest 0 was tried: in the mixed system the
+        crossing one is not reliably among them, so its sign disagreed with the count.)  The
+        reported point is the bracket's far end, past the crossing; its
+        ``extra["interpolated"]`` is the linear interpolation of the crossing between the
+        bracket's ends by the eigenvalue of J crossing 0 (error O(bracket²))."""
+        snap = self._snapshot()
+        prev, last = self._prev["point"], self.last
+        n_a = prev.negative(self.control)
+        lo = {"w": self._prev["w"].copy(), "tw": self._prev["tw"].copy(), "p": self._prev["p"],
+              "tp": self._prev["tp"], "sigma": 0.0, "point": prev}
+        hi = {"w": snap["w"].copy(), "tw": snap["tw"].copy(), "p": snap["p"], "tp": snap["tp"],
+              "sigma": last.ds, "point": last}
+        evaluations = 0
+        for _ in range(max_evaluations):
+            if hi["sigma"] - lo["sigma"] <= tol:
+                break
+            m, pt = self._at_or_near(lo["sigma"], hi["sigma"], 0.5 * (lo["sigma"] + hi["sigma"]), bases=(lo, hi))
+            evaluations += 1
+            if pt is None:
+                break
+            new = {"w": compat.petsc_vec(self.p.state).copy(), "tw": self.tw.copy(), "p": pt.pressure,
+                   "tp": self.tp, "sigma": m, "point": pt}
+            before = pt.negative(self.control) == n_a
+            old = lo if before else hi
+            old["w"].destroy()
+            old["tw"].destroy()
+            lo, hi = (new, hi) if before else (lo, new)
+        pa, pt = lo["point"], hi["point"]
+        # the bracket ends are regular points; the eigenvalue of J crossing 0 is linear in
+        # the arc there: interpolate its zero (error O(bracket²))
+        ga = min(self.critical_modes(lo["w"], 1, vectors=False)[0])
+        kb = max(pt.negative(self.control) - n_a, 1)
+        gb = min(self.critical_modes(hi["w"], kb + 1, vectors=False)[0])
+        if ga > 0 > gb:
+            t = ga / (ga - gb)
+            pt.extra["interpolated"] = {"arclength": pa.arclength + t * (pt.arclength - pa.arclength),
+                                        "pressure": pa.pressure + t * (pt.pressure - pa.pressure),
+                                        "volume_ratio": pa.volume_ratio + t * (pt.volume_ratio - pa.volume_ratio),
+                                        "eigenvalues": [ga, gb]}
+        pt.extra.update(bracket=hi["sigma"] - lo["sigma"], evaluations=evaluations)
+        lo["w"].destroy()
+        lo["tw"].destroy()
+        self._restore_snapshot(snap)
+        return pt, hi["w"], hi["tw"], hi["tp"]
 
     def critical_modes(self, state, count, tol=1e-10, vectors=True):
         """The ``count`` eigenvectors of J nearest 0 at ``state`` (SLEPc shift-and-invert, MUMPS):
