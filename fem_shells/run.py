@@ -198,7 +198,7 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
 
     disclinations = scene.disclinations()
     if disclinations:
-        results["defects"] = defect_sites(scene, model, disclinations)
+        results["defects"] = defect_sites(scene, model, disclinations, results, log)
         results.flush()
         with stage("rest_metric"), _timed(timings, "rest_metric"):
             results["defects"]["ramp"] = _ramp(scene, model, disclinations, petsc_options, log)
@@ -459,19 +459,26 @@ class SurfaceGuard:
             f"(p = {self.good[1]:.6g})", step=step, load=load)
 
 
-def defect_sites(scene: Scene, model, disclinations) -> dict:
+def defect_sites(scene: Scene, model, disclinations, results=None, log=None) -> dict:
     """results.json["defects"]: each site's position, charge, prescribed and measured deficit
-    (Gauss–Bonnet on the discrete rest metric, see analyses.metric.measured_deficits)."""
+    (Gauss–Bonnet on the discrete rest metric, see analyses.metric.measured_deficits; null,
+    with a warning, for a core too close to another to be measured alone, and then the total
+    is null too)."""
     import math
 
     from fem_shells.analyses.metric import measured_deficits
 
     measured = measured_deficits(model.omega, disclinations, scene["defects"]["core"], scene["shell"]["radius"])
     sites = [{"position": [float(c) for c in d.position], "charge": float(d.angle_deficit * 3 / math.pi),
-              "deficit": float(d.angle_deficit), "measured_deficit": float(m)}
+              "deficit": float(d.angle_deficit), "measured_deficit": None if m is None else float(m)}
              for d, m in zip(disclinations, measured)]
+    unmeasured = [k for k, m in enumerate(measured) if m is None]
+    if unmeasured and results is not None:
+        _warn(results, log, f"defects {unmeasured} are closer than 2.1 defects.core = "
+              f"{2.1 * scene['defects']['core']:.4g} to another: no annulus between the cores, so their "
+              f"measured_deficit (and total_deficit) is null; the rest metric itself is computed")
     return {"layout": scene["defects"]["layout"], "metric": scene["defects"]["metric"], "sites": sites,
-            "total_deficit": float(sum(measured))}
+            "total_deficit": None if unmeasured else float(sum(measured))}
 
 
 def _ramp(scene: Scene, model, disclinations, petsc_options, log) -> dict:

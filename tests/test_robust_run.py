@@ -276,3 +276,26 @@ def test_defect_pair_minimal_distance_is_two_cores(tmp_path):
     with pytest.raises(SceneError, match="defects.core"):
         load_scene(_scene(tmp_path, closer, "closer.toml"))
     assert main(["run", str(tmp_path / "closer.toml"), "-o", str(tmp_path / "out")]) == 2
+
+
+def test_defect_pair_at_the_minimal_distance_runs(tmp_path):
+    """Two of twelve +1 defects 2a apart (the cores touch) run to the end (exit 0): their cores
+    cannot be measured alone (no annulus between them: measured_deficit null, with a warning,
+    and the total null); every other core measures π/3 to 1 % on this coarse mesh.  Before the
+    fix the deficit measurement raised a ValueError with a traceback."""
+    import math
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from robustness import _pair_scene
+
+    path = _scene(tmp_path, _pair_scene(0.1))
+    assert main(["run", str(path), "-o", str(tmp_path / "out"), "--set", "mesh.size=0.4",
+                 "--set", "mesh.core_size=0.1", "--set", "defects.ramp_steps=4"]) == 0
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
+    measured = [s["measured_deficit"] for s in results["defects"]["sites"]]
+    assert measured[:2] == [None, None] and results["defects"]["total_deficit"] is None
+    assert all(m == pytest.approx(math.pi / 3, rel=0.01) for m in measured[2:]), measured
+    assert any("defects [0, 1] are closer than" in w for w in results["warnings"])
+    assert results["equilibrium"]["pressure"] == 0.0

@@ -134,7 +134,8 @@ def rest_conformal_factor(mesh, disclinations, core: float, radius: float, metho
 
 def measured_deficits(omega, disclinations, core: float, radius: float, quadrature_degree: int = 8) -> list:
     """Angle deficit of each core read from ω by Gauss–Bonnet (``metric.deficit_form``),
-    averaged over the discs of radius a … min(3a, gap − a) around it."""
+    averaged over the discs of radius a … min(3a, gap − a) around it; None for a core whose
+    nearest neighbour is closer than 2.1 a (no annulus between the cores)."""
     mesh = omega.function_space.mesh
     x = np.array(_positions(disclinations))
     x /= np.linalg.norm(x, axis=1)[:, None]
@@ -143,6 +144,6 @@ def measured_deficits(omega, disclinations, core: float, radius: float, quadratu
     for k, site in enumerate(x):
         cos = np.delete(x @ site, k)
         gap = radius * float(np.arccos(np.clip(cos.max(), -1, 1))) if len(cos) else math.pi * radius
-        inner, outer = metric.gauss_bonnet_radii(core, gap)
-        out.append(mesh.comm.allreduce(form.value(site, inner, outer), op=MPI.SUM))
+        radii = metric.gauss_bonnet_radii(core, gap)
+        out.append(None if radii is None else mesh.comm.allreduce(form.value(site, *radii), op=MPI.SUM))
     return out

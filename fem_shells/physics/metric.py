@@ -192,10 +192,10 @@ class DeficitForm:
         return dolfinx.fem.assemble_scalar(self.form)
 
 
-def gauss_bonnet_radii(core: float, gap: float) -> tuple[float, float]:
+def gauss_bonnet_radii(core: float, gap: float) -> tuple[float, float] | None:
     """(inner, outer) radii of the measuring annulus: from the core edge a to
-    min(3a, gap − a), ``gap`` the distance to the nearest other defect (never into another core)."""
+    min(3a, gap − a), ``gap`` the distance to the nearest other defect (never into another core);
+    None where that leaves less than 0.1 a (defects closer than 2.1 a: the core alone cannot
+    be measured)."""
     outer = min(3.0 * core, gap - core)
-    if outer < 1.1 * core:
-        raise ValueError(f"defects {gap:.4g} apart leave no annulus outside cores of radius {core:.4g}")
-    return core, outer
+    return (core, outer) if outer >= 1.1 * core else None
