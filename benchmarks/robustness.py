@@ -143,7 +143,7 @@ def run_case(name: str) -> dict:
         outcome = "finished"
     except SolverFailure as err:
         results = json.loads((out / "results.json").read_text())
-        outcome = f"failed: {err}"
+        outcome = "failed: " + str(err).split("; residuals of the last attempt")[0]
     wall = time.perf_counter() - t0
     raw = (out / "results.json").read_text()
     row = {"case": name, "what": text, "outcome": outcome, "wall_s": round(wall, 1),
@@ -207,7 +207,35 @@ def probe(name: str) -> dict:
     return row
 
 
-NOTES = """## The other hard cases
+NOTES = """## The large runs
+
+- `gamma_1e5` **finished** (table above): 104 622 dofs, mesh.size = auto = 0.059;
+  equilibrium at p_c/2 in 2 steps, 3 + 3 Newton iterations, p = 632.456, V/V0 = 0.993695;
+  buckling: the base-state LDLᵀ (negative count 0) and the two tangents of dK/dp, then
+  one Krylov–Schur solve about the automatic shift (11 restarts, 57 pairs converged of
+  nev = 8 + 39 = 47, max backward error 3e-12, no fallback), and the classification.
+  Result: the whole l = 17 multiplet, 35 = 2l + 1 modes at 0.9937 p_c, l-fraction 0.998,
+  no warning, no NaN (measured at machine load 30–54: the wall times are upper bounds).
+- `gamma_1e6`: at the resolution the code itself demands (mesh.size = auto = λ_c/6 =
+  0.033) the mesh has **327 918 dofs**. Probe (table above, same load as the γ = 10⁵
+  probe beside it): ×3.1 dofs cost ×2.6 per assembly, ×3.9 per factorisation, ×3.5 in
+  MUMPS memory. Memory is not the limit (24 GB would hold the run some 5× over); time
+  is: the equilibrium alone (6 Newton iterations) is ≈ 6 × (352 + 1426) s ≈ 3 h at that
+  load, and the buckling stage adds the eigensolve of a 63-fold level (l = 31 at
+  0.997 p_c). Not run to the end on this 2-core machine.
+- `deflation_0.5` (16 470 dofs, volume control 1 → 0.5 in 25 steps of 0.02, plain
+  Newton stepping at fixed V, no continuation): 4–5 Newton iterations a step down to
+  V/V0 = 0.60, then cutbacks; at V/V0 = 0.5223 (p = 5.2 p_c) Newton fails after 6
+  cutbacks (its residual grows from 1e-3 to 1e11 within one attempt) and the run stops
+  with exit 3, the last converged state kept, as the table says: a clean stop, not a
+  deflation to 0.5. Plain volume stepping cannot pass a fold of V along the branch;
+  the deep deflation needs the continuation (`[analysis.path]` or `[analysis.cycle]`
+  under volume control), not run to 0.5 here.
+- `tetra_a_R50` (four +3 disclinations, core a = R/50, mesh.core_size = 0.01, γ = 5000:
+  29 550 dofs): stopped by a deadline in the rest-metric ramp at machine load 30–54,
+  after 70 min without a failure; not run to the end.
+
+## The other hard cases
 
 - **Self-intersection.** There is no contact model: after every converged
   equilibrium step, and at every traced point and every jump landing of a cycle, the
@@ -276,6 +304,8 @@ def write_markdown(rows: list, path: Path) -> None:
     for r in rows:
         lines.append(f"## `{r['case']}`")
         lines.append("")
+        if r.get("outcome", "finished") != "finished":
+            lines.append(f"Outcome: {r['outcome']}.")
         if "equilibrium" in r:
             e = r["equilibrium"]
             lines.append(f"Equilibrium: p = {e['pressure']:.6g} ({e['p/p_c']:.4f} p_c), V/V0 = {e['V/V0']:.6f}, "
