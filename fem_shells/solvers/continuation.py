@@ -171,7 +171,8 @@ class ArcLengthContinuation:
         self.ds, self.ds_min, self.ds_max = float(ds), float(ds_min), float(ds_max)
         self.target_iterations, self.max_cutbacks = int(target_iterations), int(max_cutbacks)
         self.count_guard_ds = max(1e-2 * self.ds, self.ds_min)   # see step()
-        self.count_jumps_refused = 0
+        self.min_secant_cos = 0.9
+        self.steps_refused = 0
         self.augmented = augmented
         self.saddle = int(getattr(problem, "saddle_negatives", 0))
         x = compat.petsc_vec(problem.state)
@@ -554,7 +555,11 @@ class ArcLengthContinuation:
         back and halved, down to ``count_guard_ds``: a single loss of stability changes it
         by one, so a larger change is a jump onto another branch, or a multiplet crossing
         that only an exactly symmetric problem makes simultaneous (then the step is taken
-        once it is that short).  Measured on the coarse icosahedral shell of
+        once it is that short).  So is a step whose secant leaves the tangent at either end
+        by more than acos(``min_secant_cos``) = 26° (a corrector that converged on a nearby
+        branch: on the paper's icosahedral shell a step of 0.004 kept the count change to one
+        but went from V/V0 = 0.83309 to 0.83354 while dV/ds < 0 at both ends).  Measured on
+        the coarse icosahedral shell of
         tests/test_cycle_defected.py: a step of 0.067 passed the fold in V of the icosahedral
         branch (V/V0 = 0.8363, p = 0.782 p_c; count 0 → 1 in steps of 0.005) and converged on
         a state of count 7 at V/V0 = 0.8306, another branch."""
@@ -563,14 +568,15 @@ class ArcLengthContinuation:
         while True:
             pt = self._step_once()
             change = abs(pt.negative(self.control) - before.negative(self.control))
-            if change <= 1 or pt.ds <= self.count_guard_ds:
+            turned = pt.extra.get("secant_cos", 1.0) < self.min_secant_cos
+            if (change <= 1 and not turned) or pt.ds <= self.count_guard_ds:
                 for v in (snap["w"], snap["tw"]):
                     v.destroy()
                 return pt
             self._restore_snapshot(snap)
             self.step_index = index
             self.ds = max(0.5 * pt.ds, self.ds_min)
-            self.count_jumps_refused += 1
+            self.steps_refused += 1
 
     def _step_once(self) -> PathPoint:
         ds = self.ds
@@ -606,13 +612,22 @@ class ArcLengthContinuation:
         sec_p = p - self.p0
         nrm = self.norm(sec_w, sec_p)
         sec_w.scale(1.0 / nrm)
+        turn_before = self._inner(self.tw, self.tp, sec_w, sec_p / nrm)
         x.copy(self.w0)
         self.p0 = p
         self._tangent(sec_w, sec_p / nrm)
+        turn_after = self._inner(self.tw, self.tp, sec_w, sec_p / nrm)
         sec_w.destroy()
         self.step_index += 1
         self.arclength += ds
         self.last = self._point(its)
+        # cos of the angles between the secant and the tangents at both ends (1 on a straight branch)
+        self.last.extra["secant_cos"] = min(turn_before, turn_after)
+
+    def _inner(self, w, p, v, q) -> float:
+        """⟨(w, p), (v, q)⟩ in the arc metric."""
+        self._u2.pointwiseMult(self.weight, w)
+        return self._u2.dot(v) + p * q / self.ps**2
 
     def _keep_previous(self):
         if not hasattr(self, "_prev"):
