@@ -14,7 +14,7 @@
 # Σ s = 4π still). The second gives the dodecahedron; this demo runs it.
 #
 # As in demos/icosahedron.py (γ = 188, the sphere's rest curvature): the
-# shell through a loading–unloading cycle, the P–V loop with numbered states,
+# shell deflated to V/V0 = 0.7 and reinflated under volume control, the P–V loop with numbered states,
 # Q_l and |W_l| along it, renders coloured by the stretching and the bending
 # energy density, and the final W_l beside the ideal dodecahedron's. Its
 # fingerprint: W_6 = +0.1698, the icosahedron's magnitude with the opposite
@@ -22,8 +22,9 @@
 # invariant says which of them the shape is).
 #
 # Run: `.venv/bin/python demos/dodecahedron.py` (full size; tens of minutes),
-# `--small` (or `FEM_SHELLS_DEMO_SMALL=1`): a coarse shell loaded to 0.3 p_c
-# only, the size the test suite runs. Pictures and a summary go to
+# `--demo`: the same loop on a coarse mesh, a few minutes; `--small` (or
+# `FEM_SHELLS_DEMO_SMALL=1`): a coarse shell deflated to V/V0 = 0.93 and back, the size the
+# test suite runs. Pictures and a summary go to
 # `results/demos/dodecahedron/` or `$FEM_SHELLS_DEMO_OUT`.
 
 # +
@@ -46,12 +47,15 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "d
 # ## The scene
 # `scenes/dodecahedron.toml`: the `dodecahedron_cones` layout (core
 # a = 0.1 R, a third of the 0.73 rad between neighbouring vertices), outward
-# branch, γ = 188, a cycle to 1.2 p_c. The small run coarsens mesh and cores and loads to
-# 0.3 p_c only.
+# branch, γ = 188, volume control, a cycle down to V/V0 = 0.7 and back in arc steps of 0.05. The small
+# run coarsens mesh and cores and stops the deflation at V/V0 = 0.93.
 
 SMALL = ["mesh.size=0.5", "defects.core=0.24", "mesh.core_size=0.2", "defects.ramp_steps=3",
-         "analysis.cycle.p_max=16.5", "analysis.cycle.p_step=5.5"]     # p_c = 54.8: to 0.3 p_c
-overrides = SMALL if small else []
+         "analysis.cycle.v_min=0.93", "analysis.cycle.p_step=5.48"]    # arc steps of 0.1
+# `--demo`: the whole loop on a coarse mesh (docs/results.md, "The other Platonic loops").
+DEMO = ["mesh.size=0.5", "defects.core=0.2", "mesh.core_size=0.15", "defects.ramp_steps=3",
+        "analysis.cycle.p_step=5.48"]
+overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
 
 # ## The run
 # `platonic_demo` does what `fem-shells run` does with this scene, keeping
@@ -59,8 +63,9 @@ overrides = SMALL if small else []
 # are mesh nodes), ω from the P2 Poisson problem Δ_S ω = 1/R² − Σ s_k ρ_a,
 # the metric ramped in at p = 0 (ω → tω, seeded on the scene's branch),
 # then the loop by pseudo-arclength continuation; where the branch loses
-# stability (MUMPS inertia) the critical point is located and the shell
-# jumps to the stable state of lower enthalpy at that pressure.
+# stability (MUMPS inertia, on dV·δw = 0 under volume control) the critical
+# point is located and the shell jumps, at that volume, to the stable state of
+# lower energy (a descent that pushes off any saddle it meets).
 
 t0 = time.perf_counter()
 demo = platonic_demo(ROOT / "scenes" / "dodecahedron.toml", "dodecahedron", out, overrides=overrides,
@@ -74,3 +79,4 @@ wall = time.perf_counter() - t0
 
 if MPI.COMM_WORLD.rank == 0:
     print(f"wall time {wall:.0f} s")
+sys.exit(3 if demo["stop"] else 0)      # 3: the loop stopped early (a solver failure, said above)

@@ -7,15 +7,16 @@
 # loading (it stays octahedral, with eight inward triangular bulges) and a
 # jump in volume on unloading.
 #
-# The demo: γ = 188, the sphere's rest curvature, a loading–unloading cycle,
-# the P–V loop with numbered states, Q_l and |W_l| along it, renders
+# The demo: γ = 188, the sphere's rest curvature, a deflation–reinflation
+# cycle under volume control (the paper's protocol), the P–V loop with numbered states, Q_l and |W_l| along it, renders
 # coloured by the stretching and the bending energy density, and the final
 # W_l beside the ideal octahedron's. Fingerprint: W_4 = +0.1593 (the cube,
 # its dual, has −0.1593).
 #
 # Run: `.venv/bin/python demos/octahedron.py` (full size; tens of minutes),
-# `--small` (or `FEM_SHELLS_DEMO_SMALL=1`): coarse, loaded to 0.3 p_c only,
-# the size the test suite runs. Output in `results/demos/octahedron/` or
+# `--demo`: the same loop on a coarse mesh, a few minutes; `--small` (or
+# `FEM_SHELLS_DEMO_SMALL=1`): a coarse shell deflated to V/V0 = 0.93 and back, the size the
+# test suite runs. Output in `results/demos/octahedron/` or
 # `$FEM_SHELLS_DEMO_OUT`.
 
 # +
@@ -37,12 +38,15 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "o
 
 # ## The scene
 # `scenes/octahedron.toml`: the octahedral layout (core a = 0.15 R), outward
-# branch, γ = 188, a cycle to 1.2 p_c. The small run coarsens mesh and cores
-# and loads to 0.3 p_c only.
+# branch, γ = 188, volume control, a cycle down to V/V0 = 0.7 and back in arc steps of 0.05. The small
+# run coarsens mesh and cores and stops the deflation at V/V0 = 0.93.
 
 SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
-         "analysis.cycle.p_max=16.5", "analysis.cycle.p_step=5.5"]     # p_c = 54.8: to 0.3 p_c
-overrides = SMALL if small else []
+         "analysis.cycle.v_min=0.93", "analysis.cycle.p_step=5.48"]    # arc steps of 0.1
+# `--demo`: the whole loop on a coarse mesh (docs/results.md, "The other Platonic loops").
+DEMO = ["mesh.size=0.5", "defects.core=0.25", "mesh.core_size=0.15", "defects.ramp_steps=3",
+        "analysis.cycle.p_step=5.48"]
+overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
 
 # ## The run
 # `platonic_demo` does what `fem-shells run` does with this scene, keeping
@@ -50,8 +54,9 @@ overrides = SMALL if small else []
 # are mesh nodes), ω from the P2 Poisson problem Δ_S ω = 1/R² − Σ s_k ρ_a,
 # the metric ramped in at p = 0 (ω → tω, seeded on the scene's branch),
 # then the loop by pseudo-arclength continuation; where the branch loses
-# stability (MUMPS inertia) the critical point is located and the shell
-# jumps to the stable state of lower enthalpy at that pressure.
+# stability (MUMPS inertia, on dV·δw = 0 under volume control) the critical
+# point is located and the shell jumps, at that volume, to the stable state of
+# lower energy (a descent that pushes off any saddle it meets).
 
 t0 = time.perf_counter()
 demo = platonic_demo(ROOT / "scenes" / "octahedron.toml", "octahedron", out, overrides=overrides,
@@ -64,3 +69,4 @@ wall = time.perf_counter() - t0
 
 if MPI.COMM_WORLD.rank == 0:
     print(f"wall time {wall:.0f} s")
+sys.exit(3 if demo["stop"] else 0)      # 3: the loop stopped early (a solver failure, said above)

@@ -22,7 +22,8 @@ from fem_shells.solvers.errors import SolverError
 class Loop:
     """points: one dict per converged point (the path record + "Q", "W" lists, "leg");
     states: the model's state array at each point; jumps / critical: the cycle's jumps,
-    the path's critical points; summary: run_cycle's or PathTracer's summary."""
+    the path's critical points; summary: run_cycle's or PathTracer's summary ("stop" says
+    why a loop ended early: a solver failure, its points so far kept)."""
     model: object
     points: list = field(default_factory=list)
     states: list = field(default_factory=list)
@@ -78,17 +79,21 @@ def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int =
         def on_jump(entry, before):
             entry["index_before"] = len(loop.points) - 1     # the last point traced before the jump
             entry["index_after"] = len(loop.points)          # the landing state, emitted next
+            entry["pressure_ratio"] = entry["pressure"] / pc
+            loop.jumps.append(entry)
 
         try:
-            res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
-                            on_critical=tracer.jump_directions, on_jump=on_jump, max_steps=c["max_steps"],
-                            locate_tol=settings["locate_tol"], admissible=lambda v: v > 0, log=log,
-                            v_min=c["v_min"], v_max=v_start)
+            loop.summary = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"],
+                                     emit=emit, on_critical=tracer.jump_directions, on_jump=on_jump,
+                                     max_steps=c["max_steps"], locate_tol=settings["locate_tol"],
+                                     admissible=lambda v: v > 0, log=log, v_min=c["v_min"], v_max=v_start)
+        except SolverError as err:     # the points and jumps so far are kept; the caller says where it stopped
+            if not loop.points:
+                raise
+            loop.summary = {"control": scene["load"]["control"], "jumps": loop.jumps,
+                            "stop": f"solver failure (points so far kept): {err}"}
         finally:
             tracer.destroy()
-        for j in res["jumps"]:
-            j["pressure_ratio"] = j["pressure"] / pc
-        loop.jumps, loop.summary = res["jumps"], res
         return loop
 
     if not scene.asks("path"):
