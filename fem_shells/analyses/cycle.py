@@ -50,8 +50,9 @@ def run_cycle(cont, p_max=None, p_min=0.0, amplitude=0.02, emit=None, on_critica
     landing state); admissible(volume_ratio) -> bool refuses landings (the shell: V > 0); log: a
     logger for the descent's pushes off saddles.  Returns {"control", "jumps": [...],
     "upper_jump_pressure", "lower_jump_pressure", "hysteresis" = p_upper − p_lower (the pressures
-    before the jumps); volume control also "upper_jump_volume_ratio", "lower_jump_volume_ratio" and
-    "hysteresis_volume_ratio" = V_lower − V_upper)."""
+    before the jumps), "steps_refused" (steps the continuation's guards took back); volume control
+    also "upper_jump_volume_ratio", "lower_jump_volume_ratio" and "hysteresis_volume_ratio" =
+    V_lower − V_upper)."""
     prob = cont.p
     control = cont.control
     if control == "pressure":
@@ -97,6 +98,7 @@ def run_cycle(cont, p_max=None, p_min=0.0, amplitude=0.02, emit=None, on_critica
     out = {"control": control, "jumps": jumps, "upper_jump_pressure": up[0]["pressure"] if up else None,
            "lower_jump_pressure": down[0]["pressure"] if down else None}
     out["hysteresis"] = out["upper_jump_pressure"] - out["lower_jump_pressure"] if up and down else None
+    out["steps_refused"] = cont.steps_refused     # taken back by the step guards (count, turn)
     if control == "volume":
         out["upper_jump_volume_ratio"] = up[0]["volume_ratio_before"] if up else None
         out["lower_jump_volume_ratio"] = down[0]["volume_ratio_before"] if down else None

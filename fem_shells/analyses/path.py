@@ -267,7 +267,7 @@ class PathTracer:
     def summary(self) -> dict:
         return {"points": self.points, "critical_points": self.critical, "control": self.control,
                 "pressure_scale": self.pc, "augmented_solves": self.cont.used_augmented,
-                "corrector": self.cont.corrector}
+                "steps_refused": self.cont.steps_refused, "corrector": self.cont.corrector}
 
     def _flush(self):
         if self.results is not None:

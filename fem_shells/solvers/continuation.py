@@ -172,7 +172,7 @@ class ArcLengthContinuation:
         self.target_iterations, self.max_cutbacks = int(target_iterations), int(max_cutbacks)
         self.count_guard_ds = max(1e-2 * self.ds, self.ds_min)   # see step()
         self.min_secant_cos = 0.9
-        self.steps_refused = 0
+        self.steps_refused = 0                   # steps taken back by step()'s guards
         self.augmented = augmented
         self.saddle = int(getattr(problem, "saddle_negatives", 0))
         x = compat.petsc_vec(problem.state)
