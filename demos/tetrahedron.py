@@ -75,4 +75,4 @@ wall = time.perf_counter() - t0
 
 if MPI.COMM_WORLD.rank == 0:
     print(f"wall time {wall:.0f} s")
-sys.exit(3 if demo["stop"] else 0)      # 3: the loop stopped early (a solver failure, said above)
+sys.exit(3 if demo["failure"] else 0)      # 3: the loop stopped early (a solver failure, said above)

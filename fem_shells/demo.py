@@ -54,7 +54,7 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
                   comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
     """Run the defected ``scene_path`` through its loop; compare the final shape with ``solid``.
 
-    Returns the summary dict (also written to ``out/summary.json``); its "stop" is None, or
+    Returns the summary dict (also written to ``out/summary.json``); its "failure" is None, or
     why the loop ended early (a solver failure: the pictures show the points so far)."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -109,9 +109,9 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
         lw = fingerprint_l(solid)
         loop = trace_loop(model, scene, out, on_point=on_point, log=log)
     say(f"loop: {len(loop.points)} points in {time.perf_counter() - t1:.0f} s")
-    stop = loop.summary.get("stop")
-    if stop:
-        say(f"the loop stopped early: {stop}")
+    failure = loop.summary.get("failure")
+    if failure:
+        say(f"the loop stopped early: {failure}")
 
     ideal = solid_spectrum(solid, "surface", lmax=12)
     final = loop.points[-1]
@@ -132,7 +132,7 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
                "ideal": {"Q": list(ideal["Q"]), "W": list(ideal["W"])},
                "fingerprint": {"l": lw, "W": final["W"][lw], "ideal": ideal["W"][lw],
                                "ratio": (final["W"][lw] / ideal["W"][lw]) if final["W"][lw] is not None else None},
-               "wall_seconds": {"setup_and_ramp": t1 - t0, "loop": time.perf_counter() - t1}, "stop": stop}
+               "wall_seconds": {"setup_and_ramp": t1 - t0, "loop": time.perf_counter() - t1}, "failure": failure}
 
     if comm.rank == 0:
         plot_loop(loop.points, numbered, out / "loop.png", pc,

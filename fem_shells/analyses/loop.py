@@ -22,7 +22,7 @@ from fem_shells.solvers.errors import SolverError
 class Loop:
     """points: one dict per converged point (the path record + "Q", "W" lists, "leg");
     states: the model's state array at each point; jumps / critical: the cycle's jumps,
-    the path's critical points; summary: run_cycle's or PathTracer's summary ("stop" says
+    the path's critical points; summary: run_cycle's or PathTracer's summary ("failure" says
     why a loop ended early: a solver failure, its points so far kept)."""
     model: object
     points: list = field(default_factory=list)
@@ -91,7 +91,7 @@ def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int =
             if not loop.points:
                 raise
             loop.summary = {"control": scene["load"]["control"], "jumps": loop.jumps,
-                            "stop": f"solver failure (points so far kept): {err}"}
+                            "failure": f"solver failure (points so far kept): {err}"}
         finally:
             tracer.destroy()
         return loop
@@ -102,10 +102,11 @@ def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int =
                         petsc_options=petsc_options, xdmf=False, log=log, progress=keep)
     try:
         loop.summary = tracer.run()
-    except SolverError:
+    except SolverError as err:
         if not loop.points:
             raise
-        loop.summary = dict(tracer.summary(), stop="solver failure (points so far kept)")
+        loop.summary = dict(tracer.summary(), stop="solver failure",
+                            failure=f"solver failure (points so far kept): {err}")
     finally:
         tracer.destroy()
     loop.critical = tracer.critical
