@@ -149,7 +149,7 @@ def test_first_critical_point_is_the_uniform_branch_bifurcation(sphere_path):
     assert crit["type"] in ("bifurcation", "fold")
     p_exact, l_exact = exact_uniform_bifurcation(params)
     assert crit["l"] == l_exact
-    # measured 1.7e-4 at h = 0.3 (the FEM levels are ~4e-4 above theory at h = 0.15)
+    # measured −2.6e-4 at h = 0.3 (the FEM levels are ~4e-4 above theory at h = 0.15)
     assert abs(crit["pressure"] / p_exact - 1) < 2e-3, (crit["pressure"], p_exact)
     # the located point against the FEM model's own linear buckling re-linearised about the
     # uniform state just below it (Δp = 0.2 % of p: the linearisation error is a small fraction
