@@ -26,8 +26,10 @@ FOLD_W = 1.0 - 1.0 / math.sqrt(3.0)
 FOLD_P = exact_pressure(FOLD_W)
 
 
-class ArchProblem:
-    saddle_negatives = 1
+class TwoDofProblem:
+    """The plumbing of a two-dof PETSc problem object for the continuation: the state
+    (w, second dof), the pressure, and the load's "volume" V = 1 − w (dR/dp = (−1, 0))."""
+    saddle_negatives = 0
     reference_volume = 1.0
 
     def __init__(self, comm=MPI.COMM_SELF):
@@ -41,26 +43,33 @@ class ArchProblem:
     def update_ghosts(self):
         pass
 
-    def _ws(self):
-        w, s = self.state.vector.getArray(readonly=True)
-        return float(w), float(s)
-
-    def assemble_residual(self, b=None):
-        b = b or self.state.vector.duplicate()
-        w, s = self._ws()
-        q, dq = (w * w - 2 * w) / SQ2, (2 * w - 2) / SQ2
-        b.setArray([s * dq - self.pressure.value, q - s])
-        return b
+    def values(self):
+        a, b = self.state.vector.getArray(readonly=True)
+        return float(a), float(b)
 
     def assemble_dvolume(self, b=None):
         b = b or self.state.vector.duplicate()
         b.setArray([-1.0, 0.0])   # d R / dp ("volume" V = -w)
         return b
 
+    def volume(self):
+        return 1.0 - self.values()[0]
+
+
+class ArchProblem(TwoDofProblem):
+    saddle_negatives = 1
+
+    def assemble_residual(self, b=None):
+        b = b or self.state.vector.duplicate()
+        w, s = self.values()
+        q, dq = (w * w - 2 * w) / SQ2, (2 * w - 2) / SQ2
+        b.setArray([s * dq - self.pressure.value, q - s])
+        return b
+
     def assemble_jacobian(self, A=None):
         if A is None:
             A = PETSc.Mat().createAIJ((2, 2), nnz=2, comm=self.comm)
-        w, s = self._ws()
+        w, s = self.values()
         dq, ddq = (2 * w - 2) / SQ2, 2 / SQ2
         A.setValues([0, 1], [0, 1], [s * ddq, dq, dq, -1.0])
         A.assemble()
@@ -71,9 +80,6 @@ class ArchProblem:
         v.setArray([1.0, 0.0])
         return v
 
-    def volume(self):
-        return 1.0 - self._ws()[0]
-
     def energies(self):
-        w, s = self._ws()
+        w, s = self.values()
         return {"total": s * (w * w - 2 * w) / SQ2 - 0.5 * s * s}
