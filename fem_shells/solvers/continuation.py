@@ -357,8 +357,7 @@ class ArcLengthContinuation:
         self.cp = tp / self.ps**2
 
     def norm(self, w, p) -> float:
-        self._u2.pointwiseMult(self.weight, w)
-        return math.sqrt(max(self._u2.dot(w), 0.0) + (p / self.ps) ** 2)
+        return math.sqrt(max(self._inner(w, 0.0, w, 0.0), 0.0) + (p / self.ps) ** 2)
 
     def _tangent(self, border_w, border_p):
         """Unit tangent at the current state, oriented by ⟨border, t⟩ > 0: solves
