@@ -6,10 +6,14 @@ converged state (:func:`fem_shells.analyses.loop.trace_loop`) to render the shel
 states afterwards; it prints a short summary and writes into ``out``:
 
 * ``loop.png``: P–V loop with numbered states and jumps, Q_l and |W_l| along the loop;
+* ``landau.png``: the Landau picture (:mod:`fem_shells.analyses.landau`): the solid's mode
+  amplitudes against pressure, the single-mode expansion fitted to the loading branch and
+  its predicted snap, the amplitude of the modes outside the solid's set along the loop;
 * ``states.png``: the shell at the numbered states coloured by the stretching and by the
   bending energy density (log scale; serial runs only: the render needs the whole mesh);
 * ``summary.json``: jumps (p/p_c), the numbered states, the final W_l beside the ideal
-  solid's and the fingerprint (W at the lowest even l where the solid's Q_l is non-zero).
+  solid's and the fingerprint (W at the lowest even l where the solid's Q_l is non-zero), and
+  the Landau picture's numbers ("landau").
 """
 from __future__ import annotations
 
@@ -61,8 +65,9 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
     from fem_shells import io
     from fem_shells.analyses.defects import branch_indicator, ramp_rest_metric
     from fem_shells.analyses.equilibrium import energy_densities
+    from fem_shells.analyses.landau import landau_picture
     from fem_shells.analyses.loop import trace_loop
-    from fem_shells.io.plots import jump_arrow, plot_loop, render_states
+    from fem_shells.io.plots import jump_arrow, plot_landau, plot_loop, render_states
     from fem_shells.run import build_model
     from fem_shells.scene import load_scene
     from fem_shells.shapes.platonic import solid_spectrum
@@ -115,6 +120,8 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
 
     ideal = solid_spectrum(solid, "surface", lmax=12)
     final = loop.points[-1]
+    landau = landau_picture(loop.points, loop.jumps, [l for l, q in enumerate(ideal["Q"]) if q > SOLID_Q_ZERO],
+                            pressure_scale=pc)
     numbered = numbered_states(loop.points, loop.jumps, states or (3 if small else 8))
     jumps = [{"type": j["type"], "leg": "loading" if j["leg"] == 0 else "unloading",
               "pressure_ratio": j["pressure"] / pc, "pressure_after_ratio": j["pressure_after"] / pc,
@@ -132,12 +139,14 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
                "ideal": {"Q": list(ideal["Q"]), "W": list(ideal["W"])},
                "fingerprint": {"l": lw, "W": final["W"][lw], "ideal": ideal["W"][lw],
                                "ratio": (final["W"][lw] / ideal["W"][lw]) if final["W"][lw] is not None else None},
+               "landau": {k: v for k, v in landau.items() if k != "amplitudes"},
                "wall_seconds": {"setup_and_ramp": t1 - t0, "loop": time.perf_counter() - t1}, "failure": failure}
 
     if comm.rank == 0:
         plot_loop(loop.points, numbered, out / "loop.png", pc,
                   jumps=[jump_arrow(j) for j in loop.jumps],
                   title=f"{solid} shell, γ = {derived['fvk']:.4g}, R/a = {derived['lattice_ratio']:.3g}")
+        plot_landau(landau, loop.points, out / "landau.png", jumps=loop.jumps, title=f"{solid} shell: the Landau picture")
     if comm.size == 1:
         panels = []
         for n, i in enumerate(numbered, 1):
@@ -164,9 +173,42 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
     fp = summary["fingerprint"]
     say(f"fingerprint: W_{lw} = {_fmt(fp['W'])}, {solid} {fp['ideal']:+.4f}"
         + (f" (ratio {fp['ratio']:.3f})" if fp["ratio"] is not None else ""))
-    say(f"wrote {out / 'loop.png'}" + (f", {out / 'states.png'}" if comm.size == 1 else "")
+    _say_landau(say, landau)
+    say(f"wrote {out / 'loop.png'}, {out / 'landau.png'}" + (f", {out / 'states.png'}" if comm.size == 1 else "")
         + f" and {out / 'summary.json'}")
     return summary
+
+
+def _say_landau(say, landau: dict) -> None:
+    """Print the Landau picture's verdicts: the symmetry the cubic invariant selects, the
+    fitted expansion's predicted snap, the modes outside the solid's set at each jump."""
+    from fem_shells.analyses.landau import ONSET_RATIO
+
+    d, w = landau["dominant_l"], landau["W_dominant"]
+    say(f"Landau: dominant mode l = {d}; W_{d} at the branch maximum {_fmt(w['branch_maximum'])}, "
+        f"extrema of W_{d} over all l = {d} shapes {w['extrema'][0]:+.4f} / {w['extrema'][1]:+.4f}")
+    bm = landau["branch_maximum"]["pressure"]
+    for name in ("cubic", "quartic"):
+        fit = landau[name]
+        if fit is None:
+            say(f"  {name} expansion: too few points to fit")
+        elif fit["fold"] is None:
+            say(f"  {name} expansion (fitted to p <= {landau['fit_fraction']:.2g} of the maximum): no fold")
+        elif fit["fold_error"] is None:
+            say(f"  {name} expansion (fitted to p <= {landau['fit_fraction']:.2g} of the maximum): predicted "
+                f"snap p/p_c = {fit['fold']['pressure']:.4f}; the traced branch has no maximum before its end "
+                f"({bm:.4f})")
+        else:
+            say(f"  {name} expansion (fitted to p <= {landau['fit_fraction']:.2g} of the maximum): predicted "
+                f"snap p/p_c = {fit['fold']['pressure']:.4f}, branch maximum {bm:.4f} "
+                f"({100 * fit['fold_error']:+.1f} %)")
+    onset = landau["symmetry_breaking_onset"]
+    if onset:
+        say(f"  modes outside the solid's set exceed {100 * ONSET_RATIO:.0f} % of A_{d} from p/p_c = "
+            f"{onset['pressure']:.4f} on (mode coupling; {onset['ratio_at_start']:.1e} at the start)")
+    for j in landau["jumps"]:
+        s0, s1 = j["symmetry_breaking"]
+        say(f"  jump at p/p_c = {j['pressure']:.4f}: modes outside the solid's set S = {s0:.2e} -> {s1:.2e}")
 
 
 def _fmt(w) -> str:

@@ -1,4 +1,5 @@
 """Every demo runs, small, and what it prints is physically right."""
+import json
 import os
 import re
 import subprocess
@@ -50,6 +51,13 @@ PLATONIC_DEMOS = {"icosahedron": 6, "dodecahedron": 6, "cube": 4, "octahedron": 
 #: measured ratios are in docs/results.md) and still separates a solid from its dual (ratio −1).
 FINGERPRINT_TOLERANCE = 0.10
 
+#: S / A_l allowed along a small loop: S = the amplitude of the l ≥ 2 modes the solid's point
+#: group forbids, A_l the dominant allowed mode's (analyses/landau.py). A shape with the
+#: solid's symmetry has S = 0 exactly; the unstructured mesh's asymmetry leaves
+#: S/A ≈ 4e-3 on the icosahedral shell (docs/results.md, "The Landau picture"), and any mode
+#: the symmetry forbids that grew to a tenth of the faceting would show.
+SYMMETRY_BREAKING_TOLERANCE = 0.10
+
 
 @pytest.mark.parametrize("solid", sorted(PLATONIC_DEMOS))
 def test_platonic_demo_fingerprint(solid, tmp_path):
@@ -65,11 +73,13 @@ def test_platonic_demo_fingerprint(solid, tmp_path):
         # x -> -x maps the tetrahedron onto its dual and keeps every even-l a_lm: the sign of W_4
         # is no class mark (a sphere with four vertex bumps has the cube's sign, -0.1593, the
         # flat-faced solid +0.1593); the class mark is the odd l: Q_3 the largest harmonic
-        import json
-
         q = json.loads((tmp_path / "summary.json").read_text())["final"]["Q"]
         assert max(range(1, len(q)), key=lambda k: q[k]) == 3
         w = abs(w) * ideal / abs(ideal)
     assert w / ideal == pytest.approx(1.0, abs=FINGERPRINT_TOLERANCE)
-    assert (tmp_path / "loop.png").stat().st_size > 10_000
-    assert (tmp_path / "states.png").stat().st_size > 10_000
+    landau = json.loads((tmp_path / "summary.json").read_text())["landau"]
+    assert landau["dominant_l"] in landau["allowed_l"]
+    a = landau["branch_maximum"]["amplitude"]
+    assert max(landau["symmetry_breaking"]) < SYMMETRY_BREAKING_TOLERANCE * a     # the solid's symmetry kept
+    for name in ("loop.png", "states.png", "landau.png"):
+        assert (tmp_path / name).stat().st_size > 10_000

@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 import scipy.special
-from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
 from fem_shells.shapes import platonic as pl
@@ -20,16 +19,6 @@ def real_shape_vector(rng, l):
     a[l] = rng.normal()
     for m in range(1, l + 1):
         a[l + m] = rng.normal() + 1j * rng.normal()
-        a[l - m] = (-1) ** m * np.conj(a[l + m])
-    return a
-
-
-def vector_from_real(x, l):
-    """a_l from 2l+1 real parameters (same parametrisation as above)."""
-    a = np.zeros(2 * l + 1, dtype=complex)
-    a[l] = x[0]
-    for m in range(1, l + 1):
-        a[l + m] = x[2 * m - 1] + 1j * x[2 * m]
         a[l - m] = (-1) ** m * np.conj(a[l + m])
     return a
 
@@ -257,26 +246,15 @@ def test_icosahedral_and_cubic_coefficient_ratios():
             assert a[l].real ** 2 / abs(a[l + m]) ** 2 == pytest.approx(ratio, rel=1e-11)
 
 
-def extreme_w(l, sign, rng, starts=8):
-    """max of sign·W_l over real l-vectors by local optimisation from random starts."""
-    best = -np.inf
-    for _ in range(starts):
-        res = minimize(lambda x: -sign * sp.wl_value(l, vector_from_real(x, l)),
-                       rng.normal(size=2 * l + 1), method="BFGS", options={"gtol": 1e-10})
-        best = max(best, -res.fun)
-    return best
-
-
 def test_icosahedral_w6_and_cubic_w4_are_extremal():
-    """Steinhardt, Nelson, Ronchetti: the icosahedral a_6 maximises |W_6|, the
-    cubic a_4 maximises |W_4|."""
+    """Steinhardt, Nelson, Ronchetti: the icosahedral a_6 maximises |W_6|, the cubic a_4
+    maximises |W_4|: 3000 random real l-vectors stay below (the optimisation that finds the
+    extremum is analyses/landau.py's wl_extremum, tested in tests/test_landau.py)."""
     rng = np.random.default_rng(RNG_SEED)
     for name, l in (("icosahedron", 6), ("cube", 4)):
         w = pl.solid_spectrum(name)["W"][l]
         trials = [abs(sp.wl_value(l, real_shape_vector(rng, l))) for _ in range(3000)]
         assert max(trials) < abs(w)
-        assert extreme_w(l, 1, rng) == pytest.approx(abs(w), abs=1e-9)
-        assert extreme_w(l, -1, rng) == pytest.approx(abs(w), abs=1e-9)
 
 
 def lowest_nonzero_w(s):

@@ -20,7 +20,8 @@ from fem_shells.solvers.errors import SolverError
 
 @dataclass
 class Loop:
-    """points: one dict per converged point (the path record + "Q", "W" lists, "leg");
+    """points: one dict per converged point (the path record + "Q", "W" lists, "alm" (a_lm,
+    a list over l of complex arrays, index m + l), "leg");
     states: the model's state array at each point; jumps / critical: the cycle's jumps,
     the path's critical points; summary: run_cycle's or PathTracer's summary ("failure" says
     why a loop ended early: a solver failure, its points so far kept)."""
@@ -38,13 +39,27 @@ class Loop:
         self.model.pressure.value = self.points[index]["pressure"]
 
 
-def _spectrum(model, lmax):
-    from fem_shells.run import model_shape_arrays
-    from fem_shells.shapes.spectroscopy import spectrum_of_mesh
+class _Spectra:
+    """The shape spectrum of the model's current state: a_lm (surface estimator), Q_l and
+    W_l, on rank 0 and broadcast; the mesh's noise floor of W_l is computed once."""
 
-    pts, cells, disp = model_shape_arrays(model)
-    sp = spectrum_of_mesh(pts, cells, disp, lmax=lmax) if model.comm.rank == 0 else None
-    return model.comm.bcast(sp, root=0)
+    def __init__(self, model, lmax):
+        from fem_shells.run import model_shape_arrays
+        from fem_shells.shapes.spectroscopy import mesh_noise_floor
+
+        self.model, self.lmax, self._arrays = model, lmax, model_shape_arrays
+        pts, cells, _ = model_shape_arrays(model)
+        self.floor = mesh_noise_floor(pts, cells, lmax=lmax) if model.comm.rank == 0 else None
+
+    def __call__(self) -> dict:
+        from fem_shells.shapes.spectroscopy import mesh_alm, spectrum
+
+        pts, cells, disp = self._arrays(self.model)
+        sp = None
+        if self.model.comm.rank == 0:
+            alm = mesh_alm(pts, cells, disp, lmax=self.lmax)
+            sp = dict(spectrum(alm, self.floor), alm=alm)
+        return self.model.comm.bcast(sp, root=0)
 
 
 def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int = 12, log=None) -> Loop:
@@ -53,10 +68,11 @@ def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int =
     path/cycle CSV rows and checkpoints go to ``out``.  Returns the :class:`Loop`."""
     loop = Loop(model)
     pc = scene.derived()["p_c_classical"]
+    spectra = _Spectra(model, lmax)
 
     def keep(rec, leg=0):
-        sp = _spectrum(model, lmax)
-        rec = dict(rec, Q=list(sp["Q"]), W=list(sp["W"]), leg=leg)
+        sp = spectra()
+        rec = dict(rec, Q=list(sp["Q"]), W=list(sp["W"]), alm=sp["alm"], leg=leg)
         loop.points.append(rec)
         loop.states.append(model.state.x.array.copy())
         if on_point:

@@ -257,6 +257,72 @@ def plot_loop(points, numbered, filename: str | Path, pressure_scale: float, jum
     return _save_figure(fig, filename, dpi=100)
 
 
+def plot_landau(picture: dict, points, filename: str | Path, jumps=(), title: str = "") -> Path:
+    """Four panels of a loop's Landau picture (:func:`fem_shells.analyses.landau.landau_picture`):
+    the amplitudes A_l of the solid's l-modes against p/p_c and against the elastic energy
+    (loading solid, unloading dashed, no line across a jump); the dominant mode's traced p(A)
+    on the loading branch up to its first jump with the fitted cubic and quartic expansions
+    (fitted points filled, predicted folds starred, branch maximum circled); the
+    symmetry-breaking amplitude S of the modes outside the solid's set, and the dominant A_l,
+    along the loop (onset of mode coupling marked)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fem_shells.analyses.landau import landau_pressure
+
+    A, p = np.array(picture["amplitudes"]), np.array(picture["pressure"])
+    leg = np.array([pt.get("leg", 0) for pt in points])
+    energy = np.array([pt["total_energy"] for pt in points])
+    d = picture["dominant_l"]
+    cuts = sorted({j["index_after"] for j in jumps} | {i for i in range(1, len(points)) if leg[i] != leg[i - 1]})
+    segments = np.split(np.arange(len(points)), cuts)
+    fig, ((ax, axe), (axf, axs)) = plt.subplots(2, 2, figsize=(11, 8.5))
+    for k, l in enumerate(picture["allowed_l"][:6]):
+        for n, seg in enumerate(segments):
+            ls = "-" if leg[seg[0]] == 0 else "--"
+            label = f"A{l}" if n == 0 else None
+            ax.plot(p[seg], A[seg, l], ls, color=f"C{k}", label=label, lw=1.2)
+            axe.plot(energy[seg], A[seg, l], ls, color=f"C{k}", label=label, lw=1.2)
+    ax.set_xlabel("p / p_c")
+    axe.set_xlabel("elastic energy (stretching + bending)")
+    for a_ in (ax, axe):
+        a_.set_ylabel("A_l = |a_l| / a_00 (loading solid, unloading dashed)")
+        a_.legend(fontsize=8)
+    load, fitted = picture["loading"], picture["fitted"]
+    axf.plot(A[load, d], p[load], "o", mfc="none", color="0.4", ms=5, label="traced, loading branch")
+    axf.plot(A[fitted, d], p[fitted], "o", color="0.4", ms=5, label="fitted")
+    hi = max(A[load, d].max(), *[picture[n]["fold"]["amplitude"] for n in ("cubic", "quartic")
+                                 if picture[n] and picture[n]["fold"]])
+    grid = np.linspace(A[load, d].min(), 1.05 * hi, 200)
+    for k, name in enumerate(("cubic", "quartic")):
+        fit = picture[name]
+        if fit is None:
+            continue
+        axf.plot(grid, landau_pressure(fit, grid), color=f"C{k + 1}", label=f"{name} expansion (rms {fit['rms']:.1e})")
+        if fit["fold"]:
+            axf.plot(fit["fold"]["amplitude"], fit["fold"]["pressure"], "*", ms=13, color=f"C{k + 1}")
+    bm = picture["branch_maximum"]
+    axf.plot(bm["amplitude"], bm["pressure"], "o", mfc="none", mec="k", ms=13, label="branch maximum")
+    axf.set_ylim(min(0.0, p[load].min()) - 0.05, 1.25 * max(p[load].max(), 0.1))
+    axf.set_xlabel(f"A_{d}")
+    axf.set_ylabel("p / p_c")
+    axf.legend(fontsize=8)
+    idx = np.arange(len(points))
+    axs.semilogy(idx, np.maximum(picture["symmetry_breaking"], 1e-10), label="S (l ≥ 2 outside the solid's set)")
+    axs.semilogy(idx, A[:, d], label=f"A_{d}")
+    onset = picture["symmetry_breaking_onset"]
+    if onset:
+        axs.axvline(onset["index"], color="0.6", ls=":", label=f"onset of mode coupling, p/p_c = {onset['pressure']:.3f}")
+    axs.set_xlabel("point along the loop")
+    axs.legend(fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save_figure(fig, filename, dpi=100)
+
+
 def _save_render(plotter, filename) -> Path:
     """Screenshot ``plotter`` to ``filename`` (its folder made) and close it."""
     filename = Path(filename)

@@ -339,31 +339,41 @@ times the Q_l of the reference mesh itself: the discrete sphere is not round
 (P2 geometry: Q_l ~ h^4), and below that level W_l measures the mesh."""
 
 
+def mesh_alm(points, cells, displacement=None, estimator: str = "surface", lmax: int = 12,
+             quadrature: int | str = "radon7", weights: str = "solid_angle") -> list[np.ndarray]:
+    """a_lm of the shape points + displacement (points: reference nodes; None: the mesh itself).
+
+    ``surface``: alm_surface with ``weights``; ``vertex``: alm_vertex over the nodes the
+    cells use (P2 edge nodes included)."""
+    points = np.asarray(points, dtype=float)
+    cells = np.asarray(cells, dtype=np.int64)
+    phi = points if displacement is None else points + np.asarray(displacement, dtype=float)
+    if estimator == "surface":
+        return alm_surface(points, cells, phi, lmax=lmax, quadrature=quadrature, weights=weights)
+    if estimator == "vertex":
+        return alm_vertex(phi[np.unique(cells)], lmax)
+    raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
+
+
+def mesh_noise_floor(points, cells, estimator: str = "surface", lmax: int = 12, **kw) -> np.ndarray:
+    """Per-l noise floor of a displaced mesh's W_l: max(NOISE_FLOOR, MESH_NOISE_FACTOR × Q_l of
+    the reference mesh itself). Depends on the mesh only: compute it once for a whole path."""
+    reference_q, _ = invariants(mesh_alm(points, cells, None, estimator, lmax, **kw), np.inf)
+    return np.maximum(NOISE_FLOOR, MESH_NOISE_FACTOR * np.asarray(reference_q))
+
+
 def spectrum_of_mesh(points, cells, displacement=None, estimator: str = "surface",
                      lmax: int = 12, noise_floor=None,
                      quadrature: int | str = "radon7", weights: str = "solid_angle") -> dict:
-    """Spectrum of the shape points + displacement (points: reference nodes).
+    """Spectrum of the shape points + displacement (points: reference nodes; see :func:`mesh_alm`).
 
-    ``surface``: alm_surface with ``weights``; ``vertex``: alm_vertex over
-    the nodes the cells use (P2 edge nodes included). ``noise_floor`` None:
-    NOISE_FLOOR, raised per l to MESH_NOISE_FACTOR × Q_l(reference mesh)
-    when a displacement is given."""
-    points = np.asarray(points, dtype=float)
-    cells = np.asarray(cells, dtype=np.int64)
-
-    def alm_of(phi):
-        if estimator == "surface":
-            return alm_surface(points, cells, phi, lmax=lmax, quadrature=quadrature, weights=weights)
-        if estimator == "vertex":
-            return alm_vertex(phi[np.unique(cells)], lmax)
-        raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
-
-    if displacement is None:
-        return spectrum(alm_of(points), NOISE_FLOOR if noise_floor is None else noise_floor)
-    alm = alm_of(points + np.asarray(displacement, dtype=float))
+    ``noise_floor`` None: NOISE_FLOOR, raised per l to :func:`mesh_noise_floor` when a
+    displacement is given."""
+    kw = {"quadrature": quadrature, "weights": weights}
+    alm = mesh_alm(points, cells, displacement, estimator, lmax, **kw)
     if noise_floor is None:
-        reference_q, _ = invariants(alm_of(points), np.inf)
-        noise_floor = np.maximum(NOISE_FLOOR, MESH_NOISE_FACTOR * np.asarray(reference_q))
+        noise_floor = NOISE_FLOOR if displacement is None else mesh_noise_floor(points, cells, estimator,
+                                                                                 lmax, **kw)
     return spectrum(alm, noise_floor)
 
 
