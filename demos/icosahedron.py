@@ -58,10 +58,11 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "i
 
 SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
          "analysis.cycle.v_min=0.93", "analysis.cycle.p_step=5.48"]    # arc steps of 0.1
-# `--demo`: the whole loop, snap and pop-back included, on a coarse mesh (what
-# `make demo` runs: docs/results.md, "The default demo").
-DEMO = ["mesh.size=0.5", "defects.core=0.25", "mesh.core_size=0.15", "defects.ramp_steps=3",
-        "analysis.cycle.p_step=5.48"]          # arc steps of 0.1 (the jumps are located to 10⁻³ of a step)
+# `--demo`: the whole loop, snap and pop-back included, on the small run's mesh, deflated to
+# V/V0 = 0.75 (what `make demo` runs: docs/results.md, "The default demo"; its jumps are
+# within 0.003 p_c of a finer mesh's, cores 0.25 R, 940 cells).
+DEMO = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
+        "analysis.cycle.v_min=0.75", "analysis.cycle.p_step=5.48"]   # arc steps of 0.1 (jumps located to 10⁻³ of one)
 overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
 
 # ## The run
