@@ -106,9 +106,13 @@ def test_landau_picture_of_an_exact_loop():
     fold = landau_fold(exact, above=0.0)
     amps = np.linspace(0.025, 0.98 * fold["amplitude"], 20)
 
+    e4 = solid_alm("cube", lmax=4)[4]
+    e4 = e4 / np.linalg.norm(e4)
+
     def shape(a6, a2=0.0):
         alm = [np.zeros(2 * l + 1, dtype=complex) for l in range(7)]
         alm[0][0], alm[6], alm[2] = 1.0, a6 * e6, a2 * e2
+        alm[4] = (0.001 + 0.1 * (a6 - 0.025)) * e4                       # an allowed mode that grows less
         return alm
 
     points = [{"pressure": float(landau_pressure(exact, a)), "alm": shape(a), "leg": 0, "total_energy": 0.0}
@@ -116,11 +120,26 @@ def test_landau_picture_of_an_exact_loop():
     points += [{"pressure": 0.5 * points[-1]["pressure"], "alm": shape(0.2, 0.05), "leg": 0, "total_energy": 0.0},
                {"pressure": 0.4 * points[-1]["pressure"], "alm": shape(0.2, 0.04), "leg": 1, "total_energy": 0.0}]
     jumps = [{"index_before": 19, "index_after": 20, "pressure": points[19]["pressure"]}]
-    pic = landau_picture(points, jumps, allowed_l=[6])
+    pic = landau_picture(points, jumps, allowed_l=[4, 6])
     assert pic["dominant_l"] == 6 and pic["branch_maximum"]["index"] == 19
+    assert pic["loading"] == list(range(20))                            # up to the jump, not past it
+    assert pic["branch_maximum"]["interior"] is False and pic["quartic"]["fold_error"] is None
     assert abs(pic["quartic"]["fold"]["pressure"] - fold["pressure"]) < 1e-9
     assert abs(pic["quartic"]["fold"]["amplitude"] - fold["amplitude"]) < 1e-9
     assert max(pic["symmetry_breaking"][:20]) < 1e-15
     assert pic["symmetry_breaking_onset"]["index"] == 20
     assert abs(pic["jumps"][0]["symmetry_breaking"][1] - 0.05) < 1e-12          # A_2 = |a_2| / a_00
     assert abs(pic["W_dominant"]["branch_maximum"] - solid_spectrum("icosahedron")["W"][6]) < 1e-9
+
+
+def test_fold_is_the_maximum_not_a_minimum_before_it():
+    """p(A) = α + βA + δA² − h/A with h < 0, δ < 0 falls, has a minimum, rises, has a maximum:
+    the fold (the snap) is the maximum."""
+    exact = {"alpha": 0.0, "beta": 20.0, "delta": -100.0, "h": -0.001}
+    fold = landau_fold(exact, above=0.002)
+    grid = np.linspace(0.002, 0.2, 99001)
+    p = landau_pressure(exact, grid)
+    i_min = int(np.argmin(p[grid < 0.05]))
+    i = i_min + int(np.argmax(p[i_min:]))                      # the maximum after the minimum
+    assert 0 < i_min and grid[i] > 0.05                         # both exist inside the grid
+    assert abs(fold["amplitude"] - grid[i]) < 2e-6 and abs(fold["pressure"] - p[i]) < 1e-9

@@ -71,7 +71,7 @@ def cubic_invariant(alm: list[np.ndarray], l: int, lp: int) -> float:
 def real_shape_alm(l: int, b: np.ndarray) -> np.ndarray:
     """The a_lm (index m + l) of the real function Σ_m b_m S_lm (S_lm real orthonormal
     harmonics): a_l0 = b_0, a_lm = (b_m + i b_−m)/√2, a_l,−m = (−1)^m conj(a_lm); |a| = |b|."""
-    a = np.zeros(2 * l + 1, dtype=complex)
+    a = np.zeros(2 * l + 1, dtype=complex)       # S_lm = √2 Re Y_lm, √2 Im Y_l|m| (Condon–Shortley phase kept)
     a[l] = b[l]
     for m in range(1, l + 1):
         am = (b[l + m] + 1j * b[l - m]) / math.sqrt(2.0)
@@ -98,16 +98,19 @@ def wl_extremum(l: int, starts: int = 24, seed: int = 0) -> tuple[float, tuple]:
 
 
 def fit_landau(amplitude, pressure, quartic: bool = False) -> dict:
-    """Least-squares fit of p A = α A + β A² (+ δ A³) − h to points (A, p) of one branch.
+    """Least-squares fit of p A = α A + β A² (+ δ A³) − h to points (A, p) of one branch
+    (in A scaled by its mean, so that the columns are of one size).
 
     Returns {"alpha", "beta", "delta" (0 for the cubic fit), "h", "rms" (of p(A) − p over the
     points, units of p)}."""
     A, p = np.asarray(amplitude, dtype=float), np.asarray(pressure, dtype=float)
-    cols = [A, A ** 2] + ([A ** 3] if quartic else []) + [-np.ones_like(A)]
-    coef, *_ = np.linalg.lstsq(np.column_stack(cols), p * A, rcond=None)
-    alpha, beta = coef[0], coef[1]
-    delta = coef[2] if quartic else 0.0
-    h = coef[-1]
+    scale = float(np.mean(np.abs(A)))          # fitted in x = A/scale: p x = α x + βs x² + δs² x³ − h/s
+    x = A / scale
+    cols = [x, x ** 2] + ([x ** 3] if quartic else []) + [-np.ones_like(x)]
+    coef, *_ = np.linalg.lstsq(np.column_stack(cols), p * x, rcond=None)
+    alpha, beta = coef[0], coef[1] / scale
+    delta = coef[2] / scale ** 2 if quartic else 0.0
+    h = coef[-1] * scale
     fit = {"alpha": float(alpha), "beta": float(beta), "delta": float(delta), "h": float(h)}
     fit["rms"] = float(np.sqrt(np.mean((landau_pressure(fit, A) - p) ** 2)))
     return fit
@@ -143,13 +146,17 @@ def landau_picture(points, jumps, allowed_l, fit_fraction: float = 0.8, pressure
     (leg 0, up to the first jump). The expansion is fitted to the loading points before the
     branch's pressure maximum with p ≤ ``fit_fraction`` × that maximum, and its fold is
     compared with the maximum (when it is one: "interior", not the branch's last point). The symmetry-breaking amplitude S = (Σ_{l ∉ allowed, l ≥ 2} A_l²)^{1/2}
-    (l = 1 is a shift of the centre, not a shape) says where modes outside the solid's set
-    (mode coupling) take over: its onset is the first point of the loop where S exceeds
-    ONSET_RATIO × A_l of the dominant mode (before the first jump or at its landing)."""
+    over the l ≥ 2 at which the solid has no harmonic at all (l = 1 is a shift of the centre,
+    not a shape; a part of an allowed l outside the solid's invariant harmonic is not counted)
+    says where modes outside the solid's set (mode coupling) take over: its onset is the first
+    point of the loop where S exceeds ONSET_RATIO × A_l of the dominant mode."""
     A = np.array([amplitudes(pt["alm"]) for pt in points])
     p = np.array([pt["pressure"] for pt in points]) / pressure_scale
     lmax = A.shape[1] - 1
     allowed = sorted(set(int(l) for l in allowed_l if 0 < l <= lmax))
+    if not allowed or not points or points[0]["leg"] != 0:
+        raise ValueError("landau_picture needs a loop starting on its loading leg (leg 0) and the l > 0 "
+                         f"of the solid's harmonics up to lmax = {lmax}; got allowed_l = {list(allowed_l)}")
     others = [l for l in range(2, lmax + 1) if l not in allowed]
     loading_end = jumps[0]["index_before"] + 1 if jumps else len(points)
     loading = [i for i in range(loading_end) if points[i]["leg"] == 0]

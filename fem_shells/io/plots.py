@@ -276,7 +276,8 @@ def plot_landau(picture: dict, points, filename: str | Path, jumps=(), title: st
     leg = np.array([pt.get("leg", 0) for pt in points])
     energy = np.array([pt["total_energy"] for pt in points])
     d = picture["dominant_l"]
-    cuts = sorted({j["index_after"] for j in jumps} | {i for i in range(1, len(points)) if leg[i] != leg[i - 1]})
+    cuts = sorted({j["index_after"] for j in jumps if j["index_after"] < len(points)}   # a landing not reached: no cut
+                  | {i for i in range(1, len(points)) if leg[i] != leg[i - 1]})
     segments = np.split(np.arange(len(points)), cuts)
     fig, ((ax, axe), (axf, axs)) = plt.subplots(2, 2, figsize=(11, 8.5))
     for k, l in enumerate(picture["allowed_l"][:6]):
