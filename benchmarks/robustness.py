@@ -120,6 +120,24 @@ steps = 25
 [analysis.spectroscopy]
 lmax = 8
 """),
+    "deflation_0.5_path": ("γ = 10³ stress-free sphere, volume control to V/V0 = 0.5 by arc-length "
+                           "continuation (switching onto the buckled branch), h = 0.15", """
+[shell]
+young = 1e3
+fvk = 1e3
+[mesh]
+size = 0.15
+[load]
+control = "volume"
+[analysis.path]
+until_volume_ratio = 0.5
+switch = true
+max_steps = 300
+[analysis.spectroscopy]
+lmax = 8
+[output]
+xdmf = false
+"""),
     "tetra_a_R50": ("four +3 disclinations (tetrahedral, the sharpest cones), core a = R/50, mesh.core_size = a/2, "
                     "γ = 5000, flat rest curvature: rest-metric ramp, equilibrium at p = 0", TETRA),
     "pair_2a": ("twelve +1 disclinations, two of them at the minimal allowed distance 2a (a = 0.1: the cores "
@@ -161,6 +179,14 @@ def run_case(name: str) -> dict:
         pc = results["parameters"]["p_c_classical"]
         row["buckling"] = [{"l": m["l"], "p/p_c": m["pressure"] / pc, "multiplicity": m["multiplicity"],
                             "l_fraction": m["l_fraction"]} for m in b["modes"]]
+    path = results.get("path")
+    if path:
+        pc = results["parameters"]["p_c_classical"]
+        pts = path["points"]
+        row["path"] = {"points": len(pts), "stop": path["stop"],
+                       "end": {"V/V0": pts[-1]["volume_ratio"], "p/p_c": pts[-1]["pressure"] / pc} if pts else None,
+                       "critical": [{"type": c.get("type"), "V/V0": c.get("volume_ratio"),
+                                     "p/p_c": c["pressure"] / pc} for c in path["critical_points"]]}
     sp = results.get("spectroscopy")
     if sp:
         row["Q"] = sp["Q"]
@@ -314,6 +340,13 @@ def write_markdown(rows: list, path: Path) -> None:
             lines.append("Buckling levels: " + ", ".join(
                 f"l = {m['l']} at {m['p/p_c']:.4f} p_c (×{m['multiplicity']}, l-fraction {m['l_fraction']:.2f})"
                 for i, m in enumerate(r["buckling"]) if i == 0 or m["l"] != r["buckling"][i - 1]["l"]) + ".")
+        if "path" in r:
+            pa = r["path"]
+            end = pa["end"]
+            lines.append(f"Path: {pa['points']} points, stop: {pa['stop']}"
+                         + (f", last point V/V0 = {end['V/V0']:.4f}, p = {end['p/p_c']:.4f} p_c" if end else "") + ".")
+            for c in pa["critical"]:
+                lines.append(f"Critical point: {c['type']} at V/V0 = {c['V/V0']:.5f}, p = {c['p/p_c']:.4f} p_c.")
         if "Q" in r:
             lines.append("Q_l (l = 0…8): " + ", ".join(f"{q:.3g}" for q in r["Q"]) + ".")
         for w in r["warnings"]:
