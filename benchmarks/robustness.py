@@ -256,7 +256,21 @@ NOTES = """## The large runs
   with exit 3, the last converged state kept, as the table says: a clean stop, not a
   deflation to 0.5. Plain volume stepping cannot pass a fold of V along the branch;
   the deep deflation needs the continuation (`[analysis.path]` or `[analysis.cycle]`
-  under volume control), not run to 0.5 here.
+  under volume control): the next case.
+- `deflation_0.5_path` (the same sphere and mesh, `[analysis.path]` under volume control,
+  `until_volume_ratio = 0.5`, `switch = true`, at most 300 points): **stopped by hand
+  after 55 min** (2026-12-17, two or three other runs on the machine) at point 197, arc
+  length 1.82, V/V0 = 0.8212, p = 0.2204 p_c, stable, no failure and no NaN: not a
+  deflation to 0.5. What it did: the uniform branch to its first critical point, a fold
+  at V/V0 = 0.88981, 0.92407 p_c (l = 5; the meshed sphere's imperfect bifurcation), then
+  round five more folds of V, each with an l = 3 critical mode, while the single dimple
+  grows and the pressure falls: V/V0 = 0.93685 (0.38821 p_c), 0.89421 (0.25188), 0.89616
+  (0.25342), 0.82408 (0.22115), 0.82980 (0.22264). Where V falls the path is stable
+  (negative count 0), where it rises, from one fold to the next, unstable (count 1). The steps stay short there (ds ≈ 1e-3–5e-3 against ds_max = 0.1): the step
+  control aims at 4 Newton iterations and these steps take 3–4, so ds does not grow, and at
+  ≈ 0.002 in V/V0 a point the 300 points would end near V/V0 ≈ 0.65. To reach 0.5: a larger
+  `target_iterations` or `ds_max`-bounded growth when the iterations are at the target, not
+  tried here.
 - `tetra_a_R50` (four +3 disclinations, core a = R/50, mesh.core_size = 0.01, γ = 5000:
   29 550 dofs): stopped by a deadline in the rest-metric ramp at machine load 30–54,
   after 70 min without a failure; not run to the end.
