@@ -143,3 +143,23 @@ def test_fold_is_the_maximum_not_a_minimum_before_it():
     i = i_min + int(np.argmax(p[i_min:]))                      # the maximum after the minimum
     assert 0 < i_min and grid[i] > 0.05                         # both exist inside the grid
     assert abs(fold["amplitude"] - grid[i]) < 2e-6 and abs(fold["pressure"] - p[i]) < 1e-9
+
+
+def test_landau_plot_of_a_short_loop_without_fits(tmp_path):
+    """Three loading points: too few to fit either expansion; the picture and its plot still come."""
+    from fem_shells.analyses.landau import landau_picture
+    from fem_shells.io.plots import plot_landau
+
+    e6 = np.asarray(solid_spectrum_alm6())
+    points = [{"pressure": p, "alm": [np.array([1.0 + 0j])] + [np.zeros(2 * l + 1, complex) for l in range(1, 6)]
+               + [a * e6], "leg": 0, "total_energy": p} for p, a in ((0.0, 0.01), (0.1, 0.011), (0.2, 0.012))]
+    pic = landau_picture(points, [], allowed_l=[6])
+    assert pic["cubic"] is None and pic["quartic"] is None
+    assert plot_landau(pic, points, tmp_path / "landau.png").stat().st_size > 10_000
+
+
+def solid_spectrum_alm6():
+    from fem_shells.shapes.platonic import solid_alm
+
+    e6 = solid_alm("icosahedron", lmax=6)[6]
+    return e6 / np.linalg.norm(e6)

@@ -294,8 +294,8 @@ def plot_landau(picture: dict, points, filename: str | Path, jumps=(), title: st
     load, fitted = picture["loading"], picture["fitted"]
     axf.plot(A[load, d], p[load], "o", mfc="none", color="0.4", ms=5, label="traced, loading branch")
     axf.plot(A[fitted, d], p[fitted], "o", color="0.4", ms=5, label="fitted")
-    hi = max(A[load, d].max(), *[picture[n]["fold"]["amplitude"] for n in ("cubic", "quartic")
-                                 if picture[n] and picture[n]["fold"]])
+    hi = max([A[load, d].max()] + [picture[n]["fold"]["amplitude"] for n in ("cubic", "quartic")
+                                   if picture[n] and picture[n]["fold"]])
     grid = np.linspace(A[load, d].min(), 1.05 * hi, 200)
     for k, name in enumerate(("cubic", "quartic")):
         fit = picture[name]
