@@ -36,7 +36,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from fem_shells.shapes.spectroscopy import wigner3j, wl_value
+from fem_shells.shapes.spectroscopy import cubic_sum, wl_value
 
 
 def amplitudes(alm: list[np.ndarray]) -> np.ndarray:
@@ -45,27 +45,9 @@ def amplitudes(alm: list[np.ndarray]) -> np.ndarray:
     return np.array([math.sqrt(float(np.sum(np.abs(a) ** 2))) / a00 for a in alm])
 
 
-@lru_cache(maxsize=None)
-def _coupling_table(l: int, lp: int) -> np.ndarray:
-    """T[m1+l, m2+l] = (l l l'; m1 m2 −m1−m2), zero where |m1+m2| > l'."""
-    t = np.zeros((2 * l + 1, 2 * l + 1))
-    for m1 in range(-l, l + 1):
-        for m2 in range(-l, l + 1):
-            if abs(m1 + m2) <= lp:
-                t[m1 + l, m2 + l] = wigner3j(l, l, lp, m1, m2, -m1 - m2)
-    t.setflags(write=False)
-    return t
-
-
 def cubic_invariant(alm: list[np.ndarray], l: int, lp: int) -> float:
     """C_{l,l,l'} = Re Σ (l l l'; m1 m2 m3) a_lm1 a_lm2 a_l'm3 / a_00³ (real for a real shape)."""
-    a, b = np.asarray(alm[l], dtype=complex), np.asarray(alm[lp], dtype=complex)
-    idx = np.arange(-l, l + 1)
-    m3 = -(idx[:, None] + idx[None, :])
-    valid = np.abs(m3) <= lp
-    b3 = np.where(valid, b[np.clip(m3 + lp, 0, 2 * lp)], 0.0)
-    num = np.sum(_coupling_table(l, lp) * a[:, None] * a[None, :] * b3)
-    return float(num.real / alm[0][0].real ** 3)
+    return float(cubic_sum(alm[l], alm[lp]).real / alm[0][0].real ** 3)
 
 
 def real_shape_alm(l: int, b: np.ndarray) -> np.ndarray:
@@ -145,8 +127,8 @@ def landau_picture(points, jumps, allowed_l, fit_fraction: float = 0.8, pressure
     The dominant l is the allowed one whose amplitude grows most along the loading branch
     (leg 0, up to the first jump). The expansion is fitted to the loading points before the
     branch's pressure maximum with p ≤ ``fit_fraction`` × that maximum, and its fold is
-    compared with the maximum (when it is one: "interior", not the branch's last point). The symmetry-breaking amplitude S = (Σ_{l ∉ allowed, l ≥ 2} A_l²)^{1/2}
-    over the l ≥ 2 at which the solid has no harmonic at all (l = 1 is a shift of the centre,
+    compared with the maximum (when it is one: "interior", not the branch's last point). The
+    symmetry-breaking amplitude S = (Σ A_l²)^{1/2}, over the l ≥ 2 at which the solid has no harmonic at all (l = 1 is a shift of the centre,
     not a shape; a part of an allowed l outside the solid's invariant harmonic is not counted)
     says where modes outside the solid's set (mode coupling) take over: its onset is the first
     point of the loop where S exceeds ONSET_RATIO × A_l of the dominant mode."""
@@ -167,18 +149,19 @@ def landau_picture(points, jumps, allowed_l, fit_fraction: float = 0.8, pressure
     S = np.sqrt(np.sum(A[:, others] ** 2, axis=1)) if others else np.zeros(len(points))
     ratio = S / A[:, dominant]
     onset = next((i for i in range(len(points)) if ratio[i] > ONSET_RATIO), None)
+    interior = i_max < loading[-1]       # a maximum the fold can be compared with, not the last point
     picture = {"dominant_l": dominant, "allowed_l": allowed, "fit_fraction": fit_fraction,
                "loading": loading, "fitted": fitted,
                "symmetry_breaking_onset": None if onset is None else {
                    "index": onset, "pressure": float(p[onset]), "ratio": float(ratio[onset]),
                    "ratio_at_start": float(ratio[loading[0]])},
                "branch_maximum": {"index": i_max, "pressure": float(p[i_max]), "amplitude": float(A[i_max, dominant]),
-                                  "interior": i_max < loading[-1]},
+                                  "interior": interior},
                "symmetry_breaking": S.tolist(), "dominant_amplitude": A[:, dominant].tolist(),
                "amplitudes": A.tolist(), "pressure": p.tolist()}
-    W = [wl_value(dominant, pt["alm"][dominant]) for pt in points]
     extremum = wl_extremum(dominant)[0] if dominant % 2 == 0 else 0.0
-    picture["W_dominant"] = {"loading_start": W[loading[0]], "branch_maximum": W[i_max],
+    picture["W_dominant"] = {"loading_start": wl_value(dominant, points[loading[0]]["alm"][dominant]),
+                             "branch_maximum": wl_value(dominant, points[i_max]["alm"][dominant]),
                              "extrema": [extremum, -extremum]}
     for name, quartic in (("cubic", False), ("quartic", True)):
         need = 4 if quartic else 3
@@ -188,7 +171,6 @@ def landau_picture(points, jumps, allowed_l, fit_fraction: float = 0.8, pressure
         fit = fit_landau(A[fitted, dominant], p[fitted], quartic)
         fold = landau_fold(fit, above=float(A[fitted[0], dominant]))
         fit["fold"] = fold
-        interior = i_max < loading[-1]       # a maximum the fold can be compared with, not the last point
         fit["fold_error"] = None if fold is None or not interior else float((fold["pressure"] - p[i_max]) / p[i_max])
         picture[name] = fit
     picture["jumps"] = []
@@ -197,8 +179,8 @@ def landau_picture(points, jumps, allowed_l, fit_fraction: float = 0.8, pressure
         if a >= len(points):
             continue
         picture["jumps"].append({
-            "pressure": float(j.get("pressure", p[b] * pressure_scale) / pressure_scale), "symmetry_breaking": [picture["symmetry_breaking"][b],
-                                                           picture["symmetry_breaking"][a]],
+            "pressure": float(j.get("pressure", p[b] * pressure_scale) / pressure_scale),
+            "symmetry_breaking": [float(S[b]), float(S[a])],
             "amplitude_dominant": [float(A[b, dominant]), float(A[a, dominant])],
             "coupling": {str(lp): [cubic_invariant(points[b]["alm"], dominant, lp),
                                    cubic_invariant(points[a]["alm"], dominant, lp)]

@@ -66,14 +66,27 @@ def wigner3j(l1, l2, l3, m1, m2, m3) -> float:
 
 
 @lru_cache(maxsize=None)
-def _w3j_table(l: int) -> np.ndarray:
-    """T[m1+l, m2+l] = (l l l; m1 m2 -m1-m2), zero where |m1+m2| > l."""
+def _w3j_table(l: int, lp: int) -> np.ndarray:
+    """T[m1+l, m2+l] = (l l l'; m1 m2 -m1-m2), zero where |m1+m2| > l'."""
     t = np.zeros((2 * l + 1, 2 * l + 1))
     for m1 in range(-l, l + 1):
-        for m2 in range(max(-l, -l - m1), min(l, l - m1) + 1):
-            t[m1 + l, m2 + l] = wigner3j(l, l, l, m1, m2, -m1 - m2)
+        for m2 in range(max(-l, -lp - m1), min(l, lp - m1) + 1):
+            t[m1 + l, m2 + l] = wigner3j(l, l, lp, m1, m2, -m1 - m2)
     t.setflags(write=False)
     return t
+
+
+def cubic_sum(a: np.ndarray, b: np.ndarray) -> complex:
+    """Σ_{m1+m2+m3=0} (l l l'; m1 m2 m3) a_m1 a_m2 b_m3 of an l-vector a and an l'-vector b
+    (index m + l, m + l'): the single-mode cubic invariant for b = a, the coupling of two
+    modes otherwise."""
+    a, b = np.asarray(a, dtype=complex), np.asarray(b, dtype=complex)
+    l, lp = (len(a) - 1) // 2, (len(b) - 1) // 2
+    idx = np.arange(-l, l + 1)
+    m3 = -(idx[:, None] + idx[None, :]) + lp
+    valid = (m3 >= 0) & (m3 <= 2 * lp)
+    b3 = np.where(valid, b[np.clip(m3, 0, 2 * lp)], 0.0)
+    return np.sum(_w3j_table(l, lp) * a[:, None] * a[None, :] * b3)
 
 
 def wl_value(l: int, a: np.ndarray) -> float:
@@ -82,13 +95,7 @@ def wl_value(l: int, a: np.ndarray) -> float:
     Real part of Σ (l l l; m1 m2 m3) a_m1 a_m2 a_m3 / (Σ|a_m|²)^{3/2}; the
     imaginary part vanishes for the a_lm of a real function."""
     a = np.asarray(a, dtype=complex)
-    t = _w3j_table(l)
-    idx = np.arange(-l, l + 1)
-    m3 = -(idx[:, None] + idx[None, :]) + l
-    valid = (m3 >= 0) & (m3 <= 2 * l)
-    a3 = np.where(valid, a[np.clip(m3, 0, 2 * l)], 0.0)
-    num = np.sum(t * a[:, None] * a[None, :] * a3)
-    return float(num.real / np.sum(np.abs(a) ** 2) ** 1.5)
+    return float(cubic_sum(a, a).real / np.sum(np.abs(a) ** 2) ** 1.5)
 
 
 # --------------------------------------------------------------------------
