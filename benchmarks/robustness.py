@@ -101,12 +101,8 @@ lmax = 8
 xdmf = false
 """
 
-CASES = {
-    "gamma_1e5": ("γ = 10⁵ (Y = 10⁵, κ = 1), mesh.size = auto (λ_c/6 = 0.059): equilibrium at p_c/2, "
-                  "then 8 buckling modes", _gamma_scene(1e5, "auto")),
-    "gamma_1e6": ("γ = 10⁶ (Y = 10⁶, κ = 1), mesh.size = auto (λ_c/6 = 0.033): equilibrium at p_c/2, "
-                  "then 8 buckling modes", _gamma_scene(1e6, "auto")),
-    "deflation_0.5": ("γ = 10³ stress-free sphere, volume control to V/V0 = 0.5 in 25 steps, h = 0.15", """
+#: the stress-free sphere both deep deflations take (plain volume steps, and continuation)
+DEFLATED_SPHERE = """
 [shell]
 young = 1e3
 fvk = 1e3
@@ -114,6 +110,15 @@ fvk = 1e3
 size = 0.15
 [load]
 control = "volume"
+"""
+
+CASES = {
+    "gamma_1e5": ("γ = 10⁵ (Y = 10⁵, κ = 1), mesh.size = auto (λ_c/6 = 0.059): equilibrium at p_c/2, "
+                  "then 8 buckling modes", _gamma_scene(1e5, "auto")),
+    "gamma_1e6": ("γ = 10⁶ (Y = 10⁶, κ = 1), mesh.size = auto (λ_c/6 = 0.033): equilibrium at p_c/2, "
+                  "then 8 buckling modes", _gamma_scene(1e6, "auto")),
+    "deflation_0.5": ("γ = 10³ stress-free sphere, volume control to V/V0 = 0.5 in 25 steps, h = 0.15",
+                      DEFLATED_SPHERE + """
 [analysis.equilibrium]
 volume_ratio = 0.5
 steps = 25
@@ -121,14 +126,7 @@ steps = 25
 lmax = 8
 """),
     "deflation_0.5_path": ("γ = 10³ stress-free sphere, volume control to V/V0 = 0.5 by arc-length "
-                           "continuation (switching onto the buckled branch), h = 0.15", """
-[shell]
-young = 1e3
-fvk = 1e3
-[mesh]
-size = 0.15
-[load]
-control = "volume"
+                           "continuation (switching onto the buckled branch), h = 0.15", DEFLATED_SPHERE + """
 [analysis.path]
 until_volume_ratio = 0.5
 switch = true
