@@ -5,7 +5,8 @@
 Each stack's interpreter (``.venv``: Debian 12's dolfinx 0.5.2 / PETSc 3.18;
 ``.venv-current``: PyPI dolfinx 0.11 / PETSc 3.25) runs the same child script
 in a subprocess, serially, with one thread: the demo's shell (γ = 10³, P2 × HHJ1 on
-the cached h = 0.15 sphere mesh, the same node/cell arrays for both), its form
+one sphere mesh, the same node/cell arrays for both: Debian's gmsh 4.8 makes them
+and the child reads them from a file; each gmsh meshes a spec differently), its form
 compilation, one tangent assembly, one MUMPS LU factorisation + solve of that
 tangent (best of 3), the pressure-controlled Newton solve to p = p_c/2 in 4 load
 steps, and the linear buckling eigensolve about that state (SLEPc shift-and-invert,
@@ -17,26 +18,33 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
+from fem_shells.mesh import SphereMeshSpec, sphere_arrays  # noqa: E402
 STACKS = {"Debian 12 (.venv)": ROOT / ".venv/bin/python", "current (.venv-current)": ROOT / ".venv-current/bin/python"}
 
 CHILD = r"""
 import json, time
 t0 = time.perf_counter()
 from fem_shells import compat
-from fem_shells.mesh import sphere_mesh
+from fem_shells.mesh import GMSH_TRIANGLE
 from fem_shells.physics.shell import ShellModel, ShellParameters
 from fem_shells.solvers.linear import LinearSolver
 from fem_shells.solvers.newton import solve_equilibrium
 from fem_shells.analyses.buckling import linear_buckling
 from petsc4py import PETSc
 import sys
+import numpy as np
+from mpi4py import MPI
 t_import = time.perf_counter() - t0
 params = ShellParameters.from_gamma(1e3, young=1e3)
-mesh = sphere_mesh(1.0, float(sys.argv[1]), 2)
+with np.load(sys.argv[1]) as arrays:
+    mesh = compat.mesh_from_arrays(MPI.COMM_WORLD, arrays["nodes"], arrays["cells"], GMSH_TRIANGLE[2])
 t = time.perf_counter()
 model = ShellModel(mesh, params)
 t_build = time.perf_counter() - t
@@ -72,8 +80,13 @@ print(json.dumps({"stack": compat.STACK, "petsc": ".".join(map(str, PETSc.Sys.ge
 
 
 def measure(python: Path, size: float) -> dict:
+    """Run CHILD under ``python`` on the h = ``size`` sphere meshed by the parent's gmsh."""
+    nodes, cells = sphere_arrays(SphereMeshSpec(1.0, size, 2))
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    out = subprocess.run([str(python), "-c", CHILD, str(size)], env=env, capture_output=True, text=True, cwd=ROOT)
+    with tempfile.TemporaryDirectory() as folder:
+        arrays = Path(folder) / "sphere.npz"
+        np.savez(arrays, nodes=nodes, cells=cells)
+        out = subprocess.run([str(python), "-c", CHILD, str(arrays)], env=env, capture_output=True, text=True, cwd=ROOT)
     if out.returncode:
         raise SystemExit(f"{python}: {out.stderr.strip().splitlines()[-1]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -84,7 +97,7 @@ def main():
     if missing:
         raise SystemExit(f"missing {', '.join(missing)}: run `make setup setup-current` first")
     size = float(sys.argv[sys.argv.index("--size") + 1]) if "--size" in sys.argv else 0.2
-    for python in STACKS.values():   # warm the JIT caches (and each stack's mesh cache): time warm runs only
+    for python in STACKS.values():   # warm the JIT caches: time warm runs only
         measure(python, 0.5)
     rows = {name: measure(python, size) for name, python in STACKS.items()}
     a, b = rows.values()

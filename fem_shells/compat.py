@@ -86,6 +86,11 @@ def import_gmsh():
     return gmsh
 
 
+def gmsh_version() -> str:
+    """Version of the gmsh that meshes (4.8.0 on Debian 12; the wheel's on the current stack)."""
+    return import_gmsh().__version__
+
+
 def locate_point_dofs(space, collapsed, point, tol=1e-10):
     """Dofs of (sub)space ``space`` (with its collapsed space) located at ``point``.
 

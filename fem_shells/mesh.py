@@ -43,9 +43,9 @@ class SphereMeshSpec:
     node_points: bool = False   # the refine points are mesh nodes (embedded in the gmsh surface)
 
     def key(self) -> str:
-        data = asdict(self) | {"recipe": MESH_RECIPE_VERSION}
-        if not self.node_points:   # keys of meshes without embedded points are unchanged
-            del data["node_points"]
+        """Hash of the parameters, the recipe and the gmsh version: two gmsh versions
+        mesh the same spec differently, and the two stacks share one cache folder."""
+        data = asdict(self) | {"recipe": MESH_RECIPE_VERSION, "gmsh": compat.gmsh_version()}
         data["refine_points"] = [[round(c, 12) for c in p] for p in self.refine_points]
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 

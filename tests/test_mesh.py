@@ -87,6 +87,26 @@ def test_mesh_is_deterministic_and_cached(tmp_path, monkeypatch):
     assert np.array_equal(cells1, cells2) and np.allclose(nodes1, nodes2, atol=0, rtol=0)
 
 
+def test_cache_key_names_the_gmsh_version(tmp_path, monkeypatch):
+    """gmsh 4.8 (Debian) and 4.15 (the wheel) mesh one spec differently, and the two
+    stacks' suites share the cache: a mesh cached by one must not serve the other."""
+    spec = SphereMeshSpec(1.0, 0.4, 2)
+    here = spec.key()
+    monkeypatch.setattr(compat, "gmsh_version", lambda: "0.0.0")
+    assert spec.key() != here
+
+
+def test_scaled_sphere_is_the_unit_sphere_scaled(tmp_path, monkeypatch):
+    """gmsh meshes the unit sphere and the nodes are scaled: R = 1e-7 and 1e7 give the
+    R = 1 mesh times R, to round-off (what the unit-free equilibrium test relies on)."""
+    monkeypatch.setenv("FEM_SHELLS_MESH_CACHE", str(tmp_path))
+    unit_nodes, unit_cells = sphere_arrays(SphereMeshSpec(1.0, 0.4, 2))
+    for radius in (1e-7, 1e7):
+        nodes, cells = sphere_arrays(SphereMeshSpec(radius, 0.4 * radius, 2))
+        assert np.array_equal(cells, unit_cells)
+        assert np.allclose(nodes, radius * unit_nodes, rtol=0, atol=1e-15 * radius)
+
+
 def test_distributed_mesh_has_the_serial_area():
     """Under mpirun the distributed mesh integrates to the serial numbers."""
     mesh = sphere_mesh(1.0, 0.2, 2, comm=MPI.COMM_WORLD)
