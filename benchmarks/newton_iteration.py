@@ -15,10 +15,11 @@ geometry, P2 × HHJ1, quadrature 4):
   of every rank, per dof;
 * pseudo-arclength continuation (``ArcLengthContinuation``, the path tracer's
   solver) from 0.5 p_c: start + 3 steps, wall per step and factorisations per step
-  (LU refactorisations of the bordering and the LDLᵀ of the inertia count), by
-  default (Newton corrector) and with the chord corrector ``snes_lag_jacobian -2`` (PETSc:
+  (refactorisations of the bordering and the separate LDLᵀ of the inertia), with an LU
+  bordering (Newton corrector, and the chord corrector ``snes_lag_jacobian -2``; PETSc:
   build once, then never again; after the first solve the factor of the last point's
-  tangent serves every corrector iteration);
+  tangent serves every corrector iteration) and with the default LDLᵀ bordering, whose
+  factor gives the inertia too;
 * CPU time (process time, the maximum over ranks) next to every wall time: on a machine
   shared with other jobs the wall-clock speedup of 2 ranks measures the scheduler, the
   CPU-time ratio what the ranks had to do (OpenMPI busy-waits, so waiting counts as CPU:
@@ -116,7 +117,8 @@ def worker(args):
         x1 = compat.petsc_vec(model.state).copy()
         rec["path"] = {}
         variants = {} if size not in args.path_sizes else None
-        variants = {"Newton": {}, "chord (lag -2)": {"snes_lag_jacobian": "-2"}} if variants is None else variants
+        variants = {"Newton": {"pc_type": "lu"}, "chord (lag -2)": {"snes_lag_jacobian": "-2", "pc_type": "lu"},
+                    "Newton, LDLᵀ bordering": {}} if variants is None else variants
         for name, opts in variants.items():
             x1.copy(compat.petsc_vec(model.state))
             model.state.x.scatter_forward()
@@ -125,14 +127,19 @@ def worker(args):
             cont = ArcLengthContinuation(ShellPathProblem(model), pressure_scale=pc, ds=0.05, ds_max=0.05,
                                          ds_min=1e-4, petsc_options=opts, prefix=prefix)
             ct = Timer()
-            fac, inert = cont._factor, cont._inertia
+            fac, inert = cont._factor, cont._ldlt_inertia
 
             def counted_factor(fac=fac, cont=cont):
                 if cont._J_fresh:
                     ct.n["lu"] = ct.n.get("lu", 0) + 1
                 return fac()
+
+            def counted_inertia(inert=inert, cont=cont):   # a separate LDLᵀ only when the bordering is LU
+                if cont.lin.inertia() is None:
+                    ct.n["ldlt"] = ct.n.get("ldlt", 0) + 1
+                return inert()
             cont._factor = counted_factor
-            cont._inertia = ct.wrap("ldlt", inert)
+            cont._ldlt_inertia = counted_inertia
             cont.start(direction=+1.0)
             ct.n.clear()
             steps, its_list = 2, []
@@ -204,10 +211,10 @@ def table(results, args, t_total, versions):
                      f"{tj / tot:.1%} | {tr / tot:.1%} ({nw.get('n_assemble_residual', 0)}) | {tv / tot:.1%} | "
                      f"{tf / tot:.1%} | {over / tot:.1%} | {(tot - tf) / tot:.1%} | {nw['cpu_max_rank'] / its:.2f} |")
     lines += ["", "Continuation (pseudo-arclength, pressure control, from 0.5 p_c, Δs = 0.05, 2 steps): wall per "
-              "step, corrector iterations, factorisations per step (LU of the bordering; LDLᵀ of the inertia at "
-              "each accepted point).", "",
-              "| h | ranks | corrector | wall per step [s] | CPU per step [s] | iterations per step | LU per step | "
-              "LDLᵀ per step | p/p_c after the steps | status |", "|---|---|---|---|---|---|---|---|---|---|"]
+              "step, corrector iterations, factorisations per step (of the bordering, LU or LDLᵀ as named; the "
+              "separate LDLᵀ of the inertia at each accepted point, needed only with an LU bordering).", "",
+              "| h | ranks | corrector | wall per step [s] | CPU per step [s] | iterations per step | bordering "
+              "factorisations per step | separate LDLᵀ per step | p/p_c after the steps | status |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         for name, v in r["path"].items():
             lines.append(f"| {r['size']:g} | {r['ranks']} | {name} | {v['wall_per_step']:.2f} | {v['cpu_per_step']:.2f} | "

@@ -172,3 +172,41 @@ def test_bifurcation_located_by_bisection_on_the_count():
     assert abs(cp.extra["interpolated"]["pressure"] - BIFURCATION_P) < 1e-12
     assert abs(float(state.getArray()[1])) < 1e-12
     cont.destroy()
+
+
+def test_ldlt_inertia_of_a_known_matrix():
+    """LinearSolver.inertia: Sylvester's counts of diag(2, −1, 3, −4, 5) from MUMPS LDLᵀ;
+    an LU factor has none."""
+    from petsc4py import PETSc
+
+    from fem_shells.solvers.linear import LinearSolver
+
+    A = PETSc.Mat().createAIJ((5, 5), nnz=1, comm=PETSc.COMM_SELF)
+    for i, d in enumerate((2.0, -1.0, 3.0, -4.0, 5.0)):
+        A.setValue(i, i, d)
+    A.assemble()
+    ldlt, lu = LinearSolver(PETSc.COMM_SELF, A, {"pc_type": "cholesky"}), LinearSolver(PETSc.COMM_SELF, A)
+    assert ldlt.inertia() == (2, 0, 3)
+    assert lu.inertia() is None
+    for s in (ldlt, lu):
+        s.destroy()
+    A.destroy()
+
+
+@pytest.mark.parametrize("options, separate", [(None, False), ({"pc_type": "lu"}, True)])
+def test_the_tangent_factor_gives_the_stability_count(options, separate):
+    """Default LDLᵀ bordering: the factor that solves for a point's tangent also gives its
+    negative count, so no separate LDLᵀ is ever built; with an LU bordering one is. Both give
+    the arch's exact counts (1 between the folds, else 0) and its exact path."""
+    prob = ArchProblem()
+    cont = ArcLengthContinuation(prob, pressure_scale=1.0, ds=0.1, ds_max=0.2, petsc_options=options)
+    points = [(cont.start(), 0.0)]
+    for _ in range(30):
+        pt = cont.step()
+        points.append((pt, float(compat.petsc_vec(prob.state).getArray()[0])))
+    assert (cont._inertia_ksp is not None) == separate
+    assert max(w for _, w in points) > 2.5
+    for pt, w in points:
+        assert pt.negative_pressure == (1 if W_FOLDS[0] < w < W_FOLDS[1] else 0), (w, pt.negative_pressure)
+        assert abs(pt.pressure - exact_pressure(w)) < 1e-10
+    cont.destroy()

@@ -24,13 +24,16 @@ system F(w, p) = [R(w, p); ⟨t_k, X − X_k⟩ − Δs] = 0 (t_k the unit tange
 last point X_k) with a SNES (options prefix ``prefix``, so ``-<prefix>snes_*``
 options work).  Its Jacobian is a bordered shell matrix [[J, dV], [c_wᵀ, c_p]]
 and its preconditioner (KSP preonly, so Newton's step is exact) eliminates the
-border with one factorisation of J (MUMPS LU, two solves J z1 = r_w,
+border with one factorisation of J (MUMPS LDLᵀ of the symmetric tangent by
+default, LU with ``petsc_options={"pc_type": "lu"}``; two solves J z1 = r_w,
 J z2 = dV); where J is singular (MUMPS reports a null pivot, or the Schur
 scalar c_p − c_w·z2 vanishes relative to its terms) it factors the assembled
 augmented matrix instead.
 
 Stability at a converged point: the inertia of J from a MUMPS LDLᵀ
-(Cholesky-type factor of the symmetric tangent, INFOG(12) negative pivots).
+(INFOG(12) negative pivots): the very factor that solved for the tangent at
+that point, so a point costs one factorisation more than its corrector (with
+LU, a separate LDLᵀ of the same J: two more).
 Pressure control: n_p = neg(J) − saddle_negatives.  Volume control (Π restricted
 to dV·δw = 0): by Haynsworth, inertia([[J, g], [gᵀ, 0]]) = inertia(J) +
 inertia(−gᵀJ⁻¹g), and the bordered matrix has inertia(J|g⊥) + (1, 1), so
@@ -192,7 +195,8 @@ class ArcLengthContinuation:
         self.w0 = x.duplicate()            # the last converged point
         self.p0 = 0.0
         self.ds_target = 0.0               # Δs of the arc equation
-        lin_opts = {k: v for k, v in (petsc_options or {}).items() if not k.startswith("snes_")}
+        lin_opts = {"pc_type": "cholesky"} | {k: v for k, v in (petsc_options or {}).items()
+                                              if not k.startswith("snes_")}
         self.lin = LinearSolver(self.comm, self.J, lin_opts)
         self.used_augmented = 0            # augmented LU solves so far (a diagnostic)
         self._aug = None
@@ -274,7 +278,6 @@ class ArcLengthContinuation:
         if self._J_fresh:
             self.lin.set_operator(self.J)
             self._J_fresh = False
-            self._factored = True
 
     def _null_pivots(self) -> int:
         pc = self.lin.ksp.getPC()
@@ -388,16 +391,21 @@ class ArcLengthContinuation:
         The LDLᵀ solver is kept from point to point: J's sparsity pattern never changes,
         so PETSc refactors numerically and MUMPS's symbolic analysis (ordering; up to a
         quarter of a first LDLᵀ of the shell tangent, docs/benchmarks.md) is done once.
-        ``assemble=False``: J is already the tangent at this state (just assembled by
-        ``_tangent``), so neither it nor the bordering's LU of it is redone."""
-        if not assemble:
-            return self._ldlt_inertia()
-        self.p.assemble_jacobian(self.J)
-        out = self._ldlt_inertia()
-        self._J_fresh = True
-        return out
+        ``assemble=False``: J is already the tangent at this state (just assembled and
+        factored by ``_tangent``), so neither is redone."""
+        if assemble:
+            self.p.assemble_jacobian(self.J)
+            self._J_fresh = True
+        return self._ldlt_inertia()
 
     def _ldlt_inertia(self):
+        """Inertia of J as it is: read from the bordering's LDLᵀ (refactored only if J changed
+        since), or, when the bordering factors by LU, from a kept LDLᵀ of its own."""
+        if self.augmented != "always":
+            self._factor()
+            inertia = self.lin.inertia()
+            if inertia is not None:
+                return inertia
         if self._inertia_ksp is None:
             self._inertia_ksp = inertia_ldlt(self.comm, self.J)
         ksp = self._inertia_ksp

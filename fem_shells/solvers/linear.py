@@ -44,6 +44,8 @@ class LinearSolver:
             F = pc.getFactorMatrix()
             F.setMumpsIcntl(24, 1)   # null pivot detection
             F.setMumpsCntl(3, 0.0)
+            if pc.getType() == "cholesky":
+                F.setMumpsIcntl(13, 1)   # the LDLᵀ's inertia in parallel needs the root node sequential
 
     def set_operator(self, A):
         self.ksp.setOperators(A)
@@ -60,6 +62,16 @@ class LinearSolver:
                               "null pivot detection ICNTL(24) = 1); the tangent has a zero mode "
                               "(a critical point, or an unpinned rigid mode)")
         return x
+
+    def inertia(self):
+        """(negative, zero, positive) of A from the last factorisation if it is a MUMPS LDLᵀ
+        (``pc_type cholesky``; refactored here first if A changed), else None."""
+        pc = self.ksp.getPC()
+        if pc.getType() != "cholesky" or pc.getFactorSolverType() != "mumps":
+            return None
+        self.ksp.setUp()
+        neg, zero, pos = pc.getFactorMatrix().getInertia()
+        return int(neg), int(zero), int(pos)
 
     def null_pivots(self) -> int:
         """MUMPS INFOG(28) of the last factorisation: null pivots found (0 for other solvers)."""
