@@ -473,6 +473,7 @@ def _run_groups(todo, out, petsc_options, k, writer, say, comm) -> None:
     messages = comm.Dup()  # the sweep's own messages cannot meet PETSc's or dolfinx's
     leader = group.rank == 0
     written = [0]
+    groups_done = [0]   # "done" messages received so far, by any drain (one per other group)
     pending = []
 
     def write(record):
@@ -481,8 +482,8 @@ def _run_groups(todo, out, petsc_options, k, writer, say, comm) -> None:
         say.point(record, written[0], len(todo))
 
     def drain(block_until_groups_done=False):
-        finished = 0
-        while True:
+        """Write the records that have arrived; blocking: until every other group is done."""
+        while not (block_until_groups_done and groups_done[0] == ngroups - 1):
             status = MPI.Status()
             if not block_until_groups_done and not messages.iprobe(MPI.ANY_SOURCE, MPI.ANY_TAG, status):
                 return
@@ -490,9 +491,7 @@ def _run_groups(todo, out, petsc_options, k, writer, say, comm) -> None:
             if status.Get_tag() == _RECORD:
                 write(record)
             else:
-                finished += 1
-                if finished == ngroups - 1:
-                    return
+                groups_done[0] += 1
 
     try:
         for p in todo[comm.rank // k::ngroups]:

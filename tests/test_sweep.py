@@ -15,7 +15,7 @@ from fem_shells.physics import theory
 from fem_shells.scene import SceneError
 from fem_shells.sweep import expand, parse_vary
 
-from conftest import MEMBRANE
+from conftest import MEMBRANE, ROOT, mpirun
 
 PRESSURES = ["--vary", "analysis.equilibrium.pressure=-0.05,-0.1"]
 
@@ -207,3 +207,13 @@ def test_a_sweep_waits_for_forms_other_processes_compile():
 
     compat.wait_for_concurrent_jit(JIT_WAIT)
     assert compat.jit_timeout() == JIT_WAIT
+
+
+@pytest.mark.mpi
+def test_mpirun_groups_end_when_the_other_group_finished_first():
+    """The other group's "done" message, taken by rank 0 between its own points, still counts
+    at the end (before, rank 0 then waited for it forever: a sweep sat idle after its last
+    point). The script's fake points take 1 s each on rank 0 (two of them) and none on rank 1."""
+    proc = mpirun([ROOT / "tests" / "scripts" / "sweep_groups_case.py"], timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "written a b c" in proc.stdout
