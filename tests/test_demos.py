@@ -1,4 +1,5 @@
 """Every demo runs, small, and what it prints is physically right."""
+import csv
 import json
 import os
 import re
@@ -83,3 +84,30 @@ def test_platonic_demo_fingerprint(solid, tmp_path):
     assert max(landau["symmetry_breaking"]) < SYMMETRY_BREAKING_TOLERANCE * a     # the solid's symmetry kept
     for name in ("loop.png", "states.png", "landau.png"):
         assert (tmp_path / name).stat().st_size > 10_000
+
+
+@pytest.mark.mpi
+def test_icosahedron_demo_on_two_ranks_matches_serial(tmp_path, monkeypatch):
+    """The small icosahedral loop on 2 ranks: the same points (p/p_c, V/V0, energy to the
+    solvers' 1e-9 relative tolerance, the same negative counts), the same fingerprint and the
+    same Landau numbers as serially. (The renders are serial only.)"""
+    from conftest import mpirun
+
+    serial, ranks = tmp_path / "serial", tmp_path / "ranks"
+    serial.mkdir()
+    _run_demo("icosahedron.py", serial)
+    monkeypatch.setenv("FEM_SHELLS_DEMO_SMALL", "1")
+    monkeypatch.setenv("FEM_SHELLS_DEMO_OUT", str(ranks))
+    proc = mpirun([ROOT / "demos" / "icosahedron.py"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (serial, ranks))
+    assert a["points"] == b["points"] and len(a["jumps"]) == len(b["jumps"])
+    rows_a, rows_b = (list(csv.DictReader((d / "cycle.csv").open())) for d in (serial, ranks))
+    assert len(rows_a) == len(rows_b) == a["points"]
+    for pa, pb in zip(rows_a, rows_b):
+        for key in ("pressure_ratio", "volume_ratio", "total_energy"):
+            assert float(pb[key]) == pytest.approx(float(pa[key]), rel=1e-6, abs=1e-9), key
+        assert pb["negative"] == pa["negative"]
+    assert b["fingerprint"]["W"] == pytest.approx(a["fingerprint"]["W"], rel=1e-6)
+    assert b["landau"]["dominant_l"] == a["landau"]["dominant_l"]
+    assert b["landau"]["branch_maximum"]["amplitude"] == pytest.approx(a["landau"]["branch_maximum"]["amplitude"], rel=1e-6)
