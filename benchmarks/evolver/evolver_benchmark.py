@@ -12,16 +12,22 @@ R0 = (3/4π)^{1/3}, H0 = 1/R0, ν = 1/3 and Y = γ_paper κ_E/R0² with
 γ_paper = 188 (its p_c = 4 sqrt(κ_E Y)/R0² ≈ 230). In our convention
 (docs/theory.md) κ = κ_E/2, so γ = Y R0²/κ = 2 γ_paper.
 
-The FEM side of the issue's comparison (defected shells on a continuation
-path) is not here: neither defects nor continuation exist on this branch.
+``--side-by-side`` runs, in this one process and one after the other, Evolver's (8,0)
+cycle (rest sphere, ΔV = 0.01 V0, to V/V0 = 0.75) and our FEM shell of
+``scenes/icosahedral_deflation.toml`` (the same twelve +1 disclinations, γ, H0 and core
+a = the (8,0) mean bond; arc-length continuation under volume control to 0.75 and back,
+``fem-shells run`` in a subprocess, one thread), adds both to docs/evolver_results.json
+(key "side_by_side") and overlays the FEM loop on the figure.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import datetime
 import json
 import math
+import os
 import platform
 import subprocess
 import sys
@@ -102,6 +108,31 @@ def run_cycle(p: int, rest: str, dv: float, vmin: float, young: float, workdir: 
             "wall_s": wall, "states": states, "jumps": jumps(states)}
 
 
+FEM_SCENE = ROOT / "scenes" / "icosahedral_deflation.toml"
+
+
+def run_fem(workdir: Path) -> dict:
+    """The FEM shell of FEM_SCENE through its deflation cycle (``fem-shells run``, timed):
+    its points (V/V0, p in the paper's units, stable), jumps, dofs and wall time."""
+    out = workdir / "fem_icosahedral_deflation"
+    exe = Path(sys.executable).parent / "fem-shells"
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    print(f"  FEM: {FEM_SCENE.name} ...", flush=True)
+    t = time.perf_counter()
+    proc = subprocess.run([str(exe), "run", str(FEM_SCENE), "-o", str(out), "--set", "output.xdmf=false"],
+                          capture_output=True, text=True, env=env, cwd=ROOT)
+    wall = time.perf_counter() - t
+    if proc.returncode:
+        raise SystemExit(f"FEM run failed (exit {proc.returncode}): {proc.stderr.strip()[-2000:]}")
+    res = json.loads((out / "results.json").read_text())
+    with (out / "cycle.csv").open() as f:
+        states = [{"volume": float(r["volume_ratio"]), "pressure": float(r["pressure"]),
+                   "stable": r["stable"] == "True"} for r in csv.DictReader(f)]
+    print(f"    {wall:.1f} s", flush=True)
+    return {"scene": FEM_SCENE.name, "dofs": res["mesh"]["dofs"], "cells": res["mesh"]["cells"],
+            "wall_s": wall, "states": states, "jumps": res["cycle"]["jumps"]}
+
+
 def lattice_rows(ps) -> list[dict]:
     rows = []
     for p in ps:
@@ -141,11 +172,20 @@ def run_steps(r: dict) -> str:
     return f"{r['dv']:g}{fine}"
 
 
-def plot(runs, path: Path, pc_paper: float, pc_ours: float):
+def plot(runs, path: Path, pc_paper: float, pc_ours: float, fem=None):
+    """Evolver's p–V cycles; ``fem`` (a run_fem record): the FEM loop over them."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    if fem is not None:
+        v = [s["volume"] for s in fem["states"]]
+        p = [s["pressure"] for s in fem["states"]]
+        ax.plot(v, p, "k-", lw=1.0, label=f"FEM ({fem['dofs']} dofs), arc length, both legs")
+        for j in fem["jumps"]:
+            ax.annotate("", xy=(j["volume_ratio_after"], j["pressure_after"]),
+                        xytext=(j["volume_ratio_before"], j["pressure"]),
+                        arrowprops={"arrowstyle": "->", "color": "k", "lw": 0.8})
     for r in runs:
         v = [s["volume"] for s in r["states"]]
         p = [s["pressure"] for s in r["states"]]
@@ -202,6 +242,9 @@ def main(argv=None):
                     metavar=("LO", "HI", "DV"), help="volume step DV inside LO <= V/V0 <= HI")
     ap.add_argument("--add-runs", action="store_true",
                     help="run only the cycles and add them to docs/evolver_results.json")
+    ap.add_argument("--side-by-side", action="store_true",
+                    help="run Evolver's (8,0) cycle and the FEM cycle in this run, add both to "
+                         "docs/evolver_results.json")
     ap.add_argument("--render-only", action="store_true",
                     help="rewrite docs/evolver.md and the figure from docs/evolver_results.json")
     args = ap.parse_args(argv)
@@ -209,6 +252,14 @@ def main(argv=None):
     results = DOCS / "evolver_results.json"
     if args.render_only:
         data = json.loads(results.read_text())
+    elif args.side_by_side:
+        data = json.loads(results.read_text())
+        t0 = time.perf_counter()
+        evolver = run_cycle(8, "sphere", 0.01, 0.75, data["young"], args.workdir)
+        data["side_by_side"] = {"date": f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M}",
+                                "evolver": evolver, "fem": run_fem(args.workdir),
+                                "total_s": time.perf_counter() - t0}
+        results.write_text(json.dumps(data, indent=1, default=float))
     elif args.add_runs:
         data = json.loads(results.read_text())
         t0 = time.perf_counter()
@@ -224,6 +275,45 @@ def main(argv=None):
         data = compute(args)
         results.write_text(json.dumps(data, indent=1, default=float))
     render(data)
+
+
+def _side_by_side(w, side, pc_ours):
+    """The section comparing Evolver's (8,0) cycle and the FEM cycle of the same run."""
+    ev, fem = side["evolver"], side["fem"]
+    w("## Evolver and the FEM in one run\n")
+    w(f"`--side-by-side` on {side['date']} UTC, one after the other in one process "
+      f"(total {side['total_s']:.0f} s): Surface Evolver's (8,0) shell (rest sphere, ΔV = {ev['dv']:g} V0 "
+      f"to V/V0 = {ev['vmin']:g} and back, each state relaxed by the recipe above) and our FEM shell "
+      f"of `scenes/{fem['scene']}` (P2 × HHJ1, {fem['cells']} cells; the same twelve +1 disclinations, "
+      "γ, H0 and core a = the (8,0) mean bond; pseudo-arclength continuation under volume control, "
+      "critical points located, jumps at fixed volume by inertia-controlled descent), one thread "
+      "each. Pressures in the paper's units and, in brackets, in units of our p_c = "
+      f"{pc_ours:.1f}.\n")
+    w("| model | unknowns | states | wall [s] | snap: V/V0, p before → after | pop-back: V/V0, p before → after |")
+    w("|---|---|---|---|---|---|")
+    ju, jl = ev["jumps"]["upper"], ev["jumps"]["lower"]
+
+    def ev_jump(j):
+        return "none" if j is None else (f"{j['V_before']:.3f} → {j['V_after']:.3f}: {j['p_before']:.1f} → "
+                                         f"{j['p_after']:.1f} ({j['p_before'] / pc_ours:.3f} → {j['p_after'] / pc_ours:.3f})")
+
+    def fem_jump(leg):
+        js = [j for j in fem["jumps"] if j["leg"] == leg]   # leg 0: deflation (the snap), 1: reinflation
+        if not js:
+            return "none"
+        j = js[0]
+        return (f"{j['volume_ratio_before']:.4f}: {j['pressure']:.1f} → {j['pressure_after']:.1f} "
+                f"({j['pressure'] / pc_ours:.3f} → {j['pressure_after'] / pc_ours:.3f})")
+    w(f"| Surface Evolver, (8,0) lattice | {ev['dofs']} (3 × {ev['vertices']} vertices) | {len(ev['states'])} | "
+      f"{ev['wall_s']:.1f} | {ev_jump(ju)} | {ev_jump(jl)} |")
+    w(f"| FEM, this repository | {fem['dofs']} dofs | {len(fem['states'])} points | {fem['wall_s']:.1f} | "
+      f"{fem_jump(0)} | {fem_jump(1)} |")
+    w(f"\nWall-time ratio FEM / Evolver in this run: {fem['wall_s'] / ev['wall_s']:.2f}. Accuracy of "
+      "each: Evolver's jumps are bracketed by one volume step (ΔV above); the FEM's critical points are "
+      "located to 10⁻³ of an arc step (the jump pressures converged in mesh and step to ~10⁻³ p_c: "
+      "docs/results.md, \"The icosahedral loop\", where the differences between the two models "
+      "are discussed). Figure: the FEM loop is the black line over Evolver's cycles, its jumps "
+      "arrows.\n")
 
 
 def render(data: dict):
@@ -247,7 +337,8 @@ def render(data: dict):
                        "surface": sp.spectrum(sp.alm_surface(None, tri, x, lmax=LMAX))}
     dv, vmin = runs[0]["dv"], runs[0]["vmin"]
     total = data["total_s"]
-    plot(runs, DOCS / "evolver_pv.png", pc_paper, pc_ours)
+    side = data.get("side_by_side")
+    plot(runs, DOCS / "evolver_pv.png", pc_paper, pc_ours, side and side["fem"])
 
     md = []
     w = md.append
@@ -426,16 +517,13 @@ def render(data: dict):
       f"spheroid here (the (8,0) lattice squashed to z → 0.9 z: W_2 = {w_oblate:+.5f}). The paper "
       "reports W_2 ≈ −0.233 for its oblate return branch: the same magnitude, the opposite sign "
       "convention for W_2 (its W_6 of the icosahedron, −0.1697, has our sign).\n")
-    w("## What is not here\n")
-    w("The FEM half of the comparison: our shell with the same twelve disclinations at the matched "
-      "γ = 376 (our convention) and core, taken through the same deflation protocol under volume "
-      "control (`scenes/icosahedral_deflation.toml`), is in docs/results.md, \"The icosahedral loop\", "
-      "beside this table: it snaps at V/V0 = 0.8334 (Evolver: 0.83 → 0.82) from 0.770 to 0.285 p_c "
-      "(Evolver, rest sphere: 0.909 → 0.349) and pops back at V/V0 = 0.8928 (Evolver: 0.87 → 0.88) "
-      "from 0.332 to 0.471 p_c (0.450 → 0.623), converged in mesh and step to ~1e-3. Not here yet: "
-      "both timed in the same run on a quiet machine, and the P–V curves overlaid in one figure "
-      "(the FEM cycle took 307–376 s for 22–37 points on one core with another run beside it; this "
-      "table's Evolver (8,0) cycle 735 s for 51 states, measured in another session).\n")
+    if side:
+        _side_by_side(w, side, pc_ours)
+    else:
+        w("## Evolver and the FEM in one run\n")
+        w("Not run yet: `--side-by-side` runs Evolver's (8,0) cycle and our FEM shell of "
+          "`scenes/icosahedral_deflation.toml` in one run and overlays the two loops. The FEM loop "
+          "alone is in docs/results.md, \"The icosahedral loop\".\n")
     (DOCS / "evolver.md").write_text("\n".join(md))
     print(f"wrote {DOCS / 'evolver.md'}")
 
