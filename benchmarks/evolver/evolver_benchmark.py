@@ -201,7 +201,8 @@ def plot(runs, path: Path, pc_paper: float, pc_ours: float, fem=None):
     ax.text(0.805, pc_ours + 3, r"$4\sqrt{\kappa Y}/R_0^2$, $\kappa=\kappa_E/2$", fontsize=7)
     ax.set_xlabel("V / V0")
     ax.set_ylabel("p (compressive), units κ_E = 1, V0 = 1")
-    ax.set_title(f"Surface Evolver deflation cycle, γ_paper = {GAMMA_PAPER:g}")
+    ax.set_title(("Surface Evolver and FEM" if fem is not None else "Surface Evolver")
+                 + f" deflation cycles, γ_paper = {GAMMA_PAPER:g}")
     ax.invert_xaxis()
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -257,6 +258,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         evolver = run_cycle(8, "sphere", 0.01, 0.75, data["young"], args.workdir)
         data["side_by_side"] = {"date": f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M}",
+                                "load": os.getloadavg()[0],
                                 "evolver": evolver, "fem": run_fem(args.workdir),
                                 "total_s": time.perf_counter() - t0}
         results.write_text(json.dumps(data, indent=1, default=float))
@@ -277,12 +279,18 @@ def main(argv=None):
     render(data)
 
 
+def _load(side) -> str:
+    """What else ran on the machine: the 1-minute load average at the start, or a note."""
+    load = side.get("load")
+    return f"load average {load:.1f} at the start" if isinstance(load, float) else str(load or "load not recorded")
+
+
 def _side_by_side(w, side, pc_ours):
     """The section comparing Evolver's (8,0) cycle and the FEM cycle of the same run."""
     ev, fem = side["evolver"], side["fem"]
     w("## Evolver and the FEM in one run\n")
     w(f"`--side-by-side` on {side['date']} UTC, one after the other in one process "
-      f"(total {side['total_s']:.0f} s): Surface Evolver's (8,0) shell (rest sphere, ΔV = {ev['dv']:g} V0 "
+      f"(total {side['total_s']:.0f} s; {_load(side)}): Surface Evolver's (8,0) shell (rest sphere, ΔV = {ev['dv']:g} V0 "
       f"to V/V0 = {ev['vmin']:g} and back, each state relaxed by the recipe above) and our FEM shell "
       f"of `scenes/{fem['scene']}` (P2 × HHJ1, {fem['cells']} cells; the same twelve +1 disclinations, "
       "γ, H0 and core a = the (8,0) mean bond; pseudo-arclength continuation under volume control, "
