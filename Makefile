@@ -64,8 +64,11 @@ benchmarks: setup
 	$(VPY) benchmarks/evolver/evolver_benchmark.py --P 4 8 --dv 0.01 --vmin 0.75
 	$(VPY) benchmarks/evolver/evolver_benchmark.py --add-runs --P 8 --rest flat --dv 0.01 --vmin 0.75 \
 	  --fine 0.80 0.81 0.002 --fine 0.87 0.88 0.002
+	$(VPY) benchmarks/evolver/evolver_benchmark.py --side-by-side
 	$(VPY) benchmarks/hybrid_hhj.py --sizes 0.15 0.08
 	$(VPY) benchmarks/newton_iteration.py --sizes 0.15 0.08 --ranks 1 2 --path-sizes 0.15
+	$(VPY) benchmarks/path_factorisations.py --sizes 0.3 0.15
+	$(VPY) benchmarks/cycle_accuracy.py --jobs 2
 
 # -- the current stack: .venv-current from a Python >= 3.12 (the dolfinx-solver-real wheel needs it)
 VENV_CUR  := .venv-current
