@@ -94,9 +94,10 @@ def table(records) -> list[str]:
     for r in ok:
         s, p = jump(r, "snap"), jump(r, "pop-back")
         ds_, dp_ = diff(r, "snap"), diff(r, "pop-back")
-        lines.append(f"| {r['h']:g} | {r['core_size']:g} | {r['ds']:g} | {r['dofs']} | {r['points']} | {r['wall_s']:.0f} | "
+        lines.append(f"| {r['h']:g} | {r['core_size']:g} | {r['ds']:g} | {r['dofs']} | {r['points']} | {r['wall_s']:.0f}{' *' if r.get('note') else ''} | "
                      f"{s[0]} | {s[1]} | {p[0]} | {p[1]} | {'—' if ds_ is None else f'{ds_:.1e}'} | "
                      f"{'—' if dp_ is None else f'{dp_:.1e}'} |")
+    lines += [f"\n\\* h = {r['h']:g}, core {r['core_size']:g}, ds = {r['ds']:g}: {r['note']}" for r in ok if r.get("note")]
     failed = [r for r in records if r.get("exit")]
     if failed:
         lines += ["", "Failed: " + "; ".join(f"h = {r['h']:g}, core {r['core_size']:g}, ds = {r['ds']:g}: exit {r['exit']}"
@@ -106,7 +107,7 @@ def table(records) -> list[str]:
         for level in (1e-2, 1e-3):
             within = [r for r in ok[:-1] if (diff(r, name) is not None and diff(r, name) <= level)]
             best = min(within, key=lambda r: r["wall_s"]) if within else None
-            notes.append(f"{name} pressure within {level:.0%} of the finest: "
+            notes.append(f"{name} pressure within {level * 100:g} % of the finest: "
                          + (f"h = {best['h']:g}, core {best['core_size']:g}, ds = {best['ds']:g} "
                             f"({best['dofs']} dofs, {best['wall_s']:.0f} s)" if best else "no coarser setting run"))
     lines += ["", "Cheapest setting (by wall time): " + "; ".join(notes) + ".", ""]
