@@ -28,10 +28,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
+from fem_shells.scene import load_scene  # noqa: E402
 
 SCENE = ROOT / "scenes" / "icosahedral_deflation.toml"
 RESULTS = ROOT / "docs" / "cycle_accuracy.json"
-P_C = 162.4   # the scene's p_c = 4√(κY)/R0²: the arc step is ds = analysis.cycle.p_step / p_c
 #: (mesh size h, core element size, arc step ds), coarse to fine
 SETTINGS = [(0.4, 0.12, 0.1), (0.4, 0.12, 0.05), (0.3, 0.09, 0.1), (0.3, 0.09, 0.05),
             (0.25, 0.07, 0.05), (0.2, 0.06, 0.05)]
@@ -48,7 +48,8 @@ def run(setting) -> dict:
     out = ROOT / "results" / "cycle_accuracy" / tag(setting)
     exe = Path(sys.executable).parent / "fem-shells"
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    sets = [f"mesh.size={h:g}", f"mesh.core_size={c:g}", f"analysis.cycle.p_step={ds * P_C:.6g}", "output.xdmf=false"]
+    p_c = load_scene(SCENE).derived()["p_c_classical"]   # the arc step is ds = analysis.cycle.p_step / p_c
+    sets = [f"mesh.size={h:g}", f"mesh.core_size={c:g}", f"analysis.cycle.p_step={ds * p_c:.6g}", "output.xdmf=false"]
     t = time.perf_counter()
     proc = subprocess.run([str(exe), "run", str(SCENE), "-o", str(out)] + [a for s in sets for a in ("--set", s)],
                           capture_output=True, text=True, env=env, cwd=ROOT)

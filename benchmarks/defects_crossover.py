@@ -71,17 +71,26 @@ def uniform_flat_threshold(poisson=1.0 / 3.0, lmax=60):
     return hi, worst(lo)[1]
 
 
-def shape_measures(model, lmax=12):
+def surface_spectrum(model, lmax=12):
+    """(deformed nodes φ, spectrum dict with "Q" and "W" by the surface estimator) of the
+    model's shape, on rank 0; None on the other ranks."""
     from fem_shells.run import model_shape_arrays
-    from fem_shells.shapes import classify
     from fem_shells.shapes.spectroscopy import spectrum_of_mesh
 
     points, cells, u = model_shape_arrays(model)
     if points is None:
         return None
-    phi = points + u
+    return points + u, spectrum_of_mesh(points, cells, u, lmax=lmax, estimator="surface")
+
+
+def shape_measures(model, lmax=12):
+    from fem_shells.shapes import classify
+
+    shape = surface_spectrum(model, lmax)
+    if shape is None:
+        return None
+    phi, sp = shape
     r = np.linalg.norm(phi - phi.mean(axis=0), axis=1)
-    sp = spectrum_of_mesh(points, cells, u, lmax=lmax, estimator="surface")
     cls = classify.classify(sp["Q"], sp["W"], lmax)
     return {"A": classify.asphericity(sp["Q"]), "A_nodes": float(np.mean((r - r.mean()) ** 2) / r.mean() ** 2),
             "Q6": float(sp["Q"][6]), "W6": sp["W"][6], "class": cls["class"] + (f" ({cls['solid']})" if cls["solid"] else "")}

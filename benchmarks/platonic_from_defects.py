@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -57,7 +58,11 @@ def main():
     from fem_shells.physics.defects import layout_disclinations
     from fem_shells.physics.shell import ShellModel, ShellParameters
     from fem_shells.shapes.platonic import solid_spectrum
+    from fem_shells.shapes import classify
     from fem_shells.solvers.newton import solve_parameter_path
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from defects_crossover import surface_spectrum
+
     ideal = {s: solid_spectrum(s, "surface", lmax=12) for s in SOLIDS}
     cases = [("icosahedral", "outward", lambda: layout_disclinations("icosahedral"), "icosahedron"),
              ("octahedral", "outward", lambda: layout_disclinations("octahedral"), "octahedron"),
@@ -91,7 +96,8 @@ def main():
             status = f"failed: {str(err)[:80]}"
         from fem_shells.analyses.defects import branch_indicator
         side = branch_indicator(model, d)
-        asph, sp = shape_spectrum(model, lmax=12)
+        sp = surface_spectrum(model, lmax=12)[1]
+        asph = classify.asphericity(sp["Q"])
         l = min(l for l in range(2, 13, 2) if ideal[target]["Q"][l] > 1e-3)
         w = sp["W"][l]
         dist = {s: abs(w - ideal[s]["W"][l]) / abs(ideal[s]["W"][l]) if w is not None and ideal[s]["W"][l] else math.inf
@@ -101,17 +107,6 @@ def main():
                      side, asph, time.perf_counter() - start, status))
         _write(args, rows)
         print(rows[-1], flush=True)
-
-
-def shape_spectrum(model, lmax=12):
-    """(asphericity, spectrum dict with "Q" and "W") of the model's deformed surface."""
-    from fem_shells.run import model_shape_arrays
-    from fem_shells.shapes import classify
-    from fem_shells.shapes.spectroscopy import spectrum_of_mesh
-
-    points, cells, u = model_shape_arrays(model)
-    sp = spectrum_of_mesh(points, cells, u, lmax=lmax, estimator="surface")
-    return classify.asphericity(sp["Q"]), sp
 
 
 def _write(args, rows):
