@@ -204,7 +204,7 @@ def test_the_tangent_factor_gives_the_stability_count(options, separate):
     for _ in range(30):
         pt = cont.step()
         points.append((pt, float(compat.petsc_vec(prob.state).getArray()[0])))
-    assert (cont._inertia_ksp is not None) == separate
+    assert (cont._inertia_ldlt is not None) == separate
     assert max(w for _, w in points) > 2.5
     for pt, w in points:
         assert pt.negative_pressure == (1 if W_FOLDS[0] < w < W_FOLDS[1] else 0), (w, pt.negative_pressure)

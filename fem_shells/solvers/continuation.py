@@ -49,7 +49,7 @@ from petsc4py import PETSc
 
 from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
-from fem_shells.solvers.linear import LinearSolver, inertia_ldlt
+from fem_shells.solvers.linear import LinearSolver
 
 
 @dataclass
@@ -203,7 +203,7 @@ class ArcLengthContinuation:
         self._aug_lin = None
         self._aug_fresh = False
         self._J_fresh = False
-        self._inertia_ksp = None           # the LDLᵀ of the stability check, kept (see _inertia)
+        self._inertia_ldlt = None           # the LDLᵀ of the stability check, kept (see _inertia)
         self.step_index = 0
         self.arclength = 0.0
         self.last: PathPoint | None = None
@@ -406,13 +406,10 @@ class ArcLengthContinuation:
             inertia = self.lin.inertia()
             if inertia is not None:
                 return inertia
-        if self._inertia_ksp is None:
-            self._inertia_ksp = inertia_ldlt(self.comm, self.J)
-        ksp = self._inertia_ksp
-        ksp.setOperators(self.J)
-        ksp.setUp()
-        neg, zero, pos = ksp.getPC().getFactorMatrix().getInertia()
-        return int(neg), int(zero), int(pos)
+        if self._inertia_ldlt is None:
+            self._inertia_ldlt = LinearSolver(self.comm, self.J, {"pc_type": "cholesky"})
+        self._inertia_ldlt.set_operator(self.J)
+        return self._inertia_ldlt.inertia()
 
     def _stability(self):
         """Negative counts (pressure control, volume control) at the current state."""
@@ -874,8 +871,8 @@ class ArcLengthContinuation:
             self._aug_lin.destroy()
         if self._aug is not None:
             self._aug.destroy()
-        if self._inertia_ksp is not None:
-            self._inertia_ksp.destroy()
+        if self._inertia_ldlt is not None:
+            self._inertia_ldlt.destroy()
         db = PETSc.Options()
         for name in self._opt_names:
             db.delValue(name)

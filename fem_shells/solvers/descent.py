@@ -42,7 +42,7 @@ import numpy as np
 
 from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
-from fem_shells.solvers.linear import inertia_ldlt
+from fem_shells.solvers.linear import LinearSolver
 
 
 def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_it=400, ghosts=None,
@@ -64,7 +64,7 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
     g = z2 = None
     if volume is not None:
         g, z2 = problem.assemble_dvolume(), R.duplicate()
-    ldlt = inertia_ldlt(problem.comm, J)
+    ldlt = LinearSolver(problem.comm, J, {"pc_type": "cholesky"})
 
     def volume_error():
         return 0.0 if volume is None else problem.volume() - volume
@@ -154,12 +154,11 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
                 o.destroy()
 
 
-def _factor(ksp, A, stats) -> int:
-    """Factorise A; its number of negative eigenvalues."""
-    ksp.setOperators(A)
-    ksp.setUp()
+def _factor(ldlt, A, stats) -> int:
+    """Factorise A (LDLᵀ); its number of negative eigenvalues."""
+    ldlt.set_operator(A)
     stats["factorisations"] += 1
-    return int(ksp.getPC().getFactorMatrix().getInertia()[0])
+    return ldlt.inertia()[0]
 
 
 def _most_unstable(comm, J, weight, count, g=None):

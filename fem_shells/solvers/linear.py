@@ -65,7 +65,11 @@ class LinearSolver:
 
     def inertia(self):
         """(negative, zero, positive) of A from the last factorisation if it is a MUMPS LDLᵀ
-        (``pc_type cholesky``; refactored here first if A changed), else None."""
+        (``pc_type cholesky``; refactored here first if A changed), else None.
+
+        Kept across refactorisations of one sparsity pattern, the LDLᵀ's symbolic analysis
+        is done once: ``LinearSolver(comm, A, {"pc_type": "cholesky"})``, then after every
+        reassembly ``set_operator(A); inertia()``; also in parallel (ICNTL(13) = 1)."""
         pc = self.ksp.getPC()
         if pc.getType() != "cholesky" or pc.getFactorSolverType() != "mumps":
             return None
@@ -86,21 +90,3 @@ class LinearSolver:
         for name in self._set_options:
             db.delValue(name)
         self._set_options = []
-
-
-def inertia_ldlt(comm, A) -> PETSc.KSP:
-    """KSP preonly + MUMPS LDLᵀ of the symmetric (indefinite) A whose factor gives A's inertia,
-    also in parallel; kept by the caller across refactorisations (MUMPS's symbolic analysis is
-    done once, A's sparsity pattern being fixed).  After ``setOperators(A); setUp()``:
-    ``getPC().getFactorMatrix().getInertia()`` → (negative, zero, positive)."""
-    ksp = PETSc.KSP().create(comm)
-    ksp.setOperators(A)
-    ksp.setType("preonly")
-    pc = ksp.getPC()
-    pc.setType("cholesky")
-    pc.setFactorSolverType("mumps")
-    pc.setFactorSetUpSolverType()
-    F = pc.getFactorMatrix()
-    F.setMumpsIcntl(13, 1)     # inertia in parallel needs the root node sequential
-    F.setMumpsIcntl(24, 1)     # null pivots detected and counted (INFOG(28)), not a failed factorisation
-    return ksp
