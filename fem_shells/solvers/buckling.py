@@ -41,6 +41,7 @@ from petsc4py import PETSc
 from slepc4py import SLEPc
 
 from fem_shells.solvers.errors import SolverError
+from fem_shells.solvers.linear import DEFAULT_LU, LinearSolver
 
 _COUNTER = itertools.count()
 
@@ -205,33 +206,23 @@ def ldlt_solve(A, b, x, petsc_options=None, prefix: str | None = None) -> tuple:
     (negative, zero, positive pivots: INFOG(12), INFOG(28) null pivots by ICNTL(24)).
 
     ``petsc_options`` (dict, e.g. the run's MUMPS settings) go under ``prefix``; the
-    factorisation is LDLᵀ whatever they say about the PC type.  A solve that fails, or
-    a singular A (null pivots), raises SolverError.
+    factorisation is LDLᵀ whatever they say about the KSP and PC types.  A solve that
+    fails, or a singular A (null pivots: a critical point), raises SolverError.
     """
     prefix = prefix or f"fem_shells_ldlt{next(_COUNTER)}_"
-    db = PETSc.Options()
     opts = {k: v for k, v in (petsc_options or {}).items() if not k.startswith(("ksp_type", "pc_type"))}
-    opts.update({"ksp_type": "preonly", "pc_type": "cholesky", "pc_factor_mat_solver_type": "mumps",
-                 "mat_mumps_icntl_24": 1, "mat_mumps_icntl_13": 1})
-    written = [prefix + k for k in opts if not db.hasName(prefix + k)]
-    for k, v in opts.items():
-        if not db.hasName(prefix + k):
-            db[prefix + k] = v
-    ksp = PETSc.KSP().create(A.getComm())
+    opts = dict(DEFAULT_LU) | opts | {"pc_type": "cholesky"}
+    db = PETSc.Options()
+    written = [prefix + k for k in opts if not db.hasName(prefix + k)]   # removed again below
+    ldlt = LinearSolver(A.getComm(), A, opts, prefix=prefix)
     try:
-        ksp.setOptionsPrefix(prefix)
-        ksp.setOperators(A)
-        ksp.setFromOptions()
-        ksp.setUp()
-        inertia = tuple(int(v) for v in ksp.getPC().getFactorMatrix().getInertia())
-        ksp.solve(b, x)
-        if ksp.getConvergedReason() < 0:
-            raise SolverError(f"LDLᵀ solve failed (KSP reason {ksp.getConvergedReason()})")
+        inertia = ldlt.inertia()
+        if inertia[1] > 0:
+            raise SolverError(f"LDLᵀ: the matrix is singular ({inertia[1]} null pivots); the state is a "
+                              "critical point (fold or bifurcation), not a base state for linear buckling")
+        ldlt.solve(b, x)
     finally:
-        ksp.destroy()
+        ldlt.destroy()
         for name in written:
             db.delValue(name)
-    if inertia[1] > 0:
-        raise SolverError(f"LDLᵀ: the matrix is singular ({inertia[1]} null pivots); the state is a "
-                          "critical point (fold or bifurcation), not a base state for linear buckling")
     return inertia
