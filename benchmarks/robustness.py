@@ -136,6 +136,17 @@ lmax = 8
 [output]
 xdmf = false
 """),
+    "deflation_0.5_cycle": ("γ = 10³ stress-free sphere, the paper's deflation cycle to V/V0 = 0.5 and back "
+                            "(volume control: continuation, jumps at fixed volume by descent), h = 0.15",
+                            DEFLATED_SPHERE + """
+[analysis.cycle]
+v_min = 0.5
+max_steps = 600
+[analysis.spectroscopy]
+lmax = 8
+[output]
+xdmf = false
+"""),
     "tetra_a_R50": ("four +3 disclinations (tetrahedral, the sharpest cones), core a = R/50, mesh.core_size = a/2, "
                     "γ = 5000, flat rest curvature: rest-metric ramp, equilibrium at p = 0", TETRA),
     "pair_2a": ("twelve +1 disclinations, two of them at the minimal allowed distance 2a (a = 0.1: the cores "
@@ -185,6 +196,20 @@ def run_case(name: str) -> dict:
                        "end": {"V/V0": pts[-1]["volume_ratio"], "p/p_c": pts[-1]["pressure"] / pc} if pts else None,
                        "critical": [{"type": c.get("type"), "V/V0": c.get("volume_ratio"),
                                      "p/p_c": c["pressure"] / pc} for c in path["critical_points"]]}
+    cyc = results.get("cycle")
+    if cyc:
+        pc = results["parameters"]["p_c_classical"]
+        csv = (out / "cycle.csv").read_text().splitlines()
+        head = csv[0].split(",")
+        last = dict(zip(head, csv[-1].split(","))) if len(csv) > 1 else None
+        vmin = min(float(dict(zip(head, r.split(",")))["volume_ratio"]) for r in csv[1:]) if last else None
+        row["cycle"] = {"points": len(csv) - 1, "steps_refused": cyc.get("steps_refused"), "min V/V0": vmin,
+                        "end": {"V/V0": float(last["volume_ratio"]), "p/p_c": float(last["pressure"]) / pc}
+                        if last else None,
+                        "jumps": [{"type": j.get("type"), "leg": j.get("leg"), "p/p_c": j["pressure"] / pc,
+                                   "V/V0": j.get("volume_ratio_before"),
+                                   "p_after/p_c": j.get("pressure_after", float("nan")) / pc,
+                                   "V_after/V0": j.get("volume_ratio_after")} for j in cyc["jumps"]]}
     sp = results.get("spectroscopy")
     if sp:
         row["Q"] = sp["Q"]
@@ -264,11 +289,16 @@ NOTES = """## The large runs
   round five more folds of V, each with an l = 3 critical mode, while the single dimple
   grows and the pressure falls: V/V0 = 0.93685 (0.38821 p_c), 0.89421 (0.25188), 0.89616
   (0.25342), 0.82408 (0.22115), 0.82980 (0.22264). Where V falls the path is stable
-  (negative count 0), where it rises, from one fold to the next, unstable (count 1). The steps stay short there (ds ≈ 1e-3–5e-3 against ds_max = 0.1): the step
-  control aims at 4 Newton iterations and these steps take 3–4, so ds does not grow, and at
-  ≈ 0.002 in V/V0 a point the 300 points would end near V/V0 ≈ 0.65. To reach 0.5: a larger
-  `target_iterations` or `ds_max`-bounded growth when the iterations are at the target, not
-  tried here.
+  (negative count 0), where it rises, from one fold to the next, unstable (count 1). The steps stay short there (ds ≈ 1e-3–5e-3 against ds_max = 0.1).
+  Not because of the iteration target: rerun with `target_iterations = 6` (2026-12-17, one
+  other job beside it), 33 points in 15 min, most steps converging in 3 iterations (so ds
+  doubles), yet past the first fold (located by bisection, which leaves ds at 1e-4) ds grew
+  only to 1.3e-3, and 9 steps were taken back by the step guards (a count change > 1, or a secant turned > 26° from the tangent): on the
+  sphere the l = 5 (then l = 3) multiplets leave the tangent ill-defined, and a longer step
+  lands on a neighbouring branch. A continuation that follows every unstable branch of an
+  exactly symmetric shell cannot take long steps there; the deep deflation is the cycle's
+  job, which jumps off at each loss of stability and goes on along the stable branch:
+  `deflation_0.5_cycle`.
 - `tetra_a_R50` (four +3 disclinations, core a = R/50, mesh.core_size = 0.01, γ = 5000:
   29 550 dofs): stopped by a deadline in the rest-metric ramp at machine load 30–54,
   after 70 min without a failure; not run to the end.
@@ -295,7 +325,16 @@ NOTES = """## The large runs
   radius a (`physics/metric.py`, ρ_a), so at 2a the caps touch and closer they overlap.
   `tests/test_robust_run.py::test_defect_pair_minimal_distance_is_two_cores`: 2a(1 + 1e-9)
   resolves, a core 2e-6 larger is refused naming defects.core (exit 2). The run of
-  that scene is the `pair_2a` case.
+  that scene is the `pair_2a` case: twelve +1 disclinations at the icosahedron's vertices,
+  vertex 1 moved to 2a(1 + 1e-9) = 0.2 from vertex 0 (γ = 10³, flat rest curvature, h =
+  0.15, 30 390 dofs): **finished** in 295 s (2026-12-17, one other job beside it), NaN-free;
+  the ramp took its 12 steps without a cutback (5–6 Newton iterations each, 66 in all),
+  energy 0.03154 (bending 84 %), V/V0 = 0.9565 at p = 0. Two warnings, both true: the pair's
+  cores leave no annulus between them, so their measured deficits are null (the rest metric
+  itself is computed), and the outward seed ended `mixed`: the pair's sites bulge out most
+  (+0.20, +0.23 R), a neighbour of the pair goes in (−0.05 R), the rest out (+0.02 to
+  +0.18 R). The two touching cores act like one +2 disclination: Q_2 = 0.022 is the largest
+  Q_l, where the icosahedral shell has Q_6.
 - **Crash safety.** `tests/test_crash_safety.py`: the process kills itself (as kill -9
   would, `tests/scripts/kill_at.py`) half way through a checkpoint's array file, just
   before an atomic rename, or after an XDMF step was written but not committed; then
@@ -359,6 +398,15 @@ def write_markdown(rows: list, path: Path) -> None:
                          + (f", last point V/V0 = {end['V/V0']:.4f}, p = {end['p/p_c']:.4f} p_c" if end else "") + ".")
             for c in pa["critical"]:
                 lines.append(f"Critical point: {c['type']} at V/V0 = {c['V/V0']:.5f}, p = {c['p/p_c']:.4f} p_c.")
+        if "cycle" in r:
+            cy = r["cycle"]
+            end = cy["end"]
+            lines.append(f"Cycle: {cy['points']} points ({cy['steps_refused']} steps refused by the guards), "
+                         f"deepest V/V0 = {cy['min V/V0']:.4f}"
+                         + (f", last point V/V0 = {end['V/V0']:.4f}, p = {end['p/p_c']:.4f} p_c" if end else "") + ".")
+            for j in cy["jumps"]:
+                lines.append(f"Jump ({j['type']}, {'deflation' if j['leg'] == 0 else 'reinflation'}): "
+                             f"V/V0 = {j['V/V0']:.5f}, p = {j['p/p_c']:.4f} → {j['p_after/p_c']:.4f} p_c.")
         if "Q" in r:
             lines.append("Q_l (l = 0…8): " + ", ".join(f"{q:.3g}" for q in r["Q"]) + ".")
         for w in r["warnings"]:
