@@ -265,13 +265,17 @@ NOTES = """## The large runs
   nev = 8 + 39 = 47, max backward error 3e-12, no fallback), and the classification.
   Result: the whole l = 17 multiplet, 35 = 2l + 1 modes at 0.9937 p_c, l-fraction 0.998,
   no warning, no NaN (measured at machine load 30–54: the wall times are upper bounds).
-- `gamma_1e6`: at the resolution the code itself demands (mesh.size = auto = λ_c/6 =
-  0.033) the mesh has **327 918 dofs**. Probe (table above, same load as the γ = 10⁵
-  probe beside it): ×3.1 dofs cost ×2.6 per assembly, ×3.9 per factorisation, ×3.5 in
-  MUMPS memory. Memory is not the limit (24 GB would hold the run some 5× over); time
-  is: the equilibrium alone (6 Newton iterations) is ≈ 6 × (352 + 1426) s ≈ 3 h at that
-  load, and the buckling stage adds the eigensolve of a 63-fold level (l = 31 at
-  0.997 p_c). Not run to the end on this 2-core machine.
+- `gamma_1e6` **finished** (2026-12-17, table above): at the resolution the code itself
+  demands (mesh.size = auto = λ_c/6 = 0.033) **327 918 dofs**; equilibrium at p_c/2 in 2
+  steps, 3 + 3 Newton iterations (542 s), p = 2000, V/V0 = 0.998002; buckling: the
+  whole l = 31 multiplet, **63 = 2l + 1 modes at 0.99884–0.99890 p_c**, l-fractions
+  0.997, no warning, no NaN, 6.5 GB peak RSS. The exact bifurcation of the uniform branch
+  is l = 31 at 0.99789 p_c (`theory.uniform_bifurcation_levels`; the unloaded sphere's
+  level 0.99657): the linearisation about p_c/2 lands 1·10⁻³ above it, where at γ = 10⁵ it
+  was 2·10⁻⁴ (0.9937 against 0.99354). Wall 6830 s, of which about 25 min paused while
+  the test suite ran and the rest shared with 1–3 other jobs: about 1 h of CPU. The
+  probe (table above, measured at load 30–54) had projected 3 h for the equilibrium
+  alone at that load.
 - `deflation_0.5` (16 470 dofs, volume control 1 → 0.5 in 25 steps of 0.02, plain
   Newton stepping at fixed V, no continuation): 4–5 Newton iterations a step down to
   V/V0 = 0.60, then cutbacks; at V/V0 = 0.5223 (p = 5.2 p_c) Newton fails after 6
@@ -299,6 +303,17 @@ NOTES = """## The large runs
   exactly symmetric shell cannot take long steps there; the deep deflation is the cycle's
   job, which jumps off at each loss of stability and goes on along the stable branch:
   `deflation_0.5_cycle`.
+- `deflation_0.5_cycle` (the same sphere and mesh, `[analysis.cycle]` under volume control,
+  `v_min = 0.5`, then back up): **the deflation to V/V0 = 0.5 done** (2026-12-17, 167 points
+  from V/V0 = 1 to 0.4972, 51 min wall beside 1–3 other jobs), every number finite. At each
+  loss of stability it located the fold and jumped at fixed volume by the inertia-controlled
+  descent onto a stable state: V/V0 = 0.88981 (the uniform branch's l = 5 fold, 0.9241 →
+  0.2486 p_c: the single dimple; potential 26.45 → 16.15), 0.81062 (0.2181 → 0.2180 p_c)
+  and 0.50945 (0.19290 → 0.19288 p_c), the last two small jumps between nearby dimple
+  states (potential lowered by 1e-4 and 2e-3). The pressure falls from 0.25 to 0.19 p_c
+  along the dimpled branch. The reinflation leg began (one more small jump at V/V0 =
+  0.53123) and was stopped by the deadline at V/V0 = 0.5325: no row in the table above for
+  this case.
 - `tetra_a_R50` (four +3 disclinations, core a = R/50, mesh.core_size = 0.01, γ = 5000:
   29 550 dofs): stopped by a deadline in the rest-metric ramp at machine load 30–54,
   after 70 min without a failure; not run to the end.
