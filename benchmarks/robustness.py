@@ -316,7 +316,11 @@ NOTES = """## The large runs
   this case.
 - `tetra_a_R50` (four +3 disclinations, core a = R/50, mesh.core_size = 0.01, γ = 5000:
   29 550 dofs): stopped by a deadline in the rest-metric ramp at machine load 30–54,
-  after 70 min without a failure; not run to the end.
+  after 70 min without a failure; not run to the end. Rerun 2026-12-17: again still in
+  the ramp at the deadline, after about 45 min of CPU (100 min of wall, shared with 1–3
+  other jobs and paused while the test suite ran), no failure. How far it got is not
+  known: the ramp's steps go to the progress bar and to results.json at its end, not to
+  log.txt. Not run to the end.
 
 ## The other hard cases
 
