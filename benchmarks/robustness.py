@@ -7,6 +7,7 @@ Each case is a scene run by ``fem_shells.run.run_scene`` into results/robustness
 """
 from __future__ import annotations
 
+import csv
 import json
 import math
 import sys
@@ -199,11 +200,11 @@ def run_case(name: str) -> dict:
     cyc = results.get("cycle")
     if cyc:
         pc = results["parameters"]["p_c_classical"]
-        csv = (out / "cycle.csv").read_text().splitlines()
-        head = csv[0].split(",")
-        last = dict(zip(head, csv[-1].split(","))) if len(csv) > 1 else None
-        vmin = min(float(dict(zip(head, r.split(",")))["volume_ratio"]) for r in csv[1:]) if last else None
-        row["cycle"] = {"points": len(csv) - 1, "steps_refused": cyc.get("steps_refused"), "min V/V0": vmin,
+        with open(out / "cycle.csv", newline="") as f:
+            points = list(csv.DictReader(f))
+        last = points[-1] if points else None
+        vmin = min(float(r["volume_ratio"]) for r in points) if points else None
+        row["cycle"] = {"points": len(points), "steps_refused": cyc.get("steps_refused"), "min V/V0": vmin,
                         "end": {"V/V0": float(last["volume_ratio"]), "p/p_c": float(last["pressure"]) / pc}
                         if last else None,
                         "jumps": [{"type": j.get("type"), "leg": j.get("leg"), "p/p_c": j["pressure"] / pc,
