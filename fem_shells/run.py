@@ -491,7 +491,12 @@ def _ramp(scene: Scene, model, disclinations, petsc_options, log) -> dict:
     d, solver = scene["defects"], scene["solver"]
 
     def progress(record):
-        if record.get("converged"):
+        if record.get("cutback"):
+            log.info("rest metric: step %d to t = %.6g failed, retrying t = %.6g",
+                     record["step"], record["parameter"], record["retry_parameter"])
+        elif record.get("converged"):
+            log.info("rest metric: step %d, t = %.6g, %d Newton iterations",
+                     record["step"], record["parameter"], record["newton_iterations"])
             bar.update(task, completed=record["parameter"], description=f"rest metric, t = {record['parameter']:.4g}")
 
     with Progress(disable=model.comm.rank != 0, transient=True) as bar:

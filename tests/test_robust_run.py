@@ -282,7 +282,8 @@ def test_defect_pair_at_the_minimal_distance_runs(tmp_path):
     """Two of twelve +1 defects 2a apart (the cores touch) run to the end (exit 0): their cores
     cannot be measured alone (no annulus between them: measured_deficit null, with a warning,
     and the total null); every other core measures π/3 to 1 % on this coarse mesh.  Before the
-    fix the deficit measurement raised a ValueError with a traceback."""
+    fix the deficit measurement raised a ValueError with a traceback.  log.txt has a line
+    per ramp step and per cutback."""
     import math
     import sys
     from pathlib import Path
@@ -299,3 +300,8 @@ def test_defect_pair_at_the_minimal_distance_runs(tmp_path):
     assert all(m == pytest.approx(math.pi / 3, rel=0.01) for m in measured[2:]), measured
     assert any("defects [0, 1] are closer than" in w for w in results["warnings"])
     assert results["equilibrium"]["pressure"] == 0.0
+    # the ramp logs every step as it lands (a long ramp is not silent in log.txt)
+    ramp = results["defects"]["ramp"]
+    logged = [line for line in (tmp_path / "out" / "log.txt").read_text().splitlines() if "rest metric: step" in line]
+    assert len([line for line in logged if "failed" not in line]) == len(ramp["steps"])
+    assert len([line for line in logged if "failed" in line]) == ramp["cutbacks"]

@@ -282,7 +282,8 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
     ``before_step(t)`` (optional) may change the initial guess of each step. A failed
     step is halved (up to ``max_cutbacks`` times in a row; the parameter and state go
     back to the last converged t), then :class:`SolverError` names the step, t and the
-    residuals. ``progress(record)`` is called per Newton iteration and converged step.
+    residuals. ``progress(record)`` is called per Newton iteration, converged step and
+    cutback (``"cutback": True``, with the t it retries).
     """
     steps = max(int(steps), 1)
     newton = NewtonSolver(problem, petsc_options, options_prefix, rtol=rtol, atol=atol, stol=stol,
@@ -318,6 +319,8 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
                         f"{[h.get('residual') for h in e.history if 'residual' in h]}",
                         step=step, load=t_new, history=e.history, last_good={"parameter": t}) from None
                 dt *= 0.5
+                if progress:
+                    progress({"step": step, "parameter": t_new, "cutback": True, "retry_parameter": t + dt})
                 continue
             t, step, cut = t_new, step + 1, 0
             total_it += its
