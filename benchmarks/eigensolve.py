@@ -12,7 +12,9 @@ that ``linear_buckling`` asks (nev = 2l+1 + 2γ^{1/4} + 3).  In the same run:
   Δp = 0, MUMPS LU, ncv = max(2 nev + 10, nev + 20), tol 1e-10);
 * "after": ``linear_buckling``'s configuration now (shift 0.85 (p_c − p0),
   MUMPS LDLᵀ whose inertia checks that no level lies below the shift, A − σB
-  formed in place), and two subspace sizes around its default;
+  formed in place), and two subspace sizes around its default; a looser
+  tolerance; the multiplet with only the 3 levels above it (``lean``);
+* per run the triangular solves (PETSc's MatSolve count and time, in units);
 * the whole ``linear_buckling`` call (z solve, dK/dp, eigen-solve, classification).
 
 Writes the table into docs/benchmarks.md (section "Eigen-solve in factorisations").
@@ -76,18 +78,27 @@ def main():
     t_lu, t_ldlt = factorisation_time(K, "lu"), factorisation_time(K, "cholesky")
 
     shift = ab._automatic_shift(model, 0.0, 0)
-    runs = [("before: shift 0, LU, ncv = max(2nev+10, nev+20)", dict(target=0.0)),
-            ("after: shift 0.85 p_c, LDLᵀ, same ncv", dict(target=shift, symmetric=True, same_pattern=True)),
-            ("after, ncv = nev + 20", dict(target=shift, symmetric=True, same_pattern=True, ncv=nev + 20)),
-            ("after, ncv = 3 nev", dict(target=shift, symmetric=True, same_pattern=True, ncv=3 * nev))]
+    lean = mult + 3          # the multiplet and the gap above it, no more
+    after = dict(target=shift, symmetric=True, same_pattern=True)
+    runs = [("before: shift 0, LU, ncv = max(2nev+10, nev+20)", nev, dict(target=0.0, tol=1e-10)),
+            ("after: shift 0.85 p_c, LDLᵀ, same ncv", nev, dict(after, tol=1e-10)),
+            ("after, ncv = nev + 20", nev, dict(after, tol=1e-10, ncv=nev + 20)),
+            ("after, ncv = 3 nev", nev, dict(after, tol=1e-10, ncv=3 * nev)),
+            ("after, ncv = 3 nev, tol 1e-8", nev, dict(after, tol=1e-8, ncv=3 * nev)),
+            (f"after, nev = 2l+1 + 3 = {lean}, ncv = 3 nev", lean, dict(after, tol=1e-10, ncv=3 * lean))]
+    PETSc.Log.begin()
+    solve_event = PETSc.Log.Event("MatSolve")
     rows = []
-    for label, kw in runs:
+    for label, n, kw in runs:
         # the unit measured right before each solve: the shared machine's load drifts
         unit = factorisation_time(K, "cholesky" if kw.get("symmetric") else "lu")
+        solves0 = solve_event.getPerfInfo()
         t = time.perf_counter()
-        res = generalized_eigen(K, B, nev, tol=1e-10, filter=lambda lam: lam > 0, **kw)
+        res = generalized_eigen(K, B, n, filter=lambda lam: lam > 0, **kw)
         dt = time.perf_counter() - t
-        rows.append((label, dt, dt / unit, res.iterations, res.nconv, res.values[0] / pc,
+        solves1 = solve_event.getPerfInfo()
+        count, solve_time = solves1["count"] - solves0["count"], solves1["time"] - solves0["time"]
+        rows.append((label, dt, dt / unit, res.iterations, res.nconv, count, solve_time / unit, res.values[0] / pc,
                      float(np.max(res.backward_errors))))
         print(rows[-1], flush=True)
         for v in res.vectors:
@@ -106,10 +117,12 @@ def main():
              f"Unit: one MUMPS factorisation + solve of K, LU {t_lu:.2f} s, LDLᵀ {t_ldlt:.2f} s "
              "(measured at the start; each run below is divided by the factorisation it uses, "
              "timed again just before it).", "",
-             "| eigen-solve | wall [s] | factorisations | restarts | converged | lowest p/p_c | max backward error |",
-             "|---|---|---|---|---|---|---|"]
-    for label, dt, ratio, its, nconv, p0, bwd in rows:
-        lines.append(f"| {label} | {dt:.2f} | {ratio:.1f} | {its} | {nconv} | {p0:.5f} | {bwd:.1e} |")
+             "| eigen-solve | wall [s] | factorisations | restarts | converged | solves | solves in factorisations "
+             "| lowest p/p_c | max backward error |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for label, dt, ratio, its, nconv, count, solves, p0, bwd in rows:
+        lines.append(f"| {label} | {dt:.2f} | {ratio:.1f} | {its} | {nconv} | {count} | {solves:.1f} | {p0:.5f} "
+                     f"| {bwd:.1e} |")
     tm = full.timings
     lines += ["", f"Whole `linear_buckling(model, {mult})` now: {t_full:.2f} s = {t_full / t_ldlt:.1f} "
               f"LDLᵀ factorisations (z solve with inertia + dK/dp: {tm['assemble']:.2f} s, eigen-solve "

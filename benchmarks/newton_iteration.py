@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import resource
 import subprocess
@@ -190,7 +191,8 @@ def table(results, args, t_total, versions):
              f"`benchmarks/newton_iteration.py --sizes {' '.join(f'{s:g}' for s in args.sizes)} --ranks "
              f"{' '.join(map(str, args.ranks))} --path-sizes {' '.join(f'{s:g}' for s in args.path_sizes)} "
              f"--gamma {args.gamma:g}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
-             f"{platform.node()} {platform.machine()}, 2 cores shared with ~6 other jobs (load {versions['load']}), so "
+             f"{platform.node()} {platform.machine()}, {os.cpu_count()} cores, load average {versions['load']}, "
+             "one BLAS thread per rank (OPENBLAS_NUM_THREADS = OMP_NUM_THREADS = 1, so 1 rank is 1 core); "
              "compare ratios within one run; "
              f"{versions['stack']}" + ("" if args.from_json else f"; total {t_total:.0f} s") + f"). Stress-free sphere γ = {args.gamma:g}, P2 geometry, "
              "P2 × HHJ1, quadrature 4, MUMPS LU. Newton: pressure control 0.4 → 0.5 p_c from an equilibrium; "
@@ -286,7 +288,6 @@ def main():
     args = ap.parse_args()
     if args.worker:
         return worker(args)
-    import os
     t0 = time.perf_counter()
     results = []
     load = os.getloadavg()[0]
@@ -302,7 +303,8 @@ def main():
                 "--sizes", *map(str, args.sizes), "--path-sizes", *map(str, args.path_sizes)] + (
                     ["--quadrature"] if r == 1 and args.quadrature else [])
         print(" ".join(cmd), flush=True)
-        subprocess.run(cmd, check=True)
+        # one core per rank: a threaded BLAS would let the 1-rank run use both cores
+        subprocess.run(cmd, check=True, env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"))
         results += json.loads(Path(path).read_text())
     import dolfinx
     from petsc4py import PETSc
