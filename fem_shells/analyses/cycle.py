@@ -129,7 +129,8 @@ def _jump(cont, prob, cp, state, directions, amplitude, entry, admissible, log):
             cont._ghosts()
             try:
                 stats = descend(prob, cont.weight, saddle=cont.saddle, atol=cont.snes.getTolerances()[1],
-                                ghosts=cont._ghosts, amplitude=amplitude, log=log, volume=volume)
+                                ghosts=cont._ghosts, amplitude=amplitude, log=log, volume=volume,
+                                pressure_scale=cont.ps)
             except SolverError as err:
                 tried.append(str(err))
                 continue

@@ -18,7 +18,14 @@ component of the error grows by (1/τ)/(1/τ + λ) > 1 per step.
 Fixed volume (``volume`` = V*): p is an unknown too and the step solves the bordered
 system [[A, g], [gᵀ, 0]] (δw, δp) = −(R, V − V*), g = dV/dw = dR/dp, by two solves with
 the one factorisation: z1 = A⁻¹R, z2 = A⁻¹g, s = g·z2, δp = (V − V* − g·z1)/s,
-δw = −z1 − δp z2.  By Haynsworth the condensed A restricted to g⊥ is positive definite
+δw = −z1 − δp z2.  In the flow regime (small τ) z2 ≈ τ M⁻¹g is small, so the part
+(V − V*)/s of δp that corrects a volume drift grows like 1/τ: with ``pressure_scale``
+(p_c) that part is capped at ``max_step`` · p_c per step, the volume then returning at
+the rate the cap allows (the part −g·z1/s, which keeps the flow on V = const, is a
+ratio of two O(τ) numbers and is left alone; near convergence s is not small and the
+cap is inactive, so the final steps stay Newton's).  Without the cap a drift of 0.1 %
+in V at τ ≈ 1e-6 threw p by ±p_c from step to step and the descent never converged
+(a fold jump of the cube shell's deflation loop).  By Haynsworth the condensed A restricted to g⊥ is positive definite
 when neg(A) − saddle − [s < 0] = 0 (the volume-control count of the continuation).
 
 A state of exact symmetry can still converge onto a saddle (the unstable components
@@ -46,7 +53,8 @@ from fem_shells.solvers.linear import LinearSolver
 
 
 def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_it=400, ghosts=None,
-            amplitude=0.02, max_rounds=6, log=None, volume=None, volume_tol=1e-10) -> dict:
+            amplitude=0.02, max_rounds=6, log=None, volume=None, volume_tol=1e-10,
+            pressure_scale=None) -> dict:
     """Pseudo-transient descent of ``problem`` to a stable equilibrium at its current pressure,
     or at the volume ``volume`` (then the pressure is an unknown and changes).
 
@@ -55,7 +63,8 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
     |V − V*| <= ``volume_tol``·V*) and the condensed tangent (on g⊥ at fixed volume) has no
     negative eigenvalue.  Returns {"iterations", "factorisations", "rounds" (pushes off
     saddles), "negative" (0)}; raises SolverError (state left where it stopped) when
-    ``max_it`` steps or ``max_rounds`` pushes do not reach one."""
+    ``max_it`` steps or ``max_rounds`` pushes do not reach one.  ``pressure_scale`` (force/length²,
+    at fixed volume): caps the volume-correcting part of each pressure step (module docstring)."""
     x = compat.petsc_vec(problem.state)
     ghosts = ghosts or (lambda: problem.state.x.scatter_forward())
     J = problem.assemble_jacobian()
@@ -113,7 +122,10 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
                 ldlt.solve(g, z2)
                 s = g.dot(z2)
                 neg -= 1 if s < 0 else 0
-                dp = (c - g.dot(d)) / s            # d = z1; the step is −(z1 + δp z2)
+                correction = c
+                if pressure_scale and abs(c) > max_step * pressure_scale * abs(s):
+                    correction = math.copysign(max_step * pressure_scale * abs(s), c)
+                dp = (correction - g.dot(d)) / s   # d = z1; the step is −(z1 + δp z2)
                 d.axpy(dp, z2)
             if neg != saddle:
                 tau /= 4.0           # A not positive on the displacements (on g⊥): not a descent step
