@@ -95,3 +95,20 @@ def test_descent_at_fixed_volume_finds_the_constrained_minimum():
     assert stats["rounds"] == 1 and stats["negative"] == 0
     assert abs(x - 1) < 1e-10 and abs(y - 0.5) < 1e-12 and abs(s) < 1e-10
     assert abs(prob.pressure.value - 0.375) < 1e-10
+
+
+def test_fixed_volume_descent_survives_a_volume_drift_in_the_flow_regime():
+    """From a state off the volume (y = 0.51 for V* = 1/2) with a small τ (a flow step): the
+    volume-correcting pressure step (V − V*)/s, s = gᵀ(J + M/τ)⁻¹g ≈ τ, is 10 p-units at
+    τ = 1e-3 and grows as τ is cut.  Uncapped, every step was refused (‖R‖ ×10) and τ cut
+    until MUMPS met a null pivot (SolverError).  Capped at max_step · pressure_scale per
+    step, the descent lands on the constrained minimum x = 1, y = 1/2, p = 3/8."""
+    prob = TwoWells(0.5, 0.51)
+    with pytest.raises(SolverError):
+        descend(prob, prob.weight(), saddle=1, atol=1e-12, volume=0.5, tau=1e-3)
+    prob = TwoWells(0.5, 0.51)
+    stats = descend(prob, prob.weight(), saddle=1, atol=1e-12, volume=0.5, tau=1e-3, pressure_scale=1.0)
+    x, y, s = prob.values()
+    assert stats["negative"] == 0
+    assert abs(x - 1) < 1e-10 and abs(y - 0.5) < 1e-12 and abs(s) < 1e-10
+    assert abs(prob.pressure.value - 0.375) < 1e-10
