@@ -85,24 +85,34 @@ def main():
             ("after, ncv = nev + 20", nev, dict(after, tol=1e-10, ncv=nev + 20)),
             ("after, ncv = 3 nev", nev, dict(after, tol=1e-10, ncv=3 * nev)),
             ("after, ncv = 3 nev, tol 1e-8", nev, dict(after, tol=1e-8, ncv=3 * nev)),
-            (f"after, nev = 2l+1 + 3 = {lean}, ncv = 3 nev", lean, dict(after, tol=1e-10, ncv=3 * lean))]
+            (f"after, nev = 2l+1 + 3 = {lean}, ncv = 3 nev", lean, dict(after, tol=1e-10, ncv=3 * lean)),
+            ("subspace iteration (block solves), ncv = 2 nev", nev,
+             dict(after, tol=1e-10, ncv=2 * nev, prefix="bench_subspace_"))]
+    PETSc.Options()["bench_subspace_eps_type"] = "subspace"   # read by generalized_eigen's setFromOptions
     PETSc.Log.begin()
-    solve_event = PETSc.Log.Event("MatSolve")
+    solve_event, block_event = PETSc.Log.Event("MatSolve"), PETSc.Log.Event("MatMatSolve")
     rows = []
     for label, n, kw in runs:
         # the unit measured right before each solve: the shared machine's load drifts
         unit = factorisation_time(K, "cholesky" if kw.get("symmetric") else "lu")
-        solves0 = solve_event.getPerfInfo()
+        solves0, blocks0 = solve_event.getPerfInfo(), block_event.getPerfInfo()
         t = time.perf_counter()
         res = generalized_eigen(K, B, n, filter=lambda lam: lam > 0, **kw)
         dt = time.perf_counter() - t
-        solves1 = solve_event.getPerfInfo()
+        solves1, blocks1 = solve_event.getPerfInfo(), block_event.getPerfInfo()
         count, solve_time = solves1["count"] - solves0["count"], solves1["time"] - solves0["time"]
+        if blocks1["count"] > blocks0["count"]:      # block solves: count right-hand sides
+            count = f"{blocks1['count'] - blocks0['count']} × {kw['ncv']}"
+            solve_time = blocks1["time"] - blocks0["time"]
         rows.append((label, dt, dt / unit, res.iterations, res.nconv, count, solve_time / unit, res.values[0] / pc,
                      float(np.max(res.backward_errors))))
         print(rows[-1], flush=True)
         for v in res.vectors:
             v.destroy()
+    krylov = rows[1:-1]                        # Krylov–Schur about the shift
+    solve_share = rows[1][6] / rows[1][5]      # one solve, in factorisations (the default run)
+    blocks, ncv_block = (int(v) for v in rows[-1][5].split(" × "))
+    block_share = rows[-1][6] / (blocks * ncv_block)
     t_ldlt = factorisation_time(K, "cholesky")
     t = time.perf_counter()
     full = ab.linear_buckling(model, mult)
@@ -135,7 +145,21 @@ def main():
               "counts the levels below the shift (Sylvester, the base state being stable): a shift "
               "above a level is detected and the solve repeated about 0. A smaller subspace "
               "(ncv = nev + 20) restarts more; a larger one (3 nev) restarts less and costs more "
-              "orthogonalisation per restart; the machine's load decides between them here.", ""]
+              "orthogonalisation per restart.", "",
+              f"**Why not ≤ 4 factorisations.** Krylov–Schur needs {min(r[5] for r in krylov)}–"
+              f"{max(r[5] for r in krylov)} triangular solves here whatever the subspace, the "
+              f"tolerance or the margin (the lean nev = {lean}, the multiplet and 3 more, restarts more "
+              "often for about as many solves and saves the eigenvectors it does not ask for), "
+              "and one MUMPS solve costs "
+              f"{100 * solve_share:.1f} % of a factorisation (it streams the whole factor through memory "
+              "twice, at memory bandwidth, where the factorisation runs at BLAS-3 speed): the solves "
+              f"alone are {min(r[6] for r in krylov):.1f}–{max(r[6] for r in krylov):.1f} factorisations, "
+              "before the shifted factorisation itself (1) and the eigenvectors and their two error "
+              "estimates. A block method amortises the factor over many right-hand sides: SLEPc's "
+              "subspace iteration (last row) solves a block of ncv at once with MUMPS's multi-RHS "
+              f"solve, {solve_share / block_share:.1f}× cheaper per right-hand side, but needs "
+              f"{rows[-1][5]} of them: {rows[-1][2]:.1f} factorisations in all. The solve's share "
+              "falls with size (the factorisation grows faster than the factor).", ""]
     write_section(ROOT / "docs" / "benchmarks.md", lines)
     print("\n".join(lines))
 
