@@ -80,32 +80,3 @@ def test_singular_tangent_is_reported_not_solved(mesh):
     for o in (A, b, x, K):
         o.destroy()
     solver.destroy()
-
-
-def _walk(size, converges):
-    """Step t from 0 to 1 with ``size``; ``converges(dt)`` says whether a step of dt succeeds.
-    Returns (successful steps, failed attempts)."""
-    t, ok, failed = 0.0, 0, 0
-    while t < 1.0 - 1e-14:
-        dt = min(size.dt, 1.0 - t)
-        if converges(dt):
-            t, ok = t + dt, ok + 1
-            size.grow()
-        else:
-            size.dt = dt
-            size.cut()
-            failed += 1
-    return ok, failed
-
-
-def test_a_failed_step_size_is_not_retried_at_once():
-    """Where only steps up to 0.06 converge, 10 nominal steps become 20 of 0.05.  Doubling after
-    every success (the old rule) retried 0.1 after each of them but the last (the end of [0, 1]
-    clips it): 19 failures, each a whole
-    Newton iteration limit (in the tetrahedral ramp at a = R/50 about 2 min each).  With
-    patience 3 the failed size is retried once per 3 successes: ⌈20/3⌉ = 7 failures."""
-    from fem_shells.solvers.newton import StepSize
-
-    assert _walk(StepSize(10), lambda dt: True) == (10, 0)
-    assert _walk(StepSize(10), lambda dt: dt <= 0.06 + 1e-12) == (20, 7)
-    assert _walk(StepSize(10, patience=1), lambda dt: dt <= 0.06 + 1e-12) == (20, 19)   # the old rule

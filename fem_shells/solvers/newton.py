@@ -39,28 +39,6 @@ class EquilibriumResult:
     history: list = field(default_factory=list)  # one dict per Newton iteration
 
 
-class StepSize:
-    """The increment of a stepped path in t ∈ [0, 1]: ``1/steps`` at first, halved when a step
-    fails, doubled (up to ``1/steps``) after a converged step, but never back to a size that
-    failed until ``patience`` steps in a row have converged below it.  (Doubling right after
-    one success retries the failed size every other step, and a failed Newton solve costs its
-    whole iteration limit.)"""
-
-    def __init__(self, steps: int, patience: int = 3):
-        self.nominal = 1.0 / max(int(steps), 1)
-        self.dt, self.failed, self.streak, self.patience = self.nominal, math.inf, 0, patience
-
-    def cut(self):
-        self.failed, self.dt, self.streak = self.dt, 0.5 * self.dt, 0
-
-    def grow(self):
-        self.streak += 1
-        if self.streak >= self.patience:
-            self.failed = math.inf
-        if 2.0 * self.dt < self.failed * (1 - 1e-12):
-            self.dt = min(2.0 * self.dt, self.nominal)
-
-
 class NewtonSolver:
     """Newton iteration for one load value, pressure or volume control.
 
@@ -224,7 +202,7 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
 
     The load goes from the current state (its pressure, its volume) to the target in
     ``steps`` equal increments; a failed step is halved (up to ``max_cutbacks`` times
-    in a row) and grows back as :class:`StepSize` says.  ``petsc_options`` (dict) and ``options_prefix`` configure the KSP
+    in a row).  ``petsc_options`` (dict) and ``options_prefix`` configure the KSP
     (default preonly + LU MUMPS).  ``progress(record)`` is called per Newton iteration
     and per converged step.  On failure raises :class:`SolverError` (step, load,
     history) with model.state / model.pressure left at the last converged step.
@@ -240,12 +218,12 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
     target = float(volume_ratio if vol_ctrl else pressure)
     history = []
     total_it = 0
-    t, size = 0.0, StepSize(steps)
+    t, dt = 0.0, 1.0 / steps
     cut = 0
     step = 0
     try:
         while t < 1.0 - 1e-14:
-            dt = min(size.dt, 1.0 - t)
+            dt = min(dt, 1.0 - t)
             load = start + (t + dt) * (target - start)
 
             def log(rec, step=step, load=load):
@@ -269,14 +247,13 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
                         f"residuals of the last attempt: "
                         f"{[h.get('residual') for h in e.history if 'residual' in h]}",
                         step=step, load=load, history=history, last_good=last) from None
-                size.dt = dt
-                size.cut()
+                dt *= 0.5
                 continue
             total_it += its
             t += dt
             step += 1
             cut = 0
-            size.grow()
+            dt = min(2.0 * dt, 1.0 / steps)   # grow back after a cutback
             if progress:
                 progress({"step": step, "load": load, "converged": True, "newton_iterations": its})
     finally:
@@ -304,7 +281,7 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
     ``set_parameter(t)`` changes the problem (e.g. scales a coefficient Function);
     ``before_step(t)`` (optional) may change the initial guess of each step. A failed
     step is halved (up to ``max_cutbacks`` times in a row; the parameter and state go
-    back to the last converged t; :class:`StepSize`), then :class:`SolverError` names the step, t and the
+    back to the last converged t), then :class:`SolverError` names the step, t and the
     residuals. ``progress(record)`` is called per Newton iteration, converged step and
     cutback (``"cutback": True``, with the t it retries).
     """
@@ -314,10 +291,10 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
     pressure = float(problem.pressure.value)
     saved = compat.petsc_vec(problem.state).copy()
     records, total_it, cuts_total = [], 0, 0
-    t, size, cut, step = 0.0, StepSize(steps), 0, 0
+    t, dt, cut, step = 0.0, 1.0 / steps, 0, 0
     try:
         while t < 1.0 - 1e-14:
-            dt = min(size.dt, 1.0 - t)
+            dt = min(dt, 1.0 - t)
             t_new = t + dt
             set_parameter(t_new)
             compat.petsc_vec(problem.state).copy(saved)
@@ -341,16 +318,14 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
                         f"cutbacks; state kept at t = {t:.6g}; residuals of the last attempt: "
                         f"{[h.get('residual') for h in e.history if 'residual' in h]}",
                         step=step, load=t_new, history=e.history, last_good={"parameter": t}) from None
-                size.dt = dt
-                size.cut()
+                dt *= 0.5
                 if progress:
-                    progress({"step": step, "parameter": t_new, "cutback": True,
-                              "retry_parameter": t + min(size.dt, 1.0 - t)})
+                    progress({"step": step, "parameter": t_new, "cutback": True, "retry_parameter": t + dt})
                 continue
             t, step, cut = t_new, step + 1, 0
             total_it += its
             records.append({"parameter": t, "newton_iterations": its})
-            size.grow()
+            dt = min(2.0 * dt, 1.0 / steps)
             if progress:
                 progress({"step": step, "parameter": t, "converged": True, "newton_iterations": its})
     finally:
