@@ -316,12 +316,21 @@ NOTES = """## The large runs
   0.53123) and was stopped by the deadline at V/V0 = 0.5325: no row in the table above for
   this case.
 - `tetra_a_R50` (four +3 disclinations, core a = R/50, mesh.core_size = 0.01, γ = 5000:
-  29 550 dofs): stopped by a deadline in the rest-metric ramp at machine load 30–54,
-  after 70 min without a failure; not run to the end. Rerun 2026-12-17: again still in
-  the ramp at the deadline, after about 45 min of CPU (100 min of wall, shared with 1–3
-  other jobs and paused while the test suite ran), no failure. How far it got is not
-  known: the ramp's steps go to the progress bar and to results.json at its end, not to
-  log.txt. Not run to the end.
+  29 550 dofs): **finished** (2026-12-17, 1913 s wall beside one or two other jobs; two
+  earlier attempts were stopped by deadlines inside the ramp). The ramp t = 0 → 1 took 19
+  steps with 12 cutbacks, 159 Newton iterations in its converged steps; each of the 12
+  failed attempts ran to the 30-iteration limit (1.5–2 min each: most of the time).
+  From t = 0.33 on, nearly every full step (1/12) failed and its half converged in 5–8
+  iterations; at t ≈ 0.958 the branch has a fold in t: 0.948 → 0.969 converged only as one
+  step of 27 iterations (then 0.969 → 1 in 5). The four measured deficits are 3.1403,
+  3.1400, 3.1418 and 3.1420 (π to 0.05 %), all four cones outward, in two pairs (radial
+  excess 0.724 and 0.557 R: the fold broke the tetrahedral symmetry to a pair symmetry),
+  V/V0 = 0.8156 at p = 0, Q_3 = 0.050 the largest harmonic (then Q_4 = 0.016), NaN-free, no
+  warning. log.txt now has a line per ramp step and per cutback (it had none until the
+  end). A rule that retried a failed step size only after 3 converged steps below it (to
+  save the failed attempts) was tried and reverted: here it crept toward the fold at
+  t ≈ 0.958 in ever smaller steps (t = 0.9531, 0.9557, 0.9570, 0.9577, … after 28 min) where
+  doubling after each success takes it in one step.
 
 ## The other hard cases
 
