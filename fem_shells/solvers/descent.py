@@ -128,6 +128,9 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
                 dp = (correction - g.dot(d)) / s   # d = z1; the step is −(z1 + δp z2)
                 d.axpy(dp, z2)
             if neg != saddle:
+                if log and log.isEnabledFor(logging.DEBUG):
+                    log.debug("descent %d: tau %.3g refused: %d negative pivots beyond the saddle's %d",
+                              stats["iterations"], tau, neg - saddle, saddle)
                 tau /= 4.0           # A not positive on the displacements (on g⊥): not a descent step
                 continue
             Md.pointwiseMult(weight, d)
@@ -141,6 +144,9 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
             problem.assemble_residual(R)
             r_new = R.norm()
             if not math.isfinite(r_new) or r_new > 10 * r:
+                if log and log.isEnabledFor(logging.DEBUG):
+                    log.debug("descent %d: tau %.3g refused: |R| %.3g -> %.3g (step %.3g, dp %.3g)",
+                              stats["iterations"], tau, r, r_new, step, scale * dp)
                 w_old.copy(x)
                 problem.pressure.value = p_old
                 ghosts()
