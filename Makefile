@@ -67,6 +67,8 @@ benchmarks: setup
 	$(VPY) benchmarks/evolver/evolver_benchmark.py --side-by-side
 	$(VPY) benchmarks/hybrid_hhj.py --sizes 0.15 0.08
 	$(VPY) benchmarks/newton_iteration.py --sizes 0.15 0.08 --ranks 1 2 --path-sizes 0.15
+	$(VPY) benchmarks/mumps_orderings.py --size 0.08
+	$(VPY) benchmarks/eigensolve.py --gamma 1000 --size 0.15
 	$(VPY) benchmarks/path_factorisations.py --sizes 0.3 0.15
 	$(VPY) benchmarks/cycle_accuracy.py --jobs 2
 
