@@ -23,9 +23,11 @@ the one factorisation: z1 = A⁻¹R, z2 = A⁻¹g, s = g·z2, δp = (V − V* �
 (p_c) that part is capped at ``max_step`` · p_c per step, the volume then returning at
 the rate the cap allows (the part −g·z1/s, which keeps the flow on V = const, is a
 ratio of two O(τ) numbers and is left alone; near convergence s is not small and the
-cap is inactive, so the final steps stay Newton's).  Without the cap a drift of 0.1 %
-in V at τ ≈ 1e-6 threw p by ±p_c from step to step and the descent never converged
-(a fold jump of the cube shell's deflation loop).  By Haynsworth the condensed A restricted to g⊥ is positive definite
+cap is inactive, so the final steps stay Newton's).  Without the cap a volume drift at
+small τ throws p by many p_c per step, every step is refused and τ is cut until the
+factorisation meets a null pivot (``tests/test_descent.py``, a toy problem; seen too in
+a fold jump of the cube shell's deflation loop, which stalls for a further reason:
+docs/results.md).  By Haynsworth the condensed A restricted to g⊥ is positive definite
 when neg(A) − saddle − [s < 0] = 0 (the volume-control count of the continuation).
 
 A state of exact symmetry can still converge onto a saddle (the unstable components
