@@ -15,15 +15,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
+from workers import run_worker  # noqa: E402
 
 VARIANTS = {"automatic (ICNTL(7) = 7, default)": {}, "METIS (ICNTL(7) = 5)": {"mat_mumps_icntl_7": 5},
             "PORD (ICNTL(7) = 4)": {"mat_mumps_icntl_7": 4}, "SCOTCH (ICNTL(7) = 3)": {"mat_mumps_icntl_7": 3},
@@ -84,18 +83,12 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--size", type=float, default=0.08)
     ap.add_argument("--gamma", type=float, default=1e3)
-    ap.add_argument("--worker", metavar="JSON")
+    ap.add_argument("--worker", action="store_true")
+    ap.add_argument("--json")
     args = ap.parse_args()
     if args.worker:
-        return worker(args.size, args.gamma, args.worker)
-    results = {}
-    for r in (1, 2):
-        with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as f:
-            path = f.name
-        cmd = ["mpirun", "-n", str(r)] + (["--allow-run-as-root"] if os.geteuid() == 0 else [])
-        cmd += [sys.executable, __file__, "--worker", path, "--size", str(args.size), "--gamma", str(args.gamma)]
-        subprocess.run(cmd, check=True, env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"))
-        results[r] = json.loads(Path(path).read_text())
+        return worker(args.size, args.gamma, args.json)
+    results = {r: run_worker(__file__, r, ["--size", str(args.size), "--gamma", str(args.gamma)]) for r in (1, 2)}
     serial_default = results[1][0]["seconds"]
 
     def cell(s):
@@ -117,11 +110,16 @@ def main():
         lines.append(f"| {one['variant']} | {cell(s1)} | {cell(s2)} | {own} | {vs} |")
     two = [r["seconds"] for r in results[2] if r["seconds"]]
     ones = [r["seconds"] for r in results[1] if r["seconds"]]
+    # an ordering counts as better only if its 2-rank gain over the default exceeds the spread of
+    # the serial times, which are all factorisations of the same matrix
+    spread, gain = max(ones) / min(ones), results[2][0]["seconds"] / min(two) if results[2][0]["seconds"] else 1.0
+    verdict = ("no ordering or ScaLAPACK setting moves the 2-rank factorisation past the machine's spread "
+               "between repeated runs, so the options stay PETSc's defaults" if gain <= spread else
+               f"the fastest 2-rank setting beats the default by {gain:.2f}×, more than the serial spread "
+               f"({spread:.2f}×)")
     lines += ["", f"On 2 ranks every ordering takes {min(two):.2f}–{max(two):.2f} s, "
               f"{serial_default / max(two):.2f}–{serial_default / min(two):.2f}× the serial default, and the serial "
-              f"times spread over {min(ones):.2f}–{max(ones):.2f} s: no ordering or ScaLAPACK setting moves the "
-              "2-rank factorisation past the machine's spread between repeated runs, so the options stay "
-              "PETSc's defaults.", ""]
+              f"times spread over {min(ones):.2f}–{max(ones):.2f} s: {verdict}.", ""]
     write_section(ROOT / "docs" / "benchmarks.md", lines)
     print("\n".join(lines))
 

@@ -33,9 +33,7 @@ import json
 import os
 import platform
 import resource
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -43,6 +41,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
+from workers import run_worker  # noqa: E402
 sys.path.insert(0, str(ROOT))
 
 
@@ -294,18 +293,9 @@ def main():
     for f in args.from_json or []:     # workers run by hand (e.g. side by side on a shared machine)
         results += json.loads(Path(f).read_text())
     for r in ([] if args.from_json else args.ranks):
-        with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as f:
-            path = f.name
-        cmd = ["mpirun", "-n", str(r)]
-        if os.geteuid() == 0:
-            cmd.insert(1, "--allow-run-as-root")
-        cmd += [sys.executable, __file__, "--worker", "--json", path, "--gamma", str(args.gamma),
-                "--sizes", *map(str, args.sizes), "--path-sizes", *map(str, args.path_sizes)] + (
-                    ["--quadrature"] if r == 1 and args.quadrature else [])
-        print(" ".join(cmd), flush=True)
-        # one core per rank: a threaded BLAS would let the 1-rank run use both cores
-        subprocess.run(cmd, check=True, env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"))
-        results += json.loads(Path(path).read_text())
+        results += run_worker(__file__, r, ["--gamma", str(args.gamma), "--sizes", *map(str, args.sizes),
+                                            "--path-sizes", *map(str, args.path_sizes)]
+                              + (["--quadrature"] if r == 1 and args.quadrature else []))
     import dolfinx
     from petsc4py import PETSc
     versions = {"stack": f"dolfinx {dolfinx.__version__}, PETSc {'.'.join(map(str, PETSc.Sys.getVersion()))} + MUMPS, "
