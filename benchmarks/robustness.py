@@ -322,8 +322,8 @@ NOTES = """## The large runs
   failed attempts took 1.5–2 min, up to the 30-iteration limit: most of the time.
   From t = 0.33 on, nearly every full step (1/12) failed and its half converged in 5–8
   iterations; near t ≈ 0.958 steps ending there kept failing while 0.948 → 0.969 converged
-  as one step of 27 iterations (then 0.969 → 1 in 5): by the look of it a fold in t. The four measured deficits are 3.1403,
-  3.1400, 3.1418 and 3.1420 (π to 0.05 %), all four cones outward, in two pairs (radial
+  as one step of 27 iterations (then 0.969 → 1 in 5): by the look of it a fold in t. The
+  four measured deficits are 3.1403, 3.1400, 3.1418 and 3.1420 (π to 0.05 %), all four cones outward, in two pairs (radial
   excess 0.724 and 0.557 R: only a pair symmetry is left of the tetrahedral one),
   V/V0 = 0.8156 at p = 0, Q_3 = 0.050 the largest harmonic (then Q_4 = 0.016), NaN-free, no
   warning. log.txt now has a line per ramp step and per cutback (it had none until the
