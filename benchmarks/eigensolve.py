@@ -3,17 +3,20 @@
     .venv/bin/python benchmarks/eigensolve.py [--gamma 1e3] [--size 0.15]
 
 One tangent K and B = -dK/dp of the stress-free sphere (P2 × HHJ1), the
-lowest level's multiplet (2l+1 modes) plus the multiplet-completion margin
-that ``linear_buckling`` asks (nev = 2l+1 + 2γ^{1/4} + 3).  In the same run:
+lowest level's multiplet (2l+1 modes), with the multiplet-completion margin
+that ``linear_buckling`` asked at once before (nev = 2l+1 + 2γ^{1/4} + 3) and
+without it.  In the same run:
 
 * the unit: one MUMPS factorisation of K (LU or LDLᵀ, best of 3, each with
   its first solve), timed again just before each measurement;
 * "before": the eigen-solve as it was (Krylov–Schur, shift-and-invert about
   Δp = 0, MUMPS LU, ncv = max(2 nev + 10, nev + 20), tol 1e-10);
-* "after": ``linear_buckling``'s configuration now (shift 0.85 (p_c − p0),
+* "after": the shifted configuration (shift 0.85 (p_c − p0),
   MUMPS LDLᵀ whose inertia checks that no level lies below the shift, A − σB
   formed in place), and two subspace sizes around its default; a looser
   tolerance; the multiplet with only the 3 levels above it (``lean``);
+* "now": ``linear_buckling``'s default, the multiplet alone (nev = 2l+1), its
+  completeness counted by the LDLᵀ inertia at 1 % above the last level;
 * per run the triangular solves (PETSc's MatSolve count and time, in units);
 * the whole ``linear_buckling`` call (z solve, dK/dp, eigen-solve, classification).
 
@@ -80,12 +83,19 @@ def main():
     shift = ab._automatic_shift(model, 0.0, 0)
     lean = mult + 3          # the multiplet and the gap above it, no more
     after = dict(target=shift, symmetric=True, same_pattern=True)
+
+    def edge(values):           # linear_buckling's edge at p0 = 0: 1 % above the last level
+        return values[-1] * 1.01
+
     runs = [("before: shift 0, LU, ncv = max(2nev+10, nev+20)", nev, dict(target=0.0, tol=1e-10)),
-            ("after: shift 0.85 p_c, LDLᵀ, same ncv", nev, dict(after, tol=1e-10)),
-            ("after, ncv = nev + 20", nev, dict(after, tol=1e-10, ncv=nev + 20)),
-            ("after, ncv = 3 nev", nev, dict(after, tol=1e-10, ncv=3 * nev)),
-            ("after, ncv = 3 nev, tol 1e-8", nev, dict(after, tol=1e-8, ncv=3 * nev)),
-            (f"after, nev = 2l+1 + 3 = {lean}, ncv = 3 nev", lean, dict(after, tol=1e-10, ncv=3 * lean)),
+            ("shift 0.85 p_c, LDLᵀ, same ncv", nev, dict(after, tol=1e-10)),
+            ("shift 0.85 p_c, ncv = nev + 20", nev, dict(after, tol=1e-10, ncv=nev + 20)),
+            ("shift 0.85 p_c, ncv = 3 nev", nev, dict(after, tol=1e-10, ncv=3 * nev)),
+            ("shift 0.85 p_c, ncv = 3 nev, tol 1e-8", nev, dict(after, tol=1e-8, ncv=3 * nev)),
+            (f"shift 0.85 p_c, nev = 2l+1 + 3 = {lean}, ncv = 3 nev", lean,
+             dict(after, tol=1e-10, ncv=3 * lean)),
+            (f"**now: nev = 2l+1 = {mult}, then the edge count** (LDLᵀ refactored at 1.01 × the last)", mult,
+             dict(after, tol=1e-10, count_below=edge)),
             ("subspace iteration (block solves), ncv = 2 nev", nev,
              dict(after, tol=1e-10, ncv=2 * nev, prefix="bench_subspace_"))]
     PETSc.Options()["bench_subspace_eps_type"] = "subspace"   # read by generalized_eigen's setFromOptions
@@ -104,15 +114,18 @@ def main():
         if blocks1["count"] > blocks0["count"]:      # block solves: count right-hand sides
             count = f"{blocks1['count'] - blocks0['count']} × {kw['ncv']}"
             solve_time = blocks1["time"] - blocks0["time"]
-        rows.append((label, dt, dt / unit, res.iterations, res.nconv, count, solve_time / unit, res.values[0] / pc,
-                     float(np.max(res.backward_errors))))
+        rows.append((label, n, dt, dt / unit, res.iterations, res.nconv, count, solve_time / unit,
+                     res.values[0] / pc, float(np.max(res.backward_errors))))
+        if res.edge_inertia is not None:
+            edge_count = res.edge_inertia[1][0] - ab._moment_dofs(model)   # levels below the edge
         print(rows[-1], flush=True)
         for v in res.vectors:
             v.destroy()
-    krylov = rows[1:-1]                        # Krylov–Schur about the shift
-    solve_share = rows[1][6] / rows[1][5]      # one solve, in factorisations (the default run)
-    blocks, ncv_block = (int(v) for v in rows[-1][5].split(" × "))
-    block_share = rows[-1][6] / (blocks * ncv_block)
+    krylov = rows[1:-2]                        # Krylov–Schur about the shift, nev through a multiplet
+    now = rows[-2]
+    solve_share = rows[1][7] / rows[1][6]      # one solve, in factorisations
+    blocks, ncv_block = (int(v) for v in rows[-1][6].split(" × "))
+    block_share = rows[-1][7] / (blocks * ncv_block)
     t_ldlt = factorisation_time(K, "cholesky")
     t = time.perf_counter()
     full = ab.linear_buckling(model, mult)
@@ -127,12 +140,12 @@ def main():
              f"Unit: one MUMPS factorisation + solve of K, LU {t_lu:.2f} s, LDLᵀ {t_ldlt:.2f} s "
              "(measured at the start; each run below is divided by the factorisation it uses, "
              "timed again just before it).", "",
-             "| eigen-solve | wall [s] | factorisations | restarts | converged | solves | solves in factorisations "
-             "| lowest p/p_c | max backward error |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for label, dt, ratio, its, nconv, count, solves, p0, bwd in rows:
-        lines.append(f"| {label} | {dt:.2f} | {ratio:.1f} | {its} | {nconv} | {count} | {solves:.1f} | {p0:.5f} "
-                     f"| {bwd:.1e} |")
+             "| eigen-solve | nev | wall [s] | factorisations | restarts | converged | solves "
+             "| solves in factorisations | lowest p/p_c | max backward error |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for label, n, dt, ratio, its, nconv, count, solves, p0, bwd in rows:
+        lines.append(f"| {label} | {n} | {dt:.2f} | {ratio:.1f} | {its} | {nconv} | {count} | {solves:.1f} "
+                     f"| {p0:.5f} | {bwd:.1e} |")
     tm = full.timings
     lines += ["", f"Whole `linear_buckling(model, {mult})` now: {t_full:.2f} s = {t_full / t_ldlt:.1f} "
               f"LDLᵀ factorisations (z solve with inertia + dK/dp: {tm['assemble']:.2f} s, eigen-solve "
@@ -146,20 +159,24 @@ def main():
               "above a level is detected and the solve repeated about 0. A smaller subspace "
               "(ncv = nev + 20) restarts more; a larger one (3 nev) restarts less and costs more "
               "orthogonalisation per restart.", "",
-              f"**Why not ≤ 4 factorisations.** Krylov–Schur needs {min(r[5] for r in krylov)}–"
-              f"{max(r[5] for r in krylov)} triangular solves here whatever the subspace, the "
-              f"tolerance or the margin (the lean nev = {lean}, the multiplet and 3 more, restarts more "
-              "often for about as many solves and saves the eigenvectors it does not ask for), "
-              "and one MUMPS solve costs "
+              f"**The 2l+1 levels in {now[3]:.1f} factorisations** (target ≤ 4; the edge-count row). "
+              f"What made the solve cost {rows[1][3]:.1f} was the margin, not the shift or the subspace: "
+              f"the {nev} levels asked cut into the next multiplet, and Krylov–Schur converges a part of "
+              f"a near-degenerate cluster slowly ({min(r[6] for r in krylov)}–{max(r[6] for r in krylov)} "
+              f"triangular solves whatever the subspace, the tolerance or a margin of 3). Asked for the "
+              f"multiplet alone it takes {now[6]} solves; its completeness is then checked, not bought: "
+              "the shift-and-invert matrix is refactored in place at s = 1.01 × the last level "
+              "(numeric LDLᵀ only, the symbolic analysis kept) and by Sylvester its negative pivots "
+              f"beyond the σ block's count the levels below s: {edge_count} here, the {mult} found. "
+              "`linear_buckling` does this by default (a stable base, the automatic shift), and "
+              "asks the margin only when the count says the last multiplet goes on "
+              "(`tests/test_buckling.py::test_last_multiplet_is_completed`). One MUMPS solve costs "
               f"{100 * solve_share:.1f} % of a factorisation (it streams the whole factor through memory "
-              "twice, at memory bandwidth, where the factorisation runs at BLAS-3 speed): the solves "
-              f"alone are {min(r[6] for r in krylov):.1f}–{max(r[6] for r in krylov):.1f} factorisations, "
-              "before the shifted factorisation itself (1) and the eigenvectors and their two error "
-              "estimates. A block method amortises the factor over many right-hand sides: SLEPc's "
-              "subspace iteration (last row) solves a block of ncv at once with MUMPS's multi-RHS "
-              f"solve, {solve_share / block_share:.1f}× cheaper per right-hand side, but needs "
-              f"{rows[-1][5]} of them: {rows[-1][2]:.1f} factorisations in all. The solve's share "
-              "falls with size (the factorisation grows faster than the factor).", ""]
+              "twice, at memory bandwidth, where the factorisation runs at BLAS-3 speed). A block "
+              "method amortises the factor over many right-hand sides: SLEPc's subspace iteration "
+              "(last row) solves a block of ncv at once with MUMPS's multi-RHS solve, "
+              f"{solve_share / block_share:.1f}× cheaper per right-hand side, but needs "
+              f"{rows[-1][6]} of them: {rows[-1][3]:.1f} factorisations in all.", ""]
     write_section(ROOT / "docs" / "benchmarks.md", lines)
     print("\n".join(lines))
 

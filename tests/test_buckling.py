@@ -190,9 +190,22 @@ def test_levels_about_prestressed_states_match_theory(rest, p_ratio):
 
 
 def test_last_multiplet_is_completed():
-    """Asking for 7 modes of the l = 5 level returns all 11."""
+    """Asking for 7 modes of the l = 5 level returns all 11: the edge count (LDLᵀ inertia just
+    above the 7th) finds 11 levels below it, so the solve is repeated with the margin."""
     par, model, res = run(1e3, 0.3, 7)
     assert [m["l"] for m in res.levels] == [5] * 11 and res.levels[-1]["multiplicity"] == 11
+    first, second = res.solve["eigensolves"]
+    assert first["nev"] == 7 and first["levels_below_edge"] == 11 > first["found_below_edge"]
+    assert second["nev"] > 11 and "edge" not in second
+
+
+def test_a_whole_multiplet_takes_one_lean_solve():
+    """Asking for the 11 modes of the l = 5 level: one solve of nev = 11, and its edge count
+    (the levels below 1 % above the last) is the 11 it found."""
+    par, model, res = run(1e3, 0.3, 11)
+    assert [m["l"] for m in res.levels] == [5] * 11
+    only, = res.solve["eigensolves"]
+    assert only["nev"] == 11 and only["levels_below_edge"] == only["found_below_edge"] == 11
 
 
 def test_generalized_eigen_reports_too_few_converged_pairs_and_the_inertia():
@@ -210,10 +223,16 @@ def test_generalized_eigen_reports_too_few_converged_pairs_and_the_inertia():
     A.assemble(); B.assemble()
     with pytest.raises(SolverError, match=r"of 40 eigenpairs converged"):
         generalized_eigen(A, B, 40, target=0.0, ncv=41, max_it=1)
-    res = generalized_eigen(A, B, 5, target=1.1, symmetric=True, same_pattern=True)
+    res = generalized_eigen(A, B, 5, target=1.1, symmetric=True, same_pattern=True,
+                            count_below=lambda values: values[-1] + 0.5)
     assert res.shift_inertia[0] == int(np.sum(a < 1.1))
     assert np.allclose(res.values, np.sort(a[np.argsort(np.abs(a - 1.1))[:5]]), rtol=1e-10)
     assert np.all(res.backward_errors < 1e-12)
+    # the edge count: the shift-and-invert matrix refactored at s, its inertia the λ below s
+    s_edge, inertia = res.edge_inertia
+    assert s_edge == pytest.approx(res.values[-1] + 0.5)
+    assert inertia[0] == int(np.sum(a < s_edge)) > 5 and inertia[2] == int(np.sum(a > s_edge))
+    A.destroy(); B.destroy()
 
 
 def test_base_state_negative_count():

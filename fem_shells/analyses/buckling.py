@@ -343,9 +343,13 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     the exact UFL third derivative takes ffcx 0.5 minutes to compile).
 
     The last level is completed to its whole multiplet when the eigensolver
-    found it: ``extra`` more eigenpairs are asked for (default 2·γ^{1/4} + 3,
-    the size of a multiplet near l_c); a level still cut short reports the
-    multiplicity it has, below 2l + 1.
+    found it. By default (a stable base, the automatic shift) the solve asks
+    ``nmodes`` eigenpairs, then counts by the LDLᵀ inertia of A - s·B (the same
+    factorisation, refactored numerically) the levels below s = Δp_last + multiplet_tol
+    |p_last|: if more lie there than were found, the last multiplet goes on, and
+    the solve is repeated with ``extra`` more eigenpairs (2·γ^{1/4} + 3, the size
+    of a multiplet near l_c); an ``extra`` given asks them at once. A level still
+    cut short reports the multiplicity it has, below 2l + 1.
 
     Raises ValueError when the state is not an equilibrium (|R| > 1e-6 |V'| p_scale).
     """
@@ -358,6 +362,7 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     _require_equilibrium(model)
     z = dolfinx.fem.Function(model.space, name="dstate_dp")
     g = model.params.gamma
+    extra_given = extra is not None
     if extra is None:
         extra = 2 * int(round(g ** 0.25)) + 3 if math.isfinite(g) else 4
 
@@ -381,27 +386,46 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     t = time.perf_counter()
     floor = p0 if above_pressure is None else float(above_pressure)
     shift = _automatic_shift(model, p0, negative) if target is None else float(target)
-    nev = nmodes + extra
     if control == "volume":
         A_, B_ = _bordered_by_volume(K, B, dV, dg)
     else:
         A_, B_ = K, B
     border = 1 if control == "volume" else 0
+    # lean first: only the nmodes asked, then the inertia at the edge just above the last one
+    # (a relative multiplet_tol) says whether its multiplet goes on; only then the margin.
+    # (Asking levels that cut into the next multiplet is what makes Krylov–Schur slow.)
+    lean = extra_given is False and negative == 0 and shift > 0 and floor == p0
+
+    def edge(values):
+        return values[-1] + multiplet_tol * abs(p0 + values[-1])
+
     attempts = []
     while True:
+        nev = nmodes if lean else nmodes + extra
         res = generalized_eigen(A_, B_, nev, target=shift, tol=tol, filter=lambda lam: p0 + lam > floor,
-                                prefix="fem_shells_buckling_", symmetric=True, same_pattern=True)
+                                prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
+                                count_below=edge if lean else None)
         # Sylvester: with a stable base (negative = 0) the negative pivots of A - σB beyond
         # the moments' (and the border's) count the levels Δp in (0, σ)
         below = res.shift_inertia[0] - n_sigma - border - negative if shift > 0 else 0
         found = int(np.sum((res.values > 0) & (res.values < shift)))
-        attempts.append({"shift": shift, "iterations": int(res.iterations), "nconv": int(res.nconv),
-                         "levels_below_shift": below, "found_below_shift": found})
-        if negative > 0 or shift <= 0 or found >= below:
+        attempt = {"shift": shift, "nev": nev, "iterations": int(res.iterations), "nconv": int(res.nconv),
+                   "levels_below_shift": below, "found_below_shift": found}
+        if res.edge_inertia is not None:
+            s_edge, inertia_edge = res.edge_inertia
+            attempt["edge"] = s_edge
+            attempt["levels_below_edge"] = inertia_edge[0] - n_sigma - border - negative
+            attempt["found_below_edge"] = int(np.sum((res.values > 0) & (res.values < s_edge)))
+        attempts.append(attempt)
+        if found < below and not (negative > 0 or shift <= 0):
+            shift = 0.0   # levels were missed below the shift: solve about Δp = 0 (the slow, safe shift)
+            lean = False
+        elif lean and attempt["found_below_edge"] < attempt["levels_below_edge"]:
+            lean = False  # the last level's multiplet goes on past nmodes: ask the margin too
+        else:
             break
         for v in res.vectors:
             v.destroy()
-        shift = 0.0   # levels were missed below the shift: solve about Δp = 0 (the slow, safe shift)
     if control == "volume":
         res.vectors = [_restrict(v, K) for v in res.vectors]
         A_.destroy(); B_.destroy()

@@ -51,7 +51,8 @@ class EigenResult:
     """Converged eigenpairs: ``values`` (real parts, sorted as asked), ``imag``,
     ``vectors`` (PETSc Vecs, real parts), ``residuals`` (relative, ||Ax-λBx||/(|λ|·||x||)),
     ``iterations``, ``nconv``, ``backward_errors``, ``shift_inertia`` ((neg, zero, pos) of
-    A - target·B, only with ``symmetric=True``)."""
+    A - target·B, only with ``symmetric=True``), ``edge_inertia`` ((s, (neg, zero, pos)) of
+    A - s·B at the ``count_below`` shift s, else None)."""
 
     values: np.ndarray
     imag: np.ndarray
@@ -61,6 +62,7 @@ class EigenResult:
     nconv: int
     backward_errors: np.ndarray = None
     shift_inertia: tuple | None = None
+    edge_inertia: tuple | None = None
 
 
 def _lu_options(prefix, symmetric=False):
@@ -109,7 +111,8 @@ def eigen_options(prefix: str, options: dict | None):
 def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, ncv: int | None = None,
                       max_it: int = 500, problem_type: str = "gnhep", sort: str = "real",
                       filter=None, prefix: str | None = None, symmetric: bool = False,
-                      max_backward_error: float = 1e-8, same_pattern: bool = False) -> EigenResult:
+                      max_backward_error: float = 1e-8, same_pattern: bool = False,
+                      count_below=None) -> EigenResult:
     """``nev`` eigenpairs of A x = λ B x nearest ``target`` (shift-and-invert, MUMPS).
 
     sort: "real" (ascending λ) or "distance" (ascending |λ - target|).
@@ -117,6 +120,10 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     ``prefix``: PETSc options prefix (``-<prefix>eps_...`` overrides apply).
     ``symmetric``: LDLᵀ shift-and-invert, returns the inertia of A - target·B.
     ``same_pattern``: B's nonzero pattern is A's (A - target·B is formed in place).
+    ``count_below``: with ``symmetric``, a callable (the kept λ, ascending) -> s; the
+    shift-and-invert matrix is then refactored in place as A - s·B (numeric LDLᵀ only, the
+    symbolic analysis kept) and its inertia returned as ``edge_inertia`` = (s, inertia):
+    by Sylvester it counts the λ below s, i.e. whether any was missed.
     Raises SolverError when fewer than ``nev`` pairs converge (before ``filter``) or a
     backward error exceeds ``max_backward_error``.
     """
@@ -155,7 +162,7 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
             raise SolverError(f"eigensolver: {nconv} of {nev} eigenpairs converged after {its} "
                               f"iterations (tol {tol:g}, ncv {eps.getDimensions()[1]}, shift {target:.6g}); "
                               f"raise -{prefix}eps_max_it or -{prefix}eps_ncv, or move the shift")
-        vals, imag, vecs, res, bwd = [], [], [], [], []
+        vals, imag, vecs, index = [], [], [], []
         vr = A.createVecRight()
         vi = A.createVecRight()
         for i in range(nconv):
@@ -165,20 +172,34 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
             vals.append(lam.real)
             imag.append(lam.imag)
             vecs.append(vr.copy())
-            res.append(eps.computeError(i, SLEPc.EPS.ErrorType.RELATIVE))
-            bwd.append(eps.computeError(i, SLEPc.EPS.ErrorType.BACKWARD))
+            index.append(i)
         vr.destroy(); vi.destroy()
+        # keep the nev nearest the target (SLEPc may return more, e.g. the "infinite"
+        # eigenvalues of constrained rows when the space is exhausted); errors only for those
+        vals = np.asarray(vals)
+        near = np.argsort(np.abs(vals - target), kind="stable")[:nev]
+        for i in sorted(set(range(len(vecs))) - set(near.tolist())):
+            vecs[i].destroy()
+        vals, imag, vecs = vals[near], np.asarray(imag)[near], [vecs[i] for i in near]
+        res = np.array([eps.computeError(index[i], SLEPc.EPS.ErrorType.RELATIVE) for i in near])
+        bwd = np.array([eps.computeError(index[i], SLEPc.EPS.ErrorType.BACKWARD) for i in near])
+        edge = None
+        if count_below is not None and symmetric and len(vals):
+            edge_shift = float(count_below(np.sort(vals)))
+            T = ksp.getOperators()[0]      # the ST's A - target·B, factorised
+            copied = T.handle == A.handle  # shift 0: the ST factorised A itself, leave it be
+            T = A.copy() if copied else T
+            T.axpy(target - edge_shift, B, PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+            ksp.setOperators(T)
+            ksp.setUp()                    # numeric refactorisation (same pattern: no analysis)
+            edge = (edge_shift, tuple(int(v) for v in ksp.getPC().getFactorMatrix().getInertia()))
+            if copied:
+                T.destroy()
     finally:
         eps.destroy()
         db = PETSc.Options()
         for name in written:   # only the defaults set above, not the caller's options
             db.delValue(name)
-    vals = np.asarray(vals)
-    # keep the nev nearest the target (SLEPc may return more, e.g. the "infinite"
-    # eigenvalues of constrained rows when the space is exhausted)
-    near = np.argsort(np.abs(vals - target), kind="stable")[:nev]
-    vals, imag, res, bwd = vals[near], np.asarray(imag)[near], np.asarray(res)[near], np.asarray(bwd)[near]
-    vecs = [vecs[i] for i in near]
     bad = np.flatnonzero(bwd > max_backward_error)
     if bad.size:
         for v in vecs:
@@ -188,8 +209,8 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
                           f"tighten -{prefix}eps_tol (now {tol:g})")
     key = vals if sort == "real" else np.abs(vals - target)
     order = np.argsort(key, kind="stable")
-    return EigenResult(vals[order], np.asarray(imag)[order], [vecs[i] for i in order],
-                       np.asarray(res)[order], its, nconv, bwd[order], inertia)
+    return EigenResult(vals[order], imag[order], [vecs[i] for i in order],
+                       res[order], its, nconv, bwd[order], inertia, edge)
 
 
 def lowest_tangent_eigenvalues(K, nev: int, M=None, target: float = 0.0, tol: float = 1e-10,
