@@ -651,7 +651,7 @@ def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
         res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
                         on_critical=tracer.jump_directions, on_jump=on_jump, max_steps=c["max_steps"],
                         locate_tol=settings["locate_tol"], admissible=admissible, log=log, v_min=c["v_min"],
-                        v_max=v_start)
+                        v_max=v_start, legs=2 if c["unload"] else 1)
     except SolverError as err:
         if crossed:   # every landing the jump found went through the surface
             guard.restore()

@@ -159,6 +159,9 @@ SCHEMA: dict[str, list[Field]] = {
         Field("max_steps", int, 400, "1", "continuation steps over the whole cycle", low=0),
         Field("v_min", NUMBER, 0.75, "1", "load.control = 'volume': V/V0 at the end of the deflation leg (the "
               "reinflation leg ends at the start's V/V0)", low=0.0, high=1.0),
+        Field("unload", bool, True, "-", "after the loading (deflation) leg, unload to p = 0 (reinflate to the "
+              "start's V/V0); false: stop at the first point past p_max (v_min), a loaded state reached "
+              "through its jumps (a loaded sweep point)"),
     ],
     "analysis.spectroscopy": [
         Field("lmax", int, 12, "1", f"largest l of Q_l and W_l (1 to {LMAX_LIMIT})", low=0,

@@ -148,6 +148,26 @@ def test_arch_cycle_jumps_at_both_folds():
     cont.destroy()
 
 
+def test_arch_cycle_with_one_leg_stops_loaded_past_its_jump():
+    """legs = 1: the loading leg alone, through its jump at the upper fold p_f = 2/(3√3), to
+    the first point past p_max = 0.5 on the far branch (w > 2), and no unloading."""
+    from fem_shells.analyses.cycle import run_cycle
+
+    prob = ArchProblem()
+    cont = ArcLengthContinuation(prob, pressure_scale=1.0, ds=0.1, ds_max=0.1)
+    legs = []
+    res = run_cycle(cont, p_max=0.5, p_min=-1.0, amplitude=0.05, locate_tol=1e-10, legs=1,
+                    emit=lambda pt, leg: legs.append(leg))
+    jump, = res["jumps"]
+    assert abs(jump["pressure"] - FOLD_P) < 1e-10 and res["lower_jump_pressure"] is None
+    assert set(legs) == {0}
+    w = float(compat.petsc_vec(prob.state).getArray()[0])
+    assert prob.pressure.value >= 0.5 and w > 2 and abs(exact_pressure(w) - prob.pressure.value) < 1e-8
+    with pytest.raises(ValueError, match="legs must be 1"):
+        run_cycle(cont, p_max=0.5, legs=3)
+    cont.destroy()
+
+
 def test_bifurcation_located_by_bisection_on_the_count():
     """The pitchfork of tests/pitchfork_problem.py at p* = 1 exactly: the count (0 → 1) brackets
     it and bisection halves the bracket at every corrected point, so it ends within 1e-10 in

@@ -39,10 +39,11 @@ def _potential(problem, p, control):
 
 
 def run_cycle(cont, p_max=None, p_min=0.0, amplitude=0.02, emit=None, on_critical=None, on_jump=None, max_steps=400,
-              locate_tol=1e-6, admissible=None, log=None, v_min=None, v_max=None):
+              locate_tol=1e-6, admissible=None, log=None, v_min=None, v_max=None, legs: int = 2):
     """Cycle of ``cont`` (an ArcLengthContinuation at an equilibrium, its control deciding the
     protocol): pressure control up to p_max and down to p_min; volume control down to
-    V/V0 = v_min and up to v_max.
+    V/V0 = v_min and up to v_max.  ``legs = 1``: the loading (deflation) leg only, ending at
+    its first point past p_max (v_min) — a loaded state reached through its jumps.
 
     emit(point, leg) is called per converged point; on_critical(entry, state, tangent) per located
     critical point and may return a list of direction Vecs to perturb along (default: the
@@ -56,12 +57,14 @@ def run_cycle(cont, p_max=None, p_min=0.0, amplitude=0.02, emit=None, on_critica
     prob = cont.p
     control = cont.control
     if control == "pressure":
-        legs, by, level = ((+1.0, p_max), (-1.0, p_min)), "pressure", (lambda pt: pt.pressure)
+        ends, by, level = ((+1.0, p_max), (-1.0, p_min)), "pressure", (lambda pt: pt.pressure)
     else:
-        legs, by, level = ((-1.0, v_min), (+1.0, v_max)), "volume", (lambda pt: pt.volume_ratio)
+        ends, by, level = ((-1.0, v_min), (+1.0, v_max)), "volume", (lambda pt: pt.volume_ratio)
+    if legs not in (1, 2):
+        raise ValueError(f"legs must be 1 (loading only) or 2 (loading and unloading), got {legs!r}")
     jumps = []
     steps = 0
-    for leg, (direction, target) in enumerate(legs):
+    for leg, (direction, target) in enumerate(ends[:legs]):
         pt = cont.start(direction, by=by)
         if emit:
             emit(pt, leg)
