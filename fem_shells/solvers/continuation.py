@@ -566,14 +566,20 @@ class ArcLengthContinuation:
         the coarse icosahedral shell of
         tests/test_cycle_defected.py: a step of 0.067 passed the fold in V of the icosahedral
         branch (V/V0 = 0.8363, p = 0.782 p_c; count 0 → 1 in steps of 0.005) and converged on
-        a state of count 7 at V/V0 = 0.8306, another branch."""
+        a state of count 7 at V/V0 = 0.8306, another branch.  And so is a step across which
+        the control's level turns back (dp/ds, under volume control dV/ds, changes sign)
+        while the count does not change: a fold of the control changes the count by one, so
+        the step has passed a fold and the unstable stretch beyond it (the octahedral shell's
+        reinflation passed its buckled branch's fold at V/V0 = 0.7837 in a step of 0.02 and
+        went on deflating, stable, on the branch's far side)."""
         snap = self._snapshot()
         index, before = self.step_index, self.last
         while True:
             pt = self._step_once()
             change = abs(pt.negative(self.control) - before.negative(self.control))
             turned = pt.extra.get("secant_cos", 1.0) < self.min_secant_cos
-            if (change <= 1 and not turned) or pt.ds <= self.count_guard_ds:
+            turned_back = change == 0 and self.fold_indicator(before) * self.fold_indicator(pt) < 0
+            if (change <= 1 and not turned and not turned_back) or pt.ds <= self.count_guard_ds:
                 for v in (snap["w"], snap["tw"]):
                     v.destroy()
                 return pt
