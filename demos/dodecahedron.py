@@ -21,7 +21,8 @@
 # sign (the two solids share their symmetry group; the sign of the one l = 6
 # invariant says which of them the shape is).
 #
-# Run: `.venv/bin/python demos/dodecahedron.py` (full size; tens of minutes),
+# Run: `.venv/bin/python demos/dodecahedron.py` (full size, mesh 0.3 R and 0.1 R at the cores: 10 min;
+# `KEY=VALUE` arguments override the scene, e.g. `mesh.size=0.2 mesh.core_size=0.07`),
 # `--demo`: the same loop on a coarse mesh, a few minutes; `--small` (or
 # `FEM_SHELLS_DEMO_SMALL=1`): a coarse shell deflated to V/V0 = 0.93 and back, the size the
 # test suite runs. Pictures and a summary go to
@@ -56,6 +57,7 @@ SMALL = ["mesh.size=0.5", "defects.core=0.24", "mesh.core_size=0.2", "defects.ra
 DEMO = ["mesh.size=0.5", "defects.core=0.2", "mesh.core_size=0.15", "defects.ramp_steps=3",
         "analysis.cycle.p_step=5.48"]
 overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
+overrides += [a for a in sys.argv[1:] if "=" in a and not a.startswith("-")]   # KEY=VALUE, e.g. mesh.size=0.2
 
 # ## The run
 # `platonic_demo` does what `fem-shells run` does with this scene, keeping

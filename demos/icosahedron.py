@@ -23,7 +23,8 @@
 #    and by the bending energy density (ridges and vertices light up);
 # 4. the final W_l beside the ideal icosahedron's, computed from geometry.
 #
-# Run: `.venv/bin/python demos/icosahedron.py` (full size; tens of minutes),
+# Run: `.venv/bin/python demos/icosahedron.py` (full size, mesh 0.3 R and 0.1 R at the cores: 10 min;
+# `KEY=VALUE` arguments override the scene, e.g. `mesh.size=0.2 mesh.core_size=0.07`),
 # `--demo` (what `make demo` runs): the same loop, snap and pop-back included, on a
 # coarse mesh, a few minutes; `--small` (or `FEM_SHELLS_DEMO_SMALL=1`; what the test
 # suite runs): a coarse shell deflated to V/V0 = 0.93 and back, before its snap, about
@@ -64,6 +65,7 @@ SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ram
 DEMO = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
         "analysis.cycle.v_min=0.75", "analysis.cycle.p_step=5.48"]   # arc steps of 0.1 (jumps located to 10⁻³ of one)
 overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
+overrides += [a for a in sys.argv[1:] if "=" in a and not a.startswith("-")]   # KEY=VALUE, e.g. mesh.size=0.2
 
 # ## The run
 # `platonic_demo` does what `fem-shells run` does with this scene, keeping

@@ -13,7 +13,8 @@
 # W_l beside the ideal octahedron's. Fingerprint: W_4 = +0.1593 (the cube,
 # its dual, has −0.1593).
 #
-# Run: `.venv/bin/python demos/octahedron.py` (full size; tens of minutes),
+# Run: `.venv/bin/python demos/octahedron.py` (full size, mesh 0.3 R and 0.1 R at the cores: 10 min;
+# `KEY=VALUE` arguments override the scene, e.g. `mesh.size=0.2 mesh.core_size=0.07`),
 # `--demo`: the same loop on a coarse mesh, a few minutes; `--small` (or
 # `FEM_SHELLS_DEMO_SMALL=1`): a coarse shell deflated to V/V0 = 0.93 and back, the size the
 # test suite runs. Output in `results/demos/octahedron/` or
@@ -38,7 +39,7 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "o
 
 # ## The scene
 # `scenes/octahedron.toml`: the octahedral layout (core a = 0.15 R), outward
-# branch, γ = 188, volume control, a cycle down to V/V0 = 0.7 and back in arc steps of 0.05. The small
+# branch, γ = 188, volume control, a cycle down to V/V0 = 0.76 and back in arc steps of 0.05. The small
 # run coarsens mesh and cores and stops the deflation at V/V0 = 0.93.
 
 SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
@@ -47,6 +48,7 @@ SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ram
 DEMO = ["mesh.size=0.5", "defects.core=0.25", "mesh.core_size=0.15", "defects.ramp_steps=3",
         "analysis.cycle.p_step=5.48"]
 overrides = SMALL if small else DEMO if "--demo" in sys.argv else []
+overrides += [a for a in sys.argv[1:] if "=" in a and not a.startswith("-")]   # KEY=VALUE, e.g. mesh.size=0.2
 
 # ## The run
 # `platonic_demo` does what `fem-shells run` does with this scene, keeping

@@ -20,7 +20,8 @@
 # flat-faced polyhedron (+0.1593) from a sphere with four bumps at its
 # vertices (−0.1593, the cube's sign), and the faceted shell is the second.
 #
-# Run: `.venv/bin/python demos/tetrahedron.py` (full size), `--small` (or
+# Run: `.venv/bin/python demos/tetrahedron.py` (full size, mesh 0.3 R and 0.1 R at the cores:
+# under a minute; `KEY=VALUE` arguments override the scene), `--small` (or
 # `FEM_SHELLS_DEMO_SMALL=1`): coarse, four deflation steps only, the
 # size the test suite runs. Output in `results/demos/tetrahedron/` or
 # `$FEM_SHELLS_DEMO_OUT`.
@@ -53,6 +54,7 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "t
 SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
          "analysis.path.max_steps=4", "analysis.path.ds=0.05", "analysis.path.ds_max=0.05"]
 overrides = SMALL if small else []
+overrides += [a for a in sys.argv[1:] if "=" in a and not a.startswith("-")]   # KEY=VALUE, e.g. mesh.size=0.2
 
 # ## The run
 # `platonic_demo` does what `fem-shells run` does with this scene, keeping
