@@ -168,6 +168,30 @@ def test_arch_cycle_with_one_leg_stops_loaded_past_its_jump():
     cont.destroy()
 
 
+def test_a_step_whose_level_turns_back_without_a_count_change_is_halved(monkeypatch):
+    """A fold of p changes the count by one, so a step across which dp/ds changes sign with the
+    count unchanged has passed a fold and more: it is taken back and retried at half the step.
+    (The arch's first step, made to look so by flipping its dp/ds, is refused once.)"""
+    prob = ArchProblem()
+    cont = ArcLengthContinuation(prob, pressure_scale=1.0, ds=0.1, ds_max=0.1)
+    start = cont.start()
+    assert start.dp_ds > 0
+    real, tried = cont._step_once, []
+
+    def step_once():
+        pt = real()
+        tried.append(pt.ds)
+        if len(tried) == 1:
+            pt.dp_ds = -abs(pt.dp_ds)      # as if the step had turned back in p
+        return pt
+
+    monkeypatch.setattr(cont, "_step_once", step_once)
+    pt = cont.step()
+    assert tried == pytest.approx([0.1, 0.05]) and cont.steps_refused == 1
+    assert pt.ds == pytest.approx(0.05) and pt.dp_ds > 0 and pt.negative_pressure == 0
+    cont.destroy()
+
+
 def test_bifurcation_located_by_bisection_on_the_count():
     """The pitchfork of tests/pitchfork_problem.py at p* = 1 exactly: the count (0 → 1) brackets
     it and bisection halves the bracket at every corrected point, so it ends within 1e-10 in
