@@ -134,7 +134,7 @@ def main():
     lines = ["## Eigen-solve in factorisations", "",
              f"`benchmarks/eigensolve.py --gamma {args.gamma:g} --size {args.size:g}` (serial, one run, "
              f"{time.strftime('%Y-%m-%d')}, PETSc/SLEPc {PETSc.Sys.getVersion()}, {MPI.COMM_WORLD.size} rank; "
-             "the 2-core machine was shared with other jobs, so compare the ratios, not the seconds). "
+             "compare the ratios, not the seconds: the same factorisation varies run to run on this VM by up to 2×). "
              f"Stress-free sphere γ = {args.gamma:g}, h = {args.size:g}, {K.getSize()[0]} dofs; "
              f"nev = {nev} (the l = {l} multiplet, {mult} modes, and the completion margin). "
              f"Unit: one MUMPS factorisation + solve of K, LU {t_lu:.2f} s, LDLᵀ {t_ldlt:.2f} s "
