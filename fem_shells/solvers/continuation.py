@@ -570,7 +570,7 @@ class ArcLengthContinuation:
         the control's level turns back (dp/ds, under volume control dV/ds, changes sign)
         while the count does not change: a fold of the control changes the count by one, so
         the step has passed a fold and the unstable stretch beyond it (the octahedral shell's
-        reinflation passed its buckled branch's fold at V/V0 = 0.7837 in a step of 0.02 and
+        reinflation passed its buckled branch's fold at V/V0 = 0.7840 in a step of 0.02 and
         went on deflating, stable, on the branch's far side)."""
         snap = self._snapshot()
         index, before = self.step_index, self.last
