@@ -35,24 +35,7 @@ from fem_shells import compat
 
 ROOT = Path(__file__).resolve().parents[1]
 from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
-
-
-def factorisation_time(K, kind):
-    best = np.inf
-    for _ in range(3):
-        ksp = PETSc.KSP().create(K.getComm())
-        ksp.setOperators(K)
-        ksp.setType("preonly")
-        pc = ksp.getPC()
-        pc.setType(kind)
-        pc.setFactorSolverType("mumps")
-        b, x = K.createVecs()
-        b.set(1.0)
-        t = time.perf_counter()
-        ksp.solve(b, x)
-        best = min(best, time.perf_counter() - t)
-        ksp.destroy()
-    return best
+from factorisation import factorisation_time  # noqa: E402
 
 
 def main():

@@ -22,6 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
+from factorisation import factorisation_time  # noqa: E402
 from workers import run_worker  # noqa: E402
 
 VARIANTS = {"automatic (ICNTL(7) = 7, default)": {}, "METIS (ICNTL(7) = 5)": {"mat_mumps_icntl_7": 5},
@@ -32,7 +33,6 @@ REPEATS = 3
 
 def worker(size: float, gamma: float, out: str) -> None:
     from mpi4py import MPI
-    from petsc4py import PETSc
 
     from fem_shells.mesh import sphere_mesh
     from fem_shells.physics.shell import ShellModel, ShellParameters
@@ -42,39 +42,9 @@ def worker(size: float, gamma: float, out: str) -> None:
     model = ShellModel(sphere_mesh(1.0, size, 2, comm=comm), par)
     model.pressure.value = 0.5 * par.critical_pressure
     K = model.assemble_jacobian()
-    rows = []
-    # a warm-up factorisation first (the first one in a process is slower: allocation, page faults)
-    for i, (name, opts) in enumerate([("warm-up", {})] + list(VARIANTS.items())):
-        best = float("inf")
-        for rep in range(REPEATS):
-            prefix = f"bench_mumps_{i}_{rep}_"
-            db = PETSc.Options()
-            for k, v in opts.items():
-                db[prefix + k] = v
-            ksp = PETSc.KSP().create(comm)
-            ksp.setOptionsPrefix(prefix)
-            ksp.setOperators(K)
-            ksp.setType("preonly")
-            ksp.getPC().setType("lu")
-            ksp.getPC().setFactorSolverType("mumps")
-            ksp.setFromOptions()
-            b, x = K.createVecs()
-            b.set(1.0)
-            comm.barrier()
-            t = time.perf_counter()
-            ksp.solve(b, x)
-            dt = comm.allreduce(time.perf_counter() - t, op=MPI.MAX)
-            if ksp.getConvergedReason() > 0:
-                best = min(best, dt)
-            ksp.destroy()
-            b.destroy()
-            x.destroy()
-            for k in opts:
-                db.delValue(prefix + k)
-        if name == "warm-up":
-            continue
-        rows.append({"variant": name, "ranks": comm.size, "dofs": K.getSize()[0],
-                     "seconds": best if best < float("inf") else None})
+    factorisation_time(K)   # a warm-up first (the first one in a process is slower: allocation, page faults)
+    rows = [{"variant": name, "ranks": comm.size, "dofs": K.getSize()[0],
+             "seconds": factorisation_time(K, "lu", opts, REPEATS)} for name, opts in VARIANTS.items()]
     if comm.rank == 0:
         Path(out).write_text(json.dumps(rows))
 
