@@ -67,8 +67,8 @@ def main():
     lean = mult + 3          # the multiplet and the gap above it, no more
     after = dict(target=shift, symmetric=True, same_pattern=True)
 
-    def edge(values):           # linear_buckling's edge at p0 = 0: 1 % above the last level
-        return values[-1] * 1.01
+    def edge(values):           # linear_buckling's edge at p0 = 0, its default multiplet_tol 1 %
+        return ab.multiplet_edge(values, 0.0, 0.01)
 
     runs = [("before: shift 0, LU, ncv = max(2nev+10, nev+20)", nev, dict(target=0.0, tol=1e-10)),
             ("shift 0.85 p_c, LDLᵀ, same ncv", nev, dict(after, tol=1e-10)),

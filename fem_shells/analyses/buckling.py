@@ -304,6 +304,12 @@ def _automatic_shift(model, p0, negative):
     return 0.85 * (pc - p0)
 
 
+def multiplet_edge(values, p0: float, multiplet_tol: float) -> float:
+    """Δp just above the last of the ascending ``values`` (Δp above p0): the last level plus
+    ``multiplet_tol`` of its pressure, where a level of the same multiplet could still lie."""
+    return values[-1] + multiplet_tol * abs(p0 + values[-1])
+
+
 def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: int | None = None,
                     multiplet_tol: float = 0.01, tol: float = 1e-10, petsc_options=None,
                     extra: int | None = None, fd_strain: float = 1e-5,
@@ -394,10 +400,10 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     # lean first: only the nmodes asked, then the inertia at the edge just above the last one
     # (a relative multiplet_tol) says whether its multiplet goes on; only then the margin.
     # (Asking levels that cut into the next multiplet is what makes Krylov–Schur slow.)
-    lean = extra_given is False and negative == 0 and shift > 0 and floor == p0
+    lean = not extra_given and negative == 0 and shift > 0 and floor == p0
 
     def edge(values):
-        return values[-1] + multiplet_tol * abs(p0 + values[-1])
+        return multiplet_edge(values, p0, multiplet_tol)
 
     attempts = []
     while True:
