@@ -37,7 +37,7 @@ from mpi4py import MPI
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fem_shells.demo import platonic_demo  # noqa: E402
+from fem_shells.demo import argv_overrides, platonic_demo  # noqa: E402
 
 small = "--small" in sys.argv or os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
 out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "tetrahedron"))
@@ -54,7 +54,7 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "t
 SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
          "analysis.path.max_steps=4", "analysis.path.ds=0.05", "analysis.path.ds_max=0.05"]
 overrides = SMALL if small else []
-overrides += [a for a in sys.argv[1:] if "=" in a and not a.startswith("-")]   # KEY=VALUE, e.g. mesh.size=0.2
+overrides += argv_overrides(sys.argv)   # KEY=VALUE arguments, e.g. mesh.size=0.2
 
 # ## The run
 # `platonic_demo` does what `fem-shells run` does with this scene, keeping

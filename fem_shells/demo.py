@@ -29,6 +29,12 @@ from mpi4py import MPI
 SOLID_Q_ZERO = 1e-8
 
 
+def argv_overrides(argv) -> list[str]:
+    """The ``KEY=VALUE`` arguments of a demo's command line (e.g. ``mesh.size=0.2``), which
+    override its scene; options (``-…``) are not among them."""
+    return [a for a in argv[1:] if "=" in a and not a.startswith("-")]
+
+
 def fingerprint_l(solid: str, lmax: int = 12) -> int:
     """The lowest even l > 0 at which ``solid``'s Q_l does not vanish (6 for the icosahedral
     solids, 4 for the octahedral and tetrahedral ones; W_l of odd l vanishes identically)."""
