@@ -190,22 +190,78 @@ def test_levels_about_prestressed_states_match_theory(rest, p_ratio):
 
 
 def test_last_multiplet_is_completed():
-    """Asking for 7 modes of the l = 5 level returns all 11: the edge count (LDLᵀ inertia just
-    above the 7th) finds 11 levels below it, so the solve is repeated with the margin."""
-    par, model, res = run(1e3, 0.3, 7)
+    """Asking for 7 modes of the l = 5 level about a given shift (0.85 p_c: the general,
+    "lean" way) returns all 11: the edge count (LDLᵀ inertia just above the 7th) finds 11
+    levels below it, so the solve is repeated with the margin."""
+    par = ShellParameters.from_gamma(1e3)
+    par, model, res = run(1e3, 0.3, 7, target=0.85 * par.critical_pressure)
     assert [m["l"] for m in res.levels] == [5] * 11 and res.levels[-1]["multiplicity"] == 11
     first, second = res.solve["eigensolves"]
-    assert first["nev"] == 7 and first["levels_below_edge"] == 11 > first["found_below_edge"]
-    assert second["nev"] > 11 and "edge" not in second
+    assert first["mode"] == "lean" and first["nev"] == 7
+    assert first["levels_below_edge"] == 11 > first["found_below_edge"]
+    assert second["mode"] == "margin" and second["nev"] > 11 and "edge" not in second
 
 
 def test_a_whole_multiplet_takes_one_lean_solve():
-    """Asking for the 11 modes of the l = 5 level: one solve of nev = 11, and its edge count
-    (the levels below 1 % above the last) is the 11 it found."""
-    par, model, res = run(1e3, 0.3, 11)
+    """Asking for the 11 modes of the l = 5 level about a given shift: one solve of nev = 11,
+    and its edge count (the levels below 1 % above the last) is the 11 it found."""
+    par = ShellParameters.from_gamma(1e3)
+    par, model, res = run(1e3, 0.3, 11, target=0.85 * par.critical_pressure)
     assert [m["l"] for m in res.levels] == [5] * 11
     only, = res.solve["eigensolves"]
+    assert only["mode"] == "lean"
     assert only["nev"] == 11 and only["levels_below_edge"] == only["found_below_edge"] == 11
+
+
+@pytest.mark.parametrize("size, nmodes, edge_counted", [(0.25, 11, False), (0.3, 7, True)])
+def test_the_uniform_sphere_is_solved_about_a_shift_above_its_multiplet(size, nmodes, edge_counted):
+    """The stress-free sphere: the theory's l = 5 level at γ = 10³ (11 modes) lies 6 % below
+    the next, so the shift goes 1.5 % above it and the inertia of its one factorisation
+    counts the 11 levels below: one solve, all 11 found, even when 7 are asked. At h = 0.25
+    the last level's edge (+1 %) is below the shift: nothing more. At h = 0.3 the mesh puts
+    the levels 0.7 % above the theory's, past it: one numeric refactorisation there counts 11."""
+    par, model, res = run(1e3, size, nmodes)
+    (p5, l, mult), = theory.buckling_levels(par.young, par.poisson, par.bending, nlevels=1)
+    assert (l, mult) == (5, 11)
+    assert [m["l"] for m in res.levels] == [5] * 11
+    only, = res.solve["eigensolves"]
+    assert only["mode"] == "gap" and only["nev"] == 11
+    assert only["shift"] == pytest.approx(1.015 * p5, rel=1e-12)
+    assert only["levels_below_shift"] == only["found_below_shift"] == 11
+    assert ("edge" in only) == edge_counted
+    if edge_counted:
+        assert only["levels_below_edge"] == only["found_below_edge"] == 11
+
+
+def test_a_shell_that_is_not_the_uniform_sphere_takes_the_general_way():
+    """A rest metric with ω ≠ 0 (here a constant ω = 0.01, the rest sphere scaled by e^ω: a
+    prestress) is not the theory's case: no shift above the multiplet, the lean solve."""
+    import dolfinx.fem as fem
+    from fem_shells.analyses.buckling import _is_uniform_sphere
+    from fem_shells.solvers.newton import solve_equilibrium
+
+    par = ShellParameters.from_gamma(1e3)
+    mesh = sphere_mesh(1.0, 0.3, 2)
+    model = ShellModel(mesh, par)
+    assert _is_uniform_sphere(model)
+    model.set_displacement(lambda x: np.vstack([0.01 * x[0] * (1 + x[2]), 0 * x[1], 0 * x[2]]))
+    assert not _is_uniform_sphere(model)   # a state that is not uniform
+    scaled = ShellModel(mesh, par, omega=fem.Constant(mesh, PETSc.ScalarType(0.01)))
+    assert not _is_uniform_sphere(scaled)
+    solve_equilibrium(scaled, pressure=0.0, steps=1)
+    res = linear_buckling(scaled, 5)
+    assert res.solve["eigensolves"][0]["mode"] == "lean"
+
+
+def test_the_automatic_shift_lies_below_the_lowest_level_at_small_gamma():
+    """At γ = 10² the lowest level (l = 2, 0.68 p_c) lies far below p_c: the shift is 0.95 of
+    the theory's level, not of p_c, so no level lies below it and the first solve stands."""
+    par, model, res = run(1e2, 0.4, 5)
+    (p2, l, mult), = theory.buckling_levels(par.young, par.poisson, par.bending, nlevels=1)
+    assert l == 2 and p2 < 0.7 * par.critical_pressure
+    only, = res.solve["eigensolves"]
+    assert only["shift"] == pytest.approx(0.95 * p2, rel=1e-12) and only["levels_below_shift"] == 0
+    assert [m["l"] for m in res.levels] == [2] * 5
 
 
 def test_generalized_eigen_reports_too_few_converged_pairs_and_the_inertia():

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import ufl
+from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx
@@ -34,6 +35,7 @@ import dolfinx.fem.petsc
 
 from fem_shells import compat
 from fem_shells.analyses.modes import HarmonicProjector, group_multiplets
+from fem_shells.physics import theory
 from fem_shells.solvers.buckling import generalized_eigen, ldlt_solve, lowest_tangent_eigenvalues
 from fem_shells.solvers.errors import SolverError
 
@@ -294,14 +296,79 @@ def _moment_dofs(model) -> int:
 
 
 def _automatic_shift(model, p0, negative):
-    """Shift Δp of the shift-and-invert: 0.85 (p_c - p0) below the classical pressure
-    p_c = 4 sqrt(κY)/R² when the base state is stable and below it; else 0.  Near the
-    lowest levels (which lie within a few % of p_c for a sphere) Krylov–Schur converges
-    in a few restarts; the inertia check catches a level below the shift."""
-    pc = model.params.critical_pressure
-    if negative > 0 or not pc or not math.isfinite(pc) or p0 >= 0.85 * pc:
+    """Shift Δp of the shift-and-invert: 0.95 (p_1 - p0), p_1 the lowest level of the exact
+    theory of the uniform sphere about p0 (:func:`theory.buckling_levels`; p_c = 4 sqrt(κY)/R²
+    if it has none), when the base state is stable and below it; else 0. Near the lowest
+    levels Krylov–Schur converges in a few restarts; the inertia check catches a level below
+    the shift (a defected or buckled shell's levels lie elsewhere)."""
+    par = model.params
+    pc = par.critical_pressure
+    if negative > 0 or not pc or not math.isfinite(pc):
         return 0.0
-    return 0.85 * (pc - p0)
+    try:
+        p1 = theory.buckling_levels(par.young, par.poisson, par.bending, par.radius, par.rest_curvature,
+                                    nlevels=1, pressure=p0)[0][0]
+    except (ValueError, ArithmeticError, IndexError):
+        p1 = math.inf
+    p1 = p1 if math.isfinite(p1) else pc
+    return 0.95 * (p1 - p0) if p0 < 0.95 * p1 else 0.0
+
+
+def _is_uniform_sphere(model, rtol: float = 1e-4) -> bool:
+    """Whether ``model`` is the case the exact theory solves: a sphere of radius R whose rest
+    metric is the sphere's (ω ≡ 0, rest mean curvature 1/R or flat, no extra energy terms)
+    in a uniform state (every node at one radius, within ``rtol`` R)."""
+    par = model.params
+    omega = model.omega
+    if not isinstance(omega, dolfinx.fem.Constant) or float(np.max(np.abs(omega.value))) != 0.0:
+        return False
+    if set(model.energy) - {"stretching", "bending", "bending_lagrangian", "pressure_work"}:
+        return False
+    if par.rest_curvature == "sphere" and abs(par.curvature_factor - 1.0) > 1e-12:
+        return False
+    x = model.x_ref.x.array.reshape(-1, 3) + model.displacement().x.array.reshape(-1, 3)
+    r = np.linalg.norm(x, axis=1)
+    lo = model.comm.allreduce(float(r.min()) if r.size else math.inf, op=MPI.MIN)
+    hi = model.comm.allreduce(float(r.max()) if r.size else -math.inf, op=MPI.MAX)
+    return hi - lo <= rtol * par.radius
+
+
+def _gap_shift(model, p0: float, nmodes: int, multiplet_tol: float):
+    """(Δσ, n): a shift just above the lowest ``nmodes`` levels of the exact theory of the
+    uniform sphere about p0 (:func:`theory.buckling_levels`, whole multiplets, n of them),
+    σ = p_last (1 + 1.5 tol), so that the LDLᵀ inertia of K - σB that the shift-and-invert
+    factorises anyway counts the levels below σ and proves the n found complete. None when
+    the model is not that case, or when the next level lies too close above σ for a fast
+    solve: it must be at least twice as far from σ as the lowest level is."""
+    par = model.params
+    if not (par.bending > 0 and math.isfinite(par.gamma)) or not _is_uniform_sphere(model):
+        return None
+    levels = theory.buckling_levels(par.young, par.poisson, par.bending, par.radius, par.rest_curvature,
+                                    nlevels=nmodes + 4, pressure=p0)
+    count = 0
+    for k, (p, l, mult) in enumerate(levels[:-1]):
+        count += mult
+        sigma = p * (1 + 1.5 * multiplet_tol)
+        p_next = levels[k + 1][0]
+        if count >= nmodes and p_next > sigma:
+            if p_next - sigma < 2 * (sigma - levels[0][0]):
+                return None
+            return sigma - p0, count
+    return None
+
+
+def edge_above_shift(values, nmodes: int, shift: float, edge):
+    """For a shift above the wanted levels: None when the multiplet of the ``nmodes``-th of the
+    ascending ``values`` below ``shift`` ends below it (the shift's inertia then proves them
+    complete), or when fewer than ``nmodes`` lie there; else that multiplet's ``edge``, above
+    the shift, where the levels must be counted again."""
+    inside = values[(values > 0) & (values < shift)]
+    if len(inside) < nmodes:
+        return None
+    k = nmodes - 1                     # the chain of levels each within the edge of the ones before
+    while k + 1 < len(inside) and inside[k + 1] <= edge(inside[:k + 1]):
+        k += 1
+    return None if k + 1 < len(inside) or edge(inside[:k + 1]) <= shift else edge(inside[:k + 1])
 
 
 def multiplet_edge(values, p0: float, multiplet_tol: float) -> float:
@@ -319,9 +386,9 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
 
     The model's state must be an equilibrium at pressure p0 = model.pressure.value
     (for a stress-free rest sphere: the rest state, p0 = 0).  ``target`` is the
-    shift of the shift-and-invert, as Δp (0: the smallest |Δp|; None: 0.85 (p_c - p0),
-    see :func:`_automatic_shift`; if the LDLᵀ inertia of K - σB counts more levels
-    below the shift than were found, the solve is repeated about 0).  Critical
+    shift of the shift-and-invert, as Δp (0: the smallest |Δp|; None: 0.95 (p_1 - p0), p_1
+    the theory's lowest level, see :func:`_automatic_shift`; if the LDLᵀ inertia of K - σB
+    counts more levels below the shift than were found, the solve is repeated about 0).  Critical
     pressures above ``above_pressure`` are kept (default p0: Δp > 0; the path onset
     passes 0, so that a base state beyond a level returns its Δp < 0).  Each mode
     is classified by its normal displacement (:class:`HarmonicProjector`,
@@ -355,7 +422,14 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     |p_last|: if more lie there than were found, the last multiplet goes on, and
     the solve is repeated with ``extra`` more eigenpairs (2·γ^{1/4} + 3, the size
     of a multiplet near l_c); an ``extra`` given asks them at once. A level still
-    cut short reports the multiplicity it has, below 2l + 1.
+    cut short reports the multiplicity it has, below 2l + 1. The uniform sphere
+    (:func:`_is_uniform_sphere`, pressure control) is solved about a shift just above
+    the theory's lowest multiplets instead (:func:`_gap_shift`): the inertia of that
+    one factorisation counts the levels below it, so no refactorisation is needed
+    unless the mesh moves the last level's edge past the shift; levels that are not
+    where the theory puts them fall back to the general way.
+    ``result.solve["eigensolves"]`` records each solve: its mode ("gap", "lean",
+    "margin"), shift, nev and the counts.
 
     Raises ValueError when the state is not an equilibrium (|R| > 1e-6 |V'| p_scale).
     """
@@ -397,37 +471,51 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     else:
         A_, B_ = K, B
     border = 1 if control == "volume" else 0
-    # lean first: only the nmodes asked, then the inertia at the edge just above the last one
-    # (a relative multiplet_tol) says whether its multiplet goes on; only then the margin.
-    # (Asking levels that cut into the next multiplet is what makes Krylov–Schur slow.)
+    # Three ways to ask, cheapest first. "gap": the uniform sphere, whose exact theory puts a
+    # shift just above the wanted multiplets; the inertia of that one factorisation proves
+    # them complete. "lean": only the nmodes asked, then the inertia at the edge just above
+    # the last one (a relative multiplet_tol, one numeric refactorisation) says whether its
+    # multiplet goes on. "margin": nmodes + extra at once. (Asking levels that cut into the
+    # next multiplet is what makes Krylov–Schur slow.)
     lean = not extra_given and negative == 0 and shift > 0 and floor == p0
+    gap = _gap_shift(model, p0, nmodes, multiplet_tol) if lean and target is None and control == "pressure" \
+        else None
+    mode = "gap" if gap else "lean" if lean else "margin"
 
     def edge(values):
         return multiplet_edge(values, p0, multiplet_tol)
 
+    def gap_edge(values):
+        return edge_above_shift(values, nmodes, s, edge)
+
     attempts = []
     while True:
-        nev = nmodes if lean else nmodes + extra
-        res = generalized_eigen(A_, B_, nev, target=shift, tol=tol, filter=lambda lam: p0 + lam > floor,
+        s, nev = gap if mode == "gap" else (shift, nmodes if mode == "lean" else nmodes + extra)
+        res = generalized_eigen(A_, B_, nev, target=s, tol=tol, filter=lambda lam: p0 + lam > floor,
                                 prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
-                                count_below=edge if lean else None)
+                                count_below={"gap": gap_edge, "lean": edge}.get(mode))
         # Sylvester: with a stable base (negative = 0) the negative pivots of A - σB beyond
         # the moments' (and the border's) count the levels Δp in (0, σ)
-        below = res.shift_inertia[0] - n_sigma - border - negative if shift > 0 else 0
-        found = int(np.sum((res.values > 0) & (res.values < shift)))
-        attempt = {"shift": shift, "nev": nev, "iterations": int(res.iterations), "nconv": int(res.nconv),
-                   "levels_below_shift": below, "found_below_shift": found}
+        below = res.shift_inertia[0] - n_sigma - border - negative if s > 0 else 0
+        inside = np.sort(res.values[(res.values > 0) & (res.values < s)])
+        attempt = {"mode": mode, "shift": s, "nev": nev, "iterations": int(res.iterations),
+                   "nconv": int(res.nconv), "levels_below_shift": below, "found_below_shift": len(inside)}
         if res.edge_inertia is not None:
             s_edge, inertia_edge = res.edge_inertia
             attempt["edge"] = s_edge
             attempt["levels_below_edge"] = inertia_edge[0] - n_sigma - border - negative
             attempt["found_below_edge"] = int(np.sum((res.values > 0) & (res.values < s_edge)))
         attempts.append(attempt)
-        if found < below and not (negative > 0 or shift <= 0):
+        if mode == "gap":
+            if len(inside) == below >= nmodes and attempt.get("levels_below_edge", 0) == \
+                    attempt.get("found_below_edge", 0):
+                break
+            mode = "lean"  # the levels are not where the theory puts them: the general way
+        elif len(inside) < below and not (negative > 0 or shift <= 0):
             shift = 0.0   # levels were missed below the shift: solve about Δp = 0 (the slow, safe shift)
-            lean = False
-        elif lean and attempt["found_below_edge"] < attempt["levels_below_edge"]:
-            lean = False  # the last level's multiplet goes on past nmodes: ask the margin too
+            mode = "margin"
+        elif mode == "lean" and attempt["found_below_edge"] < attempt["levels_below_edge"]:
+            mode = "margin"  # the last level's multiplet goes on past nmodes: ask the margin too
         else:
             break
         for v in res.vectors:

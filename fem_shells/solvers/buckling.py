@@ -120,10 +120,10 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     ``prefix``: PETSc options prefix (``-<prefix>eps_...`` overrides apply).
     ``symmetric``: LDLᵀ shift-and-invert, returns the inertia of A - target·B.
     ``same_pattern``: B's nonzero pattern is A's (A - target·B is formed in place).
-    ``count_below``: with ``symmetric``, a callable (the kept λ, ascending) -> s; the
-    shift-and-invert matrix is then refactored in place as A - s·B (numeric LDLᵀ only, the
-    symbolic analysis kept) and its inertia returned as ``edge_inertia`` = (s, inertia):
-    by Sylvester it counts the λ below s, i.e. whether any was missed.
+    ``count_below``: with ``symmetric``, a callable (the kept λ, ascending) -> s or None; for
+    an s the shift-and-invert matrix is then refactored in place as A - s·B (numeric LDLᵀ
+    only, the symbolic analysis kept) and its inertia returned as ``edge_inertia`` =
+    (s, inertia): by Sylvester it counts the λ below s, i.e. whether any was missed.
     Raises SolverError when fewer than ``nev`` pairs converge (before ``filter``) or a
     backward error exceeds ``max_backward_error``.
     """
@@ -184,8 +184,10 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
         res = np.array([eps.computeError(index[i], SLEPc.EPS.ErrorType.RELATIVE) for i in near])
         bwd = np.array([eps.computeError(index[i], SLEPc.EPS.ErrorType.BACKWARD) for i in near])
         edge = None
-        if count_below is not None and symmetric and len(vals):
-            edge_shift = float(count_below(np.sort(vals)))
+        edge_shift = count_below(np.sort(vals)) if count_below is not None and symmetric and len(vals) \
+            else None
+        if edge_shift is not None:
+            edge_shift = float(edge_shift)
             T = ksp.getOperators()[0]      # the ST's A - target·B, factorised
             copied = T.handle == A.handle  # shift 0: the ST factorised A itself, leave it be
             T = A.copy() if copied else T
