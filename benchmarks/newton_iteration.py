@@ -1,9 +1,10 @@
 """Where a Newton iteration and a continuation step spend their time, on 1 and 2 MPI ranks.
 
-    .venv/bin/python benchmarks/newton_iteration.py [--sizes 0.15 0.08] [--ranks 1 2] [--gamma 1e3]
+    .venv/bin/python benchmarks/newton_iteration.py [--sizes 0.15 0.08] [--ranks 1 2] [--gamma 1e3] [--rounds 1]
 
 The driver runs the worker under ``mpirun -n r`` for each r of ``--ranks`` (one after
-the other, in this run) and writes the section "Newton iteration, continuation step,
+the other, in this run; ``--rounds`` times, alternating, since the speed of a shared VM
+drifts between minutes: each round's 2-rank run is compared with its own 1-rank run) and writes the section "Newton iteration, continuation step,
 MPI" of docs/benchmarks.md.  The worker, for each mesh size (stress-free sphere, P2
 geometry, P2 × HHJ1, quadrature 4):
 
@@ -189,7 +190,7 @@ def table(results, args, t_total, versions):
     lines = ["## Newton iteration, continuation step, MPI", "",
              f"`benchmarks/newton_iteration.py --sizes {' '.join(f'{s:g}' for s in args.sizes)} --ranks "
              f"{' '.join(map(str, args.ranks))} --path-sizes {' '.join(f'{s:g}' for s in args.path_sizes)} "
-             f"--gamma {args.gamma:g}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+             f"--gamma {args.gamma:g}" + (f" --rounds {args.rounds}" if args.rounds > 1 else "") + f"` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
              f"{platform.node()} {platform.machine()}, {os.cpu_count()} cores, load average {versions['load']}, "
              "one BLAS thread per rank (OPENBLAS_NUM_THREADS = OMP_NUM_THREADS = 1, so 1 rank is 1 core); "
              "compare ratios within one run; "
@@ -198,9 +199,10 @@ def table(results, args, t_total, versions):
              "times are the maximum over ranks; share = fraction of the Newton solve's wall time."
              + (" The workers ran by hand (`--worker --json`, the 1- and 2-rank runs partly at the same time) "
                 "and this section was rendered with `--from-json`." if args.from_json else ""), "",
-             "| h | ranks | dofs | iterations | per iteration [s] | J assembly | residual assembly (calls) | "
+             "| h | ranks | round | dofs | iterations | per iteration [s] | J assembly | residual assembly (calls) | "
              "dV assembly | LU factor + solve | Python overhead | assembly + overhead share | CPU per iteration [s] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    results = sorted(results, key=lambda r: (-r["size"], r["ranks"], r.get("round", 1)))
     for r in results:
         nw = r["newton"]
         tot = nw["total"]
@@ -208,17 +210,17 @@ def table(results, args, t_total, versions):
                                                      "t_assemble_dvolume", "t_factor_solve"))
         over = tot - tj - tr - tv - tf
         its = max(nw["iterations"], 1)
-        lines.append(f"| {r['size']:g} | {r['ranks']} | {r['dofs']} | {nw['iterations']} | {tot / its:.2f} | "
+        lines.append(f"| {r['size']:g} | {r['ranks']} | {r.get('round', 1)} | {r['dofs']} | {nw['iterations']} | {tot / its:.2f} | "
                      f"{tj / tot:.1%} | {tr / tot:.1%} ({nw.get('n_assemble_residual', 0)}) | {tv / tot:.1%} | "
                      f"{tf / tot:.1%} | {over / tot:.1%} | {(tot - tf) / tot:.1%} | {nw['cpu_max_rank'] / its:.2f} |")
     lines += ["", "Continuation (pseudo-arclength, pressure control, from 0.5 p_c, Δs = 0.05, 2 steps): wall per "
               "step, corrector iterations, factorisations per step (of the bordering, LU or LDLᵀ as named; the "
               "separate LDLᵀ of the inertia at each accepted point, needed only with an LU bordering).", "",
-              "| h | ranks | corrector | wall per step [s] | CPU per step [s] | iterations per step | bordering "
-              "factorisations per step | separate LDLᵀ per step | p/p_c after the steps | status |", "|---|---|---|---|---|---|---|---|---|---|"]
+              "| h | ranks | round | corrector | wall per step [s] | CPU per step [s] | iterations per step | bordering "
+              "factorisations per step | separate LDLᵀ per step | p/p_c after the steps | status |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         for name, v in r["path"].items():
-            lines.append(f"| {r['size']:g} | {r['ranks']} | {name} | {v['wall_per_step']:.2f} | {v['cpu_per_step']:.2f} | "
+            lines.append(f"| {r['size']:g} | {r['ranks']} | {r.get('round', 1)} | {name} | {v['wall_per_step']:.2f} | {v['cpu_per_step']:.2f} | "
                          f"{', '.join(map(str, v['iterations']))} | {v['lu_per_step']:.2f} | "
                          f"{v['ldlt_per_step']:.2f} | {v['p_end']:.4f} | "
                          f"{'ok' if v['ok'] is True else v['ok']} |")
@@ -226,28 +228,41 @@ def table(results, args, t_total, versions):
               "resident memory summed over ranks, whole process including the Python stack and the mesh "
               "generation).", "", "| h | ranks | dofs | factor entries | MUMPS MB | MUMPS kB/dof | RSS MB | RSS kB/dof |",
               "|---|---|---|---|---|---|---|---|"]
-    for r in results:
+    for r in (r for r in results if r.get("round", 1) == 1):
         lines.append(f"| {r['size']:g} | {r['ranks']} | {r['dofs']} | {r['factor_entries']} | {r['mumps_mb_total']} | "
                      f"{1024 * r['mumps_mb_total'] / r['dofs']:.1f} | {r['rss_mb_total']:.0f} | "
                      f"{1024 * r['rss_mb_total'] / r['dofs']:.1f} |")
-    # speedups: same size, ranks 2 vs 1
-    by = {(r["size"], r["ranks"]): r for r in results}
+    # speedups: same size and round, ranks 2 vs 1; per round, then the median over the rounds
+    by = {(r["size"], r["ranks"], r.get("round", 1)): r for r in results}
+    rounds = sorted({r.get("round", 1) for r in results})
+
+    def per_iteration(r, key):
+        return r["newton"][key] / max(r["newton"]["iterations"], 1)
+
     sp = []
     for s in args.sizes:
-        if (s, 1) in by and (s, 2) in by:
-            a, b = by[(s, 1)], by[(s, 2)]
-            ni = a["newton"]["total"] / max(a["newton"]["iterations"], 1)
-            nj = b["newton"]["total"] / max(b["newton"]["iterations"], 1)
-            ci = a["newton"]["cpu_max_rank"] / max(a["newton"]["iterations"], 1)
-            cj = b["newton"]["cpu_max_rank"] / max(b["newton"]["iterations"], 1)
-            txt = f"h = {s:g} ({a['dofs']} dofs): Newton iteration {ni / nj:.2f}× wall, {ci / cj:.2f}× CPU"
-            if "Newton" in a["path"] and "Newton" in b["path"]:
-                pa, pb = a["path"]["Newton"]["wall_per_step"], b["path"]["Newton"]["wall_per_step"]
-                qa, qb = a["path"]["Newton"]["cpu_per_step"], b["path"]["Newton"]["cpu_per_step"]
-                txt += f"; continuation step {pa / pb:.2f}× wall, {qa / qb:.2f}× CPU"
-            sp.append(txt)
+        pairs = [(by[(s, 1, k)], by[(s, 2, k)]) for k in rounds if (s, 1, k) in by and (s, 2, k) in by]
+        if not pairs:
+            continue
+        measures = {"Newton iteration": [per_iteration(a, "total") / per_iteration(b, "total") for a, b in pairs],
+                    "its CPU": [per_iteration(a, "cpu_max_rank") / per_iteration(b, "cpu_max_rank") for a, b in pairs],
+                    "its LU factor + solve": [a["newton"]["t_factor_solve"] / b["newton"]["t_factor_solve"]
+                                              for a, b in pairs],
+                    "its J assembly": [a["newton"]["t_assemble_jacobian"] / b["newton"]["t_assemble_jacobian"]
+                                       for a, b in pairs]}
+        for name in ("Newton", "Newton, LDLᵀ bordering"):
+            if all(name in a["path"] and name in b["path"] for a, b in pairs):
+                label = "continuation step (LU bordering)" if name == "Newton" else \
+                    "continuation step (LDLᵀ bordering, the default)"
+                measures[label] = [a["path"][name]["wall_per_step"] / b["path"][name]["wall_per_step"]
+                                   for a, b in pairs]
+        parts = []
+        for name, v in measures.items():
+            rng = f" (rounds: {', '.join(f'{x:.2f}' for x in v)})" if len(v) > 1 else ""
+            parts.append(f"{name} {np.median(v):.2f}×{rng}")
+        sp.append(f"h = {s:g} ({pairs[0][0]['dofs']} dofs): " + ", ".join(parts))
     if sp:
-        lines += ["", "Speedup 2 ranks / 1 rank: " + "; ".join(sp) + "."]
+        lines += ["", "Speedup 2 ranks / 1 rank, wall time, the median over the rounds: " + "; ".join(sp) + "."]
     qs = [r for r in results if "quadrature" in r]
     if qs:
         lines += ["", "Jacobian assembly time against the quadrature degree (serial, best of 3): " + "; ".join(
@@ -279,6 +294,8 @@ def main():
     ap.add_argument("--path-sizes", type=float, nargs="+", default=[0.15],
                     help="mesh sizes at which the continuation steps are timed")
     ap.add_argument("--gamma", type=float, default=1e3)
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="run the ranks' workers this many times, alternating (1, 2, 1, 2, ...)")
     ap.add_argument("--worker", action="store_true")
     ap.add_argument("--quadrature", action="store_true", help="also time the Jacobian assembly at q = 2, 4, 6 (serial run)")
     ap.add_argument("--json")
@@ -292,10 +309,14 @@ def main():
     load = os.getloadavg()[0]
     for f in args.from_json or []:     # workers run by hand (e.g. side by side on a shared machine)
         results += json.loads(Path(f).read_text())
-    for r in ([] if args.from_json else args.ranks):
-        results += run_worker(__file__, r, ["--gamma", str(args.gamma), "--sizes", *map(str, args.sizes),
+    for rnd in range(0 if args.from_json else args.rounds):   # 1, 2, 1, 2, ...: the VM's speed drifts
+        for r in args.ranks:
+            recs = run_worker(__file__, r, ["--gamma", str(args.gamma), "--sizes", *map(str, args.sizes),
                                             "--path-sizes", *map(str, args.path_sizes)]
-                              + (["--quadrature"] if r == 1 and args.quadrature else []))
+                              + (["--quadrature"] if r == 1 and rnd == 0 and args.quadrature else []))
+            for rec in recs:
+                rec["round"] = rnd + 1
+            results += recs
     import dolfinx
     from petsc4py import PETSc
     versions = {"stack": f"dolfinx {dolfinx.__version__}, PETSc {'.'.join(map(str, PETSc.Sys.getVersion()))} + MUMPS, "
