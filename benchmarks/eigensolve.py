@@ -7,8 +7,8 @@ lowest level's multiplet (2l+1 modes), with the multiplet-completion margin
 that ``linear_buckling`` asked at once before (nev = 2l+1 + 2γ^{1/4} + 3) and
 without it.  In the same run:
 
-* the unit: one MUMPS factorisation of K (LU or LDLᵀ, best of 3, each with
-  its symbolic analysis and first solve), timed again just before each measurement;
+* the unit: one MUMPS factorisation of K (LU or LDLᵀ, each with its symbolic
+  analysis and first solve), the fastest of the run (best of 3 before each row);
 * "before": the eigen-solve as it was (Krylov–Schur, shift-and-invert about
   Δp = 0, MUMPS LU, ncv = max(2 nev + 10, nev + 20), tol 1e-10);
 * the shift 0.85 p_c of 2026-12-16 (MUMPS LDLᵀ whose inertia checks that no
@@ -99,10 +99,13 @@ def main():
     solve_event, block_event = PETSc.Log.Event("MatSolve"), PETSc.Log.Event("MatMatSolve")
     numeric_event = PETSc.Log.Event("MatCholFctrNum")
     rows = []
+    units = {"lu": t_lu, "cholesky": t_ldlt}
     for label, n, kw in runs:
-        # the unit measured right before each solve: the shared machine's load drifts;
-        # best of `repeats` for both (this VM's timings scatter by up to 2×)
-        unit = factorisation_time(K, "cholesky" if kw.get("symmetric") else "lu")
+        # the unit is timed again before each row (best of 3) and the fastest of the run is
+        # used for every row: this VM's speed drifts between minutes by up to 2×, so a row's
+        # own "best of 3" may have caught a slow minute; each solve is its best of `repeats`
+        kind = "cholesky" if kw.get("symmetric") else "lu"
+        units[kind] = min(units[kind], factorisation_time(K, kind))
         best = None
         for _ in range(args.repeats):
             solves0, blocks0, num0 = (e.getPerfInfo() for e in (solve_event, block_event, numeric_event))
@@ -125,19 +128,22 @@ def main():
             best = (dt, res, count, solve_time, numeric)
         dt, res, count, solve_time, numeric = best
         below = res.shift_inertia[0] - ab._moment_dofs(model) if res.shift_inertia else "–"
-        rows.append((label, n, dt, dt / unit, res.iterations, res.nconv, count, solve_time / unit, numeric,
+        rows.append((label, n, dt, kind, res.iterations, res.nconv, count, solve_time, numeric,
                      below, res.values[0] / pc, float(np.max(res.backward_errors))))
         if res.edge_inertia is not None:
             edge_count = res.edge_inertia[1][0] - ab._moment_dofs(model)   # levels below the edge
         print(rows[-1], flush=True)
         for v in res.vectors:
             v.destroy()
+    t_ldlt = factorisation_time(K, "cholesky")
+    units["cholesky"] = min(units["cholesky"], t_ldlt)
+    rows = [(label, n, dt, dt / units[kind], its, nconv, count, solve_time / units[kind], *rest)
+            for label, n, dt, kind, its, nconv, count, solve_time, *rest in rows]
     krylov = rows[1:-3]                        # Krylov–Schur about the shift, nev through a multiplet
     lean_row, now = rows[-3], rows[-2]
     solve_share = rows[1][7] / rows[1][6]      # one solve, in factorisations
     blocks, ncv_block = (int(v) for v in rows[-1][6].split(" × "))
     block_share = rows[-1][7] / (blocks * ncv_block)
-    t_ldlt = factorisation_time(K, "cholesky")
     t = time.perf_counter()
     full = ab.linear_buckling(model, mult)
     t_full = time.perf_counter() - t
@@ -146,12 +152,12 @@ def main():
              f"`benchmarks/eigensolve.py --gamma {args.gamma:g} --size {args.size:g}` (serial, one run, "
              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, PETSc/SLEPc {PETSc.Sys.getVersion()}, "
              f"{MPI.COMM_WORLD.size} rank, one BLAS thread; each eigen-solve the best wall time of "
-             f"{args.repeats}, divided by the best of 3 factorisations timed just before it: this VM's "
-             "timings of one and the same factorisation scatter by up to 2×). "
+             f"{args.repeats}, divided by the fastest factorisation of the run, timed (best of 3) before "
+             "every row and at the end: this VM's speed drifts between minutes by up to 2×). "
              f"Stress-free sphere γ = {args.gamma:g}, h = {args.size:g}, {K.getSize()[0]} dofs; "
              f"nev = {nev} (the l = {l} multiplet, {mult} modes, and the completion margin). "
              f"Unit: one MUMPS factorisation + solve of K (symbolic analysis, numeric factorisation, "
-             f"one solve), LU {t_lu:.2f} s, LDLᵀ {t_ldlt:.2f} s (measured at the start). p_1 = "
+             f"one solve), LU {units['lu']:.2f} s, LDLᵀ {units['cholesky']:.2f} s. p_1 = "
              f"{p_th / pc:.5f} p_c is the exact theory's lowest level (`theory.buckling_levels`).", "",
              "| eigen-solve | nev | wall [s] | factorisations | restarts | converged | solves "
              "| solves in factorisations | numeric factorisations | levels below the shift (inertia) "
@@ -162,7 +168,7 @@ def main():
                      f"| {numeric} | {below} | {p0:.5f} | {bwd:.1e} |")
     tm = full.timings
     modes = " → ".join(f"{a['mode']} (nev {a['nev']})" for a in full.solve["eigensolves"])
-    lines += ["", f"Whole `linear_buckling(model, {mult})` now: {t_full:.2f} s = {t_full / t_ldlt:.1f} "
+    lines += ["", f"Whole `linear_buckling(model, {mult})` now: {t_full:.2f} s = {t_full / units['cholesky']:.1f} "
               f"LDLᵀ factorisations (z solve with inertia + dK/dp: {tm['assemble']:.2f} s, eigen-solve "
               f"{tm['eigensolve']:.2f} s, classification {tm['classify']:.2f} s; its solves: {modes}); "
               f"lowest level {full.levels[0]['pressure'] / pc:.5f} p_c (theory {p_th / pc:.5f}). "

@@ -233,6 +233,29 @@ def test_the_uniform_sphere_is_solved_about_a_shift_above_its_multiplet(size, nm
         assert only["levels_below_edge"] == only["found_below_edge"] == 11
 
 
+def test_a_failed_solve_above_the_multiplet_falls_back_to_the_general_way(monkeypatch):
+    """If the solve about the shift above the multiplet raises (here: made to), the levels
+    come from the lean solve about the shift below them, and the record says so."""
+    from fem_shells.analyses import buckling as ab
+    from fem_shells.solvers.errors import SolverError
+
+    calls = []
+
+    def failing_first(*args, **kw):
+        calls.append(kw["target"])
+        if len(calls) == 1:
+            raise SolverError("eigensolver: made to fail")
+        return generalized_eigen(*args, **kw)
+
+    monkeypatch.setattr(ab, "generalized_eigen", failing_first)
+    par, model, res = run(1e3, 0.3, 11)
+    gap, lean = res.solve["eigensolves"]
+    assert gap["mode"] == "gap" and "made to fail" in gap["failed"]
+    assert lean["mode"] == "lean" and lean["levels_below_edge"] == lean["found_below_edge"] == 11
+    assert calls[1] < calls[0]          # the second shift lies below the levels, the first above
+    assert [m["l"] for m in res.levels] == [5] * 11
+
+
 def test_a_shell_that_is_not_the_uniform_sphere_takes_the_general_way():
     """A rest metric with ω ≠ 0 (here a constant ω = 0.01, the rest sphere scaled by e^ω: a
     prestress) is not the theory's case: no shift above the multiplet, the lean solve."""

@@ -491,9 +491,16 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     attempts = []
     while True:
         s, nev = gap if mode == "gap" else (shift, nmodes if mode == "lean" else nmodes + extra)
-        res = generalized_eigen(A_, B_, nev, target=s, tol=tol, filter=lambda lam: p0 + lam > floor,
-                                prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
-                                count_below={"gap": gap_edge, "lean": edge}.get(mode))
+        try:
+            res = generalized_eigen(A_, B_, nev, target=s, tol=tol, filter=lambda lam: p0 + lam > floor,
+                                    prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
+                                    count_below={"gap": gap_edge, "lean": edge}.get(mode))
+        except SolverError as err:
+            if mode != "gap":
+                raise
+            attempts.append({"mode": mode, "shift": s, "nev": nev, "failed": str(err)})
+            mode = "lean"   # the shift above the levels did not converge: the general way
+            continue
         # Sylvester: with a stable base (negative = 0) the negative pivots of A - σB beyond
         # the moments' (and the border's) count the levels Δp in (0, σ)
         below = res.shift_inertia[0] - n_sigma - border - negative if s > 0 else 0
