@@ -1,6 +1,6 @@
 """The linear-buckling eigen-solve in units of one factorisation of the tangent, today vs after.
 
-    .venv/bin/python benchmarks/eigensolve.py [--gamma 1e3] [--size 0.15] [--repeats 3]
+    .venv/bin/python benchmarks/eigensolve.py [--gamma 1e3] [--size 0.15] [--repeats 5]
 
 One tangent K and B = -dK/dp of the stress-free sphere (P2 × HHJ1), the
 lowest level's multiplet (2l+1 modes), with the multiplet-completion margin
@@ -8,7 +8,8 @@ that ``linear_buckling`` asked at once before (nev = 2l+1 + 2γ^{1/4} + 3) and
 without it.  In the same run:
 
 * the unit: one MUMPS factorisation of K (LU or LDLᵀ, each with its symbolic
-  analysis and first solve), the fastest of the run (best of 3 before each row);
+  analysis and first solve), timed right before each eigen-solve: a row is the
+  median of ``--repeats`` such ratios;
 * "before": the eigen-solve as it was (Krylov–Schur, shift-and-invert about
   Δp = 0, MUMPS LU, ncv = max(2 nev + 10, nev + 20), tol 1e-10);
 * the shift 0.85 p_c of 2026-12-16 (MUMPS LDLᵀ whose inertia checks that no
@@ -51,7 +52,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--gamma", type=float, default=1e3)
     ap.add_argument("--size", type=float, default=0.15)
-    ap.add_argument("--repeats", type=int, default=3, help="each eigen-solve, best wall time of")
+    ap.add_argument("--repeats", type=int, default=5, help="factorisation + eigen-solve pairs per row")
     args = ap.parse_args()
     par = ShellParameters.from_gamma(args.gamma)
     model = ShellModel(sphere_mesh(1.0, args.size, 2), par)
@@ -99,51 +100,46 @@ def main():
     solve_event, block_event = PETSc.Log.Event("MatSolve"), PETSc.Log.Event("MatMatSolve")
     numeric_event = PETSc.Log.Event("MatCholFctrNum")
     rows = []
-    units = {"lu": t_lu, "cholesky": t_ldlt}
+    units = {"lu": [t_lu], "cholesky": [t_ldlt]}
     for label, n, kw in runs:
-        # the unit is timed again before each row (best of 3) and the fastest of the run is
-        # used for every row: this VM's speed drifts between minutes by up to 2×, so a row's
-        # own "best of 3" may have caught a slow minute; each solve is its best of `repeats`
+        # each repeat: one factorisation timed, then the eigen-solve, and their ratio; the row
+        # gives the median ratio over the repeats. The pairs cancel this VM's drift in speed
+        # (up to 2× between minutes), which a unit timed once for the whole run does not.
         kind = "cholesky" if kw.get("symmetric") else "lu"
-        units[kind] = min(units[kind], factorisation_time(K, kind))
-        best = None
+        pairs = []
         for _ in range(args.repeats):
+            unit = factorisation_time(K, kind, repeats=1)
+            units[kind].append(unit)
             solves0, blocks0, num0 = (e.getPerfInfo() for e in (solve_event, block_event, numeric_event))
             t = time.perf_counter()
             res = generalized_eigen(K, B, n, filter=lambda lam: lam > 0, **kw)
             dt = time.perf_counter() - t
             solves1, blocks1, num1 = (e.getPerfInfo() for e in (solve_event, block_event, numeric_event))
-            if best is not None and dt >= best[0]:
-                for v in res.vectors:
-                    v.destroy()
-                continue
             count, solve_time = solves1["count"] - solves0["count"], solves1["time"] - solves0["time"]
             if blocks1["count"] > blocks0["count"]:      # block solves: count right-hand sides
                 count = f"{blocks1['count'] - blocks0['count']} × {kw['ncv']}"
                 solve_time = blocks1["time"] - blocks0["time"]
             numeric = num1["count"] - num0["count"] if kw.get("symmetric") else 1
-            if best is not None:
-                for v in best[1].vectors:
+            pairs.append((dt, dt / unit, solve_time / unit))
+            if len(pairs) < args.repeats:
+                for v in res.vectors:
                     v.destroy()
-            best = (dt, res, count, solve_time, numeric)
-        dt, res, count, solve_time, numeric = best
+        dt, ratio, solves = (float(np.median([q[i] for q in pairs])) for i in range(3))
         below = res.shift_inertia[0] - ab._moment_dofs(model) if res.shift_inertia else "–"
-        rows.append((label, n, dt, kind, res.iterations, res.nconv, count, solve_time, numeric,
-                     below, res.values[0] / pc, float(np.max(res.backward_errors))))
+        rows.append((label, n, dt, ratio, res.iterations, res.nconv, count, solves, numeric,
+                     below, res.values[0] / pc, float(np.max(res.backward_errors)),
+                     min(q[1] for q in pairs), max(q[1] for q in pairs)))
         if res.edge_inertia is not None:
             edge_count = res.edge_inertia[1][0] - ab._moment_dofs(model)   # levels below the edge
         print(rows[-1], flush=True)
         for v in res.vectors:
             v.destroy()
-    t_ldlt = factorisation_time(K, "cholesky")
-    units["cholesky"] = min(units["cholesky"], t_ldlt)
-    rows = [(label, n, dt, dt / units[kind], its, nconv, count, solve_time / units[kind], *rest)
-            for label, n, dt, kind, its, nconv, count, solve_time, *rest in rows]
     krylov = rows[1:-3]                        # Krylov–Schur about the shift, nev through a multiplet
     lean_row, now = rows[-3], rows[-2]
     solve_share = rows[1][7] / rows[1][6]      # one solve, in factorisations
     blocks, ncv_block = (int(v) for v in rows[-1][6].split(" × "))
     block_share = rows[-1][7] / (blocks * ncv_block)
+    t_ldlt = factorisation_time(K, "cholesky", repeats=1)
     t = time.perf_counter()
     full = ab.linear_buckling(model, mult)
     t_full = time.perf_counter() - t
@@ -151,24 +147,25 @@ def main():
     lines = ["## Eigen-solve in factorisations", "",
              f"`benchmarks/eigensolve.py --gamma {args.gamma:g} --size {args.size:g}` (serial, one run, "
              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, PETSc/SLEPc {PETSc.Sys.getVersion()}, "
-             f"{MPI.COMM_WORLD.size} rank, one BLAS thread; each eigen-solve the best wall time of "
-             f"{args.repeats}, divided by the fastest factorisation of the run, timed (best of 3) before "
-             "every row and at the end: this VM's speed drifts between minutes by up to 2×). "
+             f"{MPI.COMM_WORLD.size} rank, one BLAS thread; each row: {args.repeats} pairs of one "
+             "factorisation timed and the eigen-solve right after it, the median of their ratios and "
+             "its range: this VM's speed drifts between minutes by up to 2×, the pairs cancel it). "
              f"Stress-free sphere γ = {args.gamma:g}, h = {args.size:g}, {K.getSize()[0]} dofs; "
              f"nev = {nev} (the l = {l} multiplet, {mult} modes, and the completion margin). "
              f"Unit: one MUMPS factorisation + solve of K (symbolic analysis, numeric factorisation, "
-             f"one solve), LU {units['lu']:.2f} s, LDLᵀ {units['cholesky']:.2f} s. p_1 = "
+             f"one solve), LU {np.median(units['lu']):.2f} s, LDLᵀ {np.median(units['cholesky']):.2f} s "
+             f"(medians; range {min(units['cholesky']):.2f}–{max(units['cholesky']):.2f} s for LDLᵀ). p_1 = "
              f"{p_th / pc:.5f} p_c is the exact theory's lowest level (`theory.buckling_levels`).", "",
-             "| eigen-solve | nev | wall [s] | factorisations | restarts | converged | solves "
+             "| eigen-solve | nev | wall [s] | factorisations (range) | restarts | converged | solves "
              "| solves in factorisations | numeric factorisations | levels below the shift (inertia) "
              "| lowest p/p_c | max backward error |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for label, n, dt, ratio, its, nconv, count, solves, numeric, below, p0, bwd in rows:
-        lines.append(f"| {label} | {n} | {dt:.2f} | {ratio:.1f} | {its} | {nconv} | {count} | {solves:.1f} "
+    for label, n, dt, ratio, its, nconv, count, solves, numeric, below, p0, bwd, lo, hi in rows:
+        lines.append(f"| {label} | {n} | {dt:.2f} | {ratio:.1f} ({lo:.1f}–{hi:.1f}) | {its} | {nconv} | {count} | {solves:.1f} "
                      f"| {numeric} | {below} | {p0:.5f} | {bwd:.1e} |")
     tm = full.timings
     modes = " → ".join(f"{a['mode']} (nev {a['nev']})" for a in full.solve["eigensolves"])
-    lines += ["", f"Whole `linear_buckling(model, {mult})` now: {t_full:.2f} s = {t_full / units['cholesky']:.1f} "
+    lines += ["", f"Whole `linear_buckling(model, {mult})` now: {t_full:.2f} s = {t_full / t_ldlt:.1f} "
               f"LDLᵀ factorisations (z solve with inertia + dK/dp: {tm['assemble']:.2f} s, eigen-solve "
               f"{tm['eigensolve']:.2f} s, classification {tm['classify']:.2f} s; its solves: {modes}); "
               f"lowest level {full.levels[0]['pressure'] / pc:.5f} p_c (theory {p_th / pc:.5f}). "

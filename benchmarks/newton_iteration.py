@@ -224,9 +224,11 @@ def table(results, args, t_total, versions):
                          f"{', '.join(map(str, v['iterations']))} | {v['lu_per_step']:.2f} | "
                          f"{v['ldlt_per_step']:.2f} | {v['p_end']:.4f} | "
                          f"{'ok' if v['ok'] is True else v['ok']} |")
-    lines += ["", "Memory (MUMPS INFOG(22): MB used by the LU factorisation summed over ranks; RSS: peak "
-              "resident memory summed over ranks, whole process including the Python stack and the mesh "
-              "generation).", "", "| h | ranks | dofs | factor entries | MUMPS MB | MUMPS kB/dof | RSS MB | RSS kB/dof |",
+    path_sizes = ", ".join(f"{s:g}" for s in args.path_sizes)
+    lines += ["", "Memory (MUMPS INFOG(22): MB used by the Newton solve's LU factorisation summed over ranks; "
+              "RSS: peak resident memory summed over ranks, of the whole worker process, including the "
+              f"Python stack, the mesh generation and, at the path sizes (h = {path_sizes}), the three "
+              "continuation variants run after the Newton solve).", "", "| h | ranks | dofs | factor entries | MUMPS MB | MUMPS kB/dof | RSS MB | RSS kB/dof |",
               "|---|---|---|---|---|---|---|---|"]
     for r in (r for r in results if r.get("round", 1) == 1):
         lines.append(f"| {r['size']:g} | {r['ranks']} | {r['dofs']} | {r['factor_entries']} | {r['mumps_mb_total']} | "
@@ -281,9 +283,10 @@ def table(results, args, t_total, versions):
         target = 24 * 1024.0
         n_max = n1 * ((target - base) / (c * m1)) ** (1.0 / a) if c > 0 else float("nan")
         lines += ["", f"Memory growth (serial, {n0} → {n1} dofs): MUMPS MB ∝ dofs^{a:.2f}; peak RSS = "
-                  f"{base:.0f} MB + {c:.2f} × MUMPS MB. Extrapolated, 24 GB of RSS is reached at ≈ {n_max:.2g} dofs "
-                  "(Newton: one LU factor held; a path holds the bordering's LU and the kept LDLᵀ of its "
-                  "stability check, about half an LU more: ≈ 1.5^(−1/a) ≈ 0.7 of that size)."]
+                  f"{base:.0f} MB + {c:.2f} × MUMPS MB. Extrapolated, 24 GB of RSS is reached at ≈ {n_max:.2g} dofs"
+                  + (" for a worker that traces a path (every serial size here ran the continuation too)."
+                     if all(r["size"] in args.path_sizes for r in ser) else
+                     " (a mix of workers with and without the continuation: a rough figure).")]
     return lines
 
 
