@@ -1,7 +1,7 @@
 """MUMPS's numeric factorisation on 1 and 2 ranks, apart from the rest of a Newton iteration,
 and what bounds its speedup on this machine.
 
-    .venv/bin/python benchmarks/mumps_scaling.py [--sizes 0.15 0.08 0.05] [--rounds 2] [--repeats 3]
+    .venv/bin/python benchmarks/mumps_scaling.py [--sizes 0.08 0.05] [--rounds 2] [--repeats 3]
 
 For each mesh size, the stress-free sphere's tangent at p_c/2 (P2 × HHJ1, γ = 10³) is
 factorised once (symbolic analysis and numeric factorisation), then reassembled (same
@@ -82,19 +82,22 @@ def worker(args):
             b, x = K.createVecs()
             b.set(1.0)
             ksp.solve(b, x)                       # symbolic analysis + the first numeric factorisation
-            best = np.inf
+            best, failed = np.inf, []
             for _ in range(args.repeats):
                 model.assemble_jacobian(K)        # new values, same pattern: numeric only
                 comm.Barrier()
                 t = time.perf_counter()
                 ksp.solve(b, x)
                 dt = comm.allreduce(time.perf_counter() - t, op=MPI.MAX)
-                if ksp.getConvergedReason() <= 0:
-                    raise RuntimeError(f"{name} at h = {size}: KSP reason {ksp.getConvergedReason()}")
+                if ksp.getConvergedReason() <= 0:  # a failed refactorisation: recorded, not timed
+                    F = pc.getFactorMatrix()
+                    failed.append([ksp.getConvergedReason(), F.getMumpsInfog(1), F.getMumpsInfog(2)])
+                    continue
                 best = min(best, dt)
             F = pc.getFactorMatrix()
             flops = comm.allgather(float(F.getMumpsRinfo(3)))
-            rec[name] = {"time": best, "flops_per_rank": flops, "flops_total": float(F.getMumpsRinfog(3))}
+            rec[name] = {"time": best, "flops_per_rank": flops, "flops_total": float(F.getMumpsRinfog(3)),
+                         "failed": failed}
             for o in (ksp, b, x):
                 o.destroy()
         K.destroy()
@@ -144,6 +147,12 @@ def table(results, probes, args, t_total):
                          f"| {np.median(sp):.2f}× | {fl1:.1f}; {', '.join(f'{f:.1f}' for f in fl2)} "
                          f"| {rate1:.1f}; {', '.join(f'{r:.1f}' for r in rate2)} |")
             summary.append((s, name, float(np.median(sp)), rate1, rate2, fl2))
+    failures = [(r["size"], r["ranks"], r["round"], name, f) for r in results for name in ("LU", "LDLᵀ")
+                for f in r[name].get("failed", [])]
+    runs = len(results) * 2 * args.repeats
+    lines += ["", f"Failed refactorisations (KSP reason, MUMPS INFOG(1), INFOG(2)): {len(failures)} of {runs}"
+              + (": " + "; ".join(f"h = {s:g}, {n} rank(s), round {k}, {name}: {f}" for s, n, k, name, f in failures)
+                 if failures else "") + "."]
     big = [x for x in summary if x[0] == min(args.sizes)]
     lines += ["", "What bounds the speedup. The flops are split evenly between the two ranks "
               + "; ".join(f"({name}, h = {s:g}: {' / '.join(f'{f:.0f}' for f in fl2)} Gflop)"
@@ -161,7 +170,7 @@ def table(results, probes, args, t_total):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", type=float, nargs="+", default=[0.15, 0.08, 0.05])
+    ap.add_argument("--sizes", type=float, nargs="+", default=[0.08, 0.05])
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--gamma", type=float, default=1e3)
