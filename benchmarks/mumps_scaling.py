@@ -154,17 +154,18 @@ def table(results, probes, args, t_total):
               + (": " + "; ".join(f"h = {s:g}, {n} rank(s), round {k}, {name}: {f}" for s, n, k, name, f in failures)
                  if failures else "") + "."]
     big = [x for x in summary if x[0] == min(args.sizes)]
-    lines += ["", "What bounds the speedup. The flops are split evenly between the two ranks "
-              + "; ".join(f"({name}, h = {s:g}: {' / '.join(f'{f:.0f}' for f in fl2)} Gflop)"
+    lines += ["", "What bounds the speedup. The flops are split evenly between the two ranks ("
+              + "; ".join(f"{name}, h = {s:g}: {' / '.join(f'{f:.0f}' for f in fl2)} Gflop"
                           for s, name, _, _, _, fl2 in big)
-              + ", but each rank runs them slower than one rank alone runs all of them "
-              + "; ".join(f"({name}, h = {s:g}: {r1:.1f} Gflop/s alone, {', '.join(f'{r:.1f}' for r in r2)} per rank)"
+              + "), but each rank runs them slower than one rank alone runs all of them ("
+              + "; ".join(f"{name}, h = {s:g}: {r1:.1f} Gflop/s alone, {', '.join(f'{r:.1f}' for r in r2)} per rank"
                           for s, name, _, r1, r2, _ in big)
-              + f". The probe shows what the two ranks share: compute does not slow ({g1:.1f} → "
-              f"{min(g2):.1f} Gflop/s), memory bandwidth does ({m1:.1f} → {min(m2):.1f} GB/s per process). "
-              "The rest of the loss is the factorisation's own parallelism: the fronts near the root of "
-              "the elimination tree, the largest, are factorised by a master and a slave rank that wait "
-              "on each other, and their contribution blocks are sent between the ranks.", ""]
+              + f"). Two processes at once slow the probe's DGEMM from {g1:.1f} to {min(g2):.1f} Gflop/s "
+              f"and its copy from {m1:.1f} to {min(m2):.1f} GB/s per process: the ranks share the memory "
+              "bandwidth and, on this VM, some of the compute. The rest of the loss is the "
+              "factorisation's own parallelism: the fronts near the root of the elimination tree, the "
+              "largest, are factorised by a master and a slave rank that wait on each other, and their "
+              "contribution blocks are sent between the ranks.", ""]
     return lines
 
 
