@@ -30,7 +30,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
-from workers import run_worker  # noqa: E402
+from workers import round_pairs, run_rounds  # noqa: E402
 sys.path.insert(0, str(ROOT))
 
 PROBE = """
@@ -129,11 +129,9 @@ def table(results, probes, args, t_total):
              "| h | dofs | factorisation | 1 rank [s] | 2 ranks [s] | speedup per round | median speedup "
              "| Gflop: 1 rank; per rank on 2 | Gflop/s: 1 rank; per rank on 2 |",
              "|---|---|---|---|---|---|---|---|---|"]
-    by = {(r["size"], r["ranks"], r["round"]): r for r in results}
-    rounds = sorted({r["round"] for r in results})
     summary = []
     for s in args.sizes:
-        pairs = [(by[(s, 1, k)], by[(s, 2, k)]) for k in rounds if (s, 1, k) in by and (s, 2, k) in by]
+        pairs = round_pairs(results, s)
         for name in ("LU", "LDLᵀ"):
             t1 = [a[name]["time"] for a, _ in pairs]
             t2 = [b[name]["time"] for _, b in pairs]
@@ -146,7 +144,7 @@ def table(results, probes, args, t_total):
                          f"| {', '.join(f'{t:.2f}' for t in t2)} | {', '.join(f'{x:.2f}' for x in sp)} "
                          f"| {np.median(sp):.2f}× | {fl1:.1f}; {', '.join(f'{f:.1f}' for f in fl2)} "
                          f"| {rate1:.1f}; {', '.join(f'{r:.1f}' for r in rate2)} |")
-            summary.append((s, name, float(np.median(sp)), rate1, rate2, fl2))
+            summary.append((s, name, rate1, rate2, fl2))
     failures = [(r["size"], r["ranks"], r["round"], name, f) for r in results for name in ("LU", "LDLᵀ")
                 for f in r[name].get("failed", [])]
     runs = len(results) * 2 * args.repeats
@@ -156,10 +154,10 @@ def table(results, probes, args, t_total):
     big = [x for x in summary if x[0] == min(args.sizes)]
     lines += ["", "What bounds the speedup. The flops are split evenly between the two ranks ("
               + "; ".join(f"{name}, h = {s:g}: {' / '.join(f'{f:.0f}' for f in fl2)} Gflop"
-                          for s, name, _, _, _, fl2 in big)
+                          for s, name, _, _, fl2 in big)
               + "), but each rank runs them slower than one rank alone runs all of them ("
               + "; ".join(f"{name}, h = {s:g}: {r1:.1f} Gflop/s alone, {', '.join(f'{r:.1f}' for r in r2)} per rank"
-                          for s, name, _, r1, r2, _ in big)
+                          for s, name, r1, r2, _ in big)
               + f"). Two processes at once slow the probe's DGEMM from {g1:.1f} to {min(g2):.1f} Gflop/s "
               f"and its copy from {m1:.1f} to {min(m2):.1f} GB/s per process: the ranks share the memory "
               "bandwidth and, on this VM, some of the compute. The rest of the loss is the "
@@ -182,14 +180,9 @@ def main():
         return worker(args)
     t0 = time.perf_counter()
     probes = {1: probe(1), 2: probe(2)}
-    results = []
-    for rnd in range(args.rounds):
-        for ranks in (1, 2):
-            recs = run_worker(__file__, ranks, ["--gamma", str(args.gamma), "--repeats", str(args.repeats),
-                                                "--sizes", *map(str, args.sizes)])
-            for rec in recs:
-                rec["round"] = rnd + 1
-            results += recs
+    results = run_rounds(__file__, (1, 2), args.rounds,
+                         lambda r, k: ["--gamma", str(args.gamma), "--repeats", str(args.repeats),
+                                       "--sizes", *map(str, args.sizes)])
     lines = table(results, probes, args, time.perf_counter() - t0)
     print("\n".join(lines))
     write_section(ROOT / "docs" / "benchmarks.md", lines)

@@ -42,7 +42,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
-from workers import run_worker  # noqa: E402
+from workers import round_pairs, run_rounds  # noqa: E402
 sys.path.insert(0, str(ROOT))
 
 
@@ -235,15 +235,12 @@ def table(results, args, t_total, versions):
                      f"{1024 * r['mumps_mb_total'] / r['dofs']:.1f} | {r['rss_mb_total']:.0f} | "
                      f"{1024 * r['rss_mb_total'] / r['dofs']:.1f} |")
     # speedups: same size and round, ranks 2 vs 1; per round, then the median over the rounds
-    by = {(r["size"], r["ranks"], r.get("round", 1)): r for r in results}
-    rounds = sorted({r.get("round", 1) for r in results})
-
     def per_iteration(r, key):
         return r["newton"][key] / max(r["newton"]["iterations"], 1)
 
     sp = []
     for s in args.sizes:
-        pairs = [(by[(s, 1, k)], by[(s, 2, k)]) for k in rounds if (s, 1, k) in by and (s, 2, k) in by]
+        pairs = round_pairs(results, s)
         if not pairs:
             continue
         measures = {"Newton iteration": [per_iteration(a, "total") / per_iteration(b, "total") for a, b in pairs],
@@ -312,14 +309,11 @@ def main():
     load = os.getloadavg()[0]
     for f in args.from_json or []:     # workers run by hand (e.g. side by side on a shared machine)
         results += json.loads(Path(f).read_text())
-    for rnd in range(0 if args.from_json else args.rounds):   # 1, 2, 1, 2, ...: the VM's speed drifts
-        for r in args.ranks:
-            recs = run_worker(__file__, r, ["--gamma", str(args.gamma), "--sizes", *map(str, args.sizes),
+    if not args.from_json:
+        results += run_rounds(__file__, args.ranks, args.rounds,
+                              lambda r, k: ["--gamma", str(args.gamma), "--sizes", *map(str, args.sizes),
                                             "--path-sizes", *map(str, args.path_sizes)]
-                              + (["--quadrature"] if r == 1 and rnd == 0 and args.quadrature else []))
-            for rec in recs:
-                rec["round"] = rnd + 1
-            results += recs
+                              + (["--quadrature"] if r == 1 and k == 1 and args.quadrature else []))
     import dolfinx
     from petsc4py import PETSc
     versions = {"stack": f"dolfinx {dolfinx.__version__}, PETSc {'.'.join(map(str, PETSc.Sys.getVersion()))} + MUMPS, "

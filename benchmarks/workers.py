@@ -20,3 +20,27 @@ def run_worker(script: str, ranks: int, args: list[str]):
     print(" ".join(cmd), flush=True)
     subprocess.run(cmd, check=True, env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"))
     return json.loads(Path(path).read_text())
+
+
+def run_rounds(script: str, ranks, rounds: int, worker_args):
+    """The records of ``script``'s workers over ``rounds`` rounds, each round running the worker
+    under every count of ``ranks`` in turn (1, 2, 1, 2, ...: a shared machine's speed drifts
+    between minutes, so a round's runs are compared with each other, not with another round's).
+    ``worker_args(ranks, round)`` gives the worker's arguments; each record gets its "round"
+    (1, 2, ...)."""
+    results = []
+    for k in range(1, rounds + 1):
+        for r in ranks:
+            recs = run_worker(script, r, worker_args(r, k))
+            for rec in recs:
+                rec["round"] = k
+            results += recs
+    return results
+
+
+def round_pairs(results, size) -> list:
+    """[(1-rank record, 2-rank record)] at mesh ``size``, one pair per round that ran both
+    (records without a "round" are round 1)."""
+    by = {(r["size"], r["ranks"], r.get("round", 1)): r for r in results}
+    rounds = sorted({r.get("round", 1) for r in results})
+    return [(by[(size, 1, k)], by[(size, 2, k)]) for k in rounds if (size, 1, k) in by and (size, 2, k) in by]
