@@ -314,6 +314,56 @@ def test_generalized_eigen_reports_too_few_converged_pairs_and_the_inertia():
     A.destroy(); B.destroy()
 
 
+def test_below_first_asks_every_eigenvalue_the_shift_counts_below_it():
+    """With ``below_first`` the solve asks as many pairs as the inertia counts below the shift
+    and ranks those first: all of them come out, the farthest below included, where the
+    nearest-shift ranking takes the ones just above instead (B = I: the λ are A's diagonal)."""
+    n = 200
+    A = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
+    B = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
+    a = 1.0 + np.arange(n) * 0.01 * (1 + 0.3 * np.sin(np.arange(n)))
+    for i in range(n):
+        A[i, i] = a[i]
+        B[i, i] = 1.0
+    A.assemble(); B.assemble()
+    target = 1.1
+    below = np.sort(a[a < target])
+    assert len(below) > 3 and np.min(a[a > target]) - target < target - below[0]
+    nearest = generalized_eigen(A, B, len(below), target=target, symmetric=True, same_pattern=True)
+    assert np.max(nearest.values) > target          # the nearest ranking trades the lowest away
+    res = generalized_eigen(A, B, 3, target=target, symmetric=True, same_pattern=True,
+                            below_first=lambda inertia: inertia[0])
+    assert np.allclose(res.values, below, rtol=1e-10)
+    A.destroy(); B.destroy()
+
+
+def test_levels_below_the_shift_of_a_defected_shell_take_one_solve():
+    """An icosahedral shell (12 disclinations, core a = 0.15, γ = 10³, flat rest curvature):
+    its levels lie near 0.5 p_c, far below the automatic shift (0.95 of the uniform sphere's
+    lowest level). The inertia of the shift's factorisation counts them, one solve asks them
+    all and finds every one, with no refactorisation; the levels are those of the slow, safe
+    solve about Δp = 0 with the margin. By icosahedral symmetry the lowest come as a triplet
+    (l = 3: T2u) and a quadruplet (l = 4: Gg), dimensions of irreducible representations of I_h."""
+    from fem_shells.analyses import metric as am
+    from fem_shells.analyses.defects import ramp_rest_metric
+    from fem_shells.physics.defects import layout_disclinations
+
+    d = layout_disclinations("icosahedral")
+    mesh = sphere_mesh(1.0, 0.3, 2, refine_points=[x.position for x in d], core_size=0.075, node_points=True)
+    par = ShellParameters.from_gamma(1e3, rest_curvature="flat")
+    model = ShellModel(mesh, par, omega=am.rest_conformal_factor(mesh, d, 0.15, 1.0, "fem"))
+    ramp_rest_metric(model, d, steps=2, branch="outward")
+    res = linear_buckling(model, 5)
+    only, = res.solve["eigensolves"]
+    assert only["mode"] == "lean" and only["levels_below_shift"] > 5
+    assert only["found_below_shift"] == only["levels_below_shift"] == only["nev"] and "edge" not in only
+    safe = linear_buckling(model, 5, target=0.0, extra=20)
+    assert safe.solve["eigensolves"][0]["mode"] == "margin"
+    assert [m["pressure"] for m in res.levels] == pytest.approx([m["pressure"] for m in safe.levels], rel=1e-8)
+    assert [(m["l"], m["multiplicity"]) for m in res.levels] == [(3, 3)] * 3 + [(4, 4)] * 4
+    assert res.levels[-1]["pressure"] < 0.6 * par.critical_pressure < only["shift"]
+
+
 def test_base_state_negative_count():
     """The negative count of the base state (MUMPS LDLᵀ inertia minus the σ block): 0 at the
     stable rest state of the stress-free sphere, 2l+1 on the uniform branch just past its

@@ -299,8 +299,8 @@ def _automatic_shift(model, p0, negative):
     """Shift Δp of the shift-and-invert: 0.95 (p_1 - p0), p_1 the lowest level of the exact
     theory of the uniform sphere about p0 (:func:`theory.buckling_levels`; p_c = 4 sqrt(κY)/R²
     if it has none), when the base state is stable and below it; else 0. Near the lowest
-    levels Krylov–Schur converges in a few restarts; the inertia check catches a level below
-    the shift (a defected or buckled shell's levels lie elsewhere)."""
+    levels Krylov–Schur converges in a few restarts; the shift's inertia counts the levels
+    below it (a defected or buckled shell's lie lower) and :func:`linear_buckling` asks them."""
     par = model.params
     pc = par.critical_pressure
     if negative > 0 or not pc or not math.isfinite(pc):
@@ -416,18 +416,22 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     the exact UFL third derivative takes ffcx 0.5 minutes to compile).
 
     The last level is completed to its whole multiplet when the eigensolver
-    found it. By default (a stable base, the automatic shift) the solve asks
-    ``nmodes`` eigenpairs, then counts by the LDLᵀ inertia of A - s·B (the same
+    found it. By default (a stable base, the automatic shift) the LDLᵀ inertia of A - σB,
+    which the shift-and-invert factorises anyway, counts the n levels below the shift σ.
+    When n > 0 (a defected or loaded shell whose levels lie below the uniform sphere's) the
+    solve asks max(nmodes, n) pairs ranked below σ first (``generalized_eigen``'s
+    ``below_first``): it finds all n, so they are complete with no other factorisation.
+    When n = 0 it asks ``nmodes`` pairs, then counts by the inertia of A - s·B (the same
     factorisation, refactored numerically) the levels below s = Δp_last + multiplet_tol
     |p_last|: if more lie there than were found, the last multiplet goes on, and
     the solve is repeated with ``extra`` more eigenpairs (2·γ^{1/4} + 3, the size
     of a multiplet near l_c); an ``extra`` given asks them at once. A level still
     cut short reports the multiplicity it has, below 2l + 1. The uniform sphere
     (:func:`_is_uniform_sphere`, pressure control) is solved about a shift just above
-    the theory's lowest multiplets instead (:func:`_gap_shift`): the inertia of that
-    one factorisation counts the levels below it, so no refactorisation is needed
-    unless the mesh moves the last level's edge past the shift; levels that are not
-    where the theory puts them fall back to the general way.
+    the theory's lowest multiplets instead (:func:`_gap_shift`), the same way, so no
+    refactorisation is needed unless the mesh moves the last level's edge past the shift.
+    More than 4 (nmodes + extra) levels below the shift, or levels missed below it, send
+    the solve about Δp = 0 with the margin.
     ``result.solve["eigensolves"]`` records each solve: its mode ("gap", "lean",
     "margin"), shift, nev and the counts.
 
@@ -473,10 +477,12 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     border = 1 if control == "volume" else 0
     # Three ways to ask, cheapest first. "gap": the uniform sphere, whose exact theory puts a
     # shift just above the wanted multiplets; the inertia of that one factorisation proves
-    # them complete. "lean": only the nmodes asked, then the inertia at the edge just above
-    # the last one (a relative multiplet_tol, one numeric refactorisation) says whether its
-    # multiplet goes on. "margin": nmodes + extra at once. (Asking levels that cut into the
-    # next multiplet is what makes Krylov–Schur slow.)
+    # them complete. "lean": a shift below the theory's lowest level; when levels lie below it
+    # (a defected or loaded shell) its inertia counts them and they are all asked, and the
+    # levels found are then proven complete the same way; when none do, the nmodes asked, then
+    # the inertia at the edge just above the last one (a relative multiplet_tol, one numeric
+    # refactorisation) says whether its multiplet goes on. "margin": nmodes + extra at once.
+    # (Asking levels that cut into the next multiplet is what makes Krylov–Schur slow.)
     lean = not extra_given and negative == 0 and shift > 0 and floor == p0
     gap = _gap_shift(model, p0, nmodes, multiplet_tol) if lean and target is None and control == "pressure" \
         else None
@@ -485,8 +491,25 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     def edge(values):
         return multiplet_edge(values, p0, multiplet_tol)
 
-    def gap_edge(values):
-        return edge_above_shift(values, nmodes, s, edge)
+    def count_edge(values):
+        # where the levels must be counted again: none when the shift's inertia already proves
+        # the nmodes lowest and their multiplet complete, else just above the last level found
+        if np.sum((values > 0) & (values < s)) >= nmodes:
+            return edge_above_shift(values, nmodes, s, edge)
+        return edge(values)
+
+    def levels_below(inertia):
+        # Sylvester: with a stable base (negative = 0) the negative pivots of A - σB beyond
+        # the moments' (and the border's) count the levels Δp in (0, σ)
+        return inertia[0] - n_sigma - border - negative
+
+    # with levels below the shift, ask them all (ranked below it first, so that none is
+    # traded for one just above it), unless they are so many that solving about 0 is cheaper
+    cap = 4 * (nmodes + extra)
+
+    def below_first(inertia):
+        n = levels_below(inertia)
+        return n if 0 < n <= cap else None
 
     attempts = []
     while True:
@@ -494,34 +517,30 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
         try:
             res = generalized_eigen(A_, B_, nev, target=s, tol=tol, filter=lambda lam: p0 + lam > floor,
                                     prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
-                                    count_below={"gap": gap_edge, "lean": edge}.get(mode))
+                                    count_below=count_edge if mode in ("gap", "lean") else None,
+                                    below_first=below_first if lean and s > 0 else None)
         except SolverError as err:
             if mode != "gap":
                 raise
             attempts.append({"mode": mode, "shift": s, "nev": nev, "failed": str(err)})
             mode = "lean"   # the shift above the levels did not converge: the general way
             continue
-        # Sylvester: with a stable base (negative = 0) the negative pivots of A - σB beyond
-        # the moments' (and the border's) count the levels Δp in (0, σ)
-        below = res.shift_inertia[0] - n_sigma - border - negative if s > 0 else 0
+        below = levels_below(res.shift_inertia) if s > 0 else 0
         inside = np.sort(res.values[(res.values > 0) & (res.values < s)])
+        if lean and s > 0 and 0 < below <= cap:
+            nev = max(nev, below)        # what below_first asked
         attempt = {"mode": mode, "shift": s, "nev": nev, "iterations": int(res.iterations),
                    "nconv": int(res.nconv), "levels_below_shift": below, "found_below_shift": len(inside)}
         if res.edge_inertia is not None:
             s_edge, inertia_edge = res.edge_inertia
             attempt["edge"] = s_edge
-            attempt["levels_below_edge"] = inertia_edge[0] - n_sigma - border - negative
+            attempt["levels_below_edge"] = levels_below(inertia_edge)
             attempt["found_below_edge"] = int(np.sum((res.values > 0) & (res.values < s_edge)))
         attempts.append(attempt)
-        if mode == "gap":
-            if len(inside) == below >= nmodes and attempt.get("levels_below_edge", 0) == \
-                    attempt.get("found_below_edge", 0):
-                break
-            mode = "lean"  # the levels are not where the theory puts them: the general way
-        elif len(inside) < below and not (negative > 0 or shift <= 0):
+        if len(inside) < below and not (negative > 0 or shift <= 0):
             shift = 0.0   # levels were missed below the shift: solve about Δp = 0 (the slow, safe shift)
             mode = "margin"
-        elif mode == "lean" and attempt["found_below_edge"] < attempt["levels_below_edge"]:
+        elif mode != "margin" and attempt.get("found_below_edge", 0) < attempt.get("levels_below_edge", 0):
             mode = "margin"  # the last level's multiplet goes on past nmodes: ask the margin too
         else:
             break

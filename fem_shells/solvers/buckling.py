@@ -108,11 +108,22 @@ def eigen_options(prefix: str, options: dict | None):
             db.delValue(name)
 
 
+def _below_first_rank(target: float, filter):
+    """The ranking key of :func:`generalized_eigen`'s ``below_first``: (0, target - λ) for
+    the λ below the target that pass ``filter``, (1, λ - target) above it, (2, |λ - target|)
+    for the rest."""
+    def rank(lam):
+        if lam < target and (filter is None or filter(lam)):
+            return (0, target - lam)
+        return (1, lam - target) if lam >= target else (2, abs(lam - target))
+    return rank
+
+
 def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, ncv: int | None = None,
                       max_it: int = 500, problem_type: str = "gnhep", sort: str = "real",
                       filter=None, prefix: str | None = None, symmetric: bool = False,
                       max_backward_error: float = 1e-8, same_pattern: bool = False,
-                      count_below=None) -> EigenResult:
+                      count_below=None, below_first=None) -> EigenResult:
     """``nev`` eigenpairs of A x = λ B x nearest ``target`` (shift-and-invert, MUMPS).
 
     sort: "real" (ascending λ) or "distance" (ascending |λ - target|).
@@ -124,6 +135,11 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     an s the shift-and-invert matrix is then refactored in place as A - s·B (numeric LDLᵀ
     only, the symbolic analysis kept) and its inertia returned as ``edge_inertia`` =
     (s, inertia): by Sylvester it counts the λ below s, i.e. whether any was missed.
+    ``below_first``: with ``symmetric``, a callable (the inertia of A - target·B) -> n or
+    None, n the eigenvalues it counts below the target. For n > 0 the solve then asks
+    max(nev, n) pairs and ranks first the λ below the target that pass ``filter`` (nearest
+    first), then those above it (nearest first): all n are found, where the nearest-target
+    ranking would take the levels just above the target instead of the farthest below it.
     Raises SolverError when fewer than ``nev`` pairs converge (before ``filter``) or a
     backward error exceeds ``max_backward_error``.
     """
@@ -155,6 +171,15 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
         ksp = st.getKSP()
         if symmetric:
             inertia = tuple(int(v) for v in ksp.getPC().getFactorMatrix().getInertia())
+        n_below = below_first(inertia) if below_first is not None and symmetric else None
+        rank = None
+        if n_below:
+            nev = max(nev, n_below)
+            rank = _below_first_rank(target, filter)
+            # new dimensions and ranking keep the ST and its factorisation (no refactorisation)
+            eps.setDimensions(nev=nev, ncv=ncv if ncv and ncv > nev else max(2 * nev + 10, nev + 20))
+            eps.setWhichEigenpairs(SLEPc.EPS.Which.USER)
+            eps.setEigenvalueComparison(lambda a, b, *_: (rank(a.real) > rank(b.real)) - (rank(a.real) < rank(b.real)))
         eps.solve()
         nconv = eps.getConverged()
         its = eps.getIterationNumber()
@@ -177,7 +202,8 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
         # keep the nev nearest the target (SLEPc may return more, e.g. the "infinite"
         # eigenvalues of constrained rows when the space is exhausted); errors only for those
         vals = np.asarray(vals)
-        near = np.argsort(np.abs(vals - target), kind="stable")[:nev]
+        near = np.argsort(np.abs(vals - target), kind="stable")[:nev] if rank is None else \
+            np.array(sorted(range(len(vals)), key=lambda i: rank(vals[i]))[:nev], dtype=int)
         for i in sorted(set(range(len(vecs))) - set(near.tolist())):
             vecs[i].destroy()
         vals, imag, vecs = vals[near], np.asarray(imag)[near], [vecs[i] for i in near]
