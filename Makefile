@@ -69,6 +69,7 @@ benchmarks: setup
 	$(VPY) benchmarks/newton_iteration.py --sizes 0.15 0.08 --ranks 1 2 --path-sizes 0.15
 	$(VPY) benchmarks/mumps_orderings.py --size 0.08
 	$(VPY) benchmarks/eigensolve.py --gamma 1000 --size 0.15
+	$(VPY) benchmarks/eigensolve_defected.py --gamma 1000 --size 0.15 --core 0.1
 	$(VPY) benchmarks/path_factorisations.py --sizes 0.3 0.15
 	$(VPY) benchmarks/cycle_accuracy.py --jobs 2
 
