@@ -554,7 +554,9 @@ def _buckling(scene: Scene, model, petsc_options):
             result = buckling_onset(model, b["modes"], control=control, rtol=b["onset_rtol"],
                                     max_iterations=b["onset_iterations"], petsc_options=ksp_options)
         else:
-            result = linear_buckling(model, b["modes"], control=control, petsc_options=ksp_options)
+            shift = b["shift_ratio"] * model.params.critical_pressure - float(model.pressure.value) \
+                if b["shift_ratio"] else None      # Δp about the base state
+            result = linear_buckling(model, b["modes"], control=control, petsc_options=ksp_options, target=shift)
     if b["onset"] == "linearised" and len(result.levels) < b["modes"]:   # a path onset keeps its last multiplet
         raise SolverError(f"the eigensolver gave {len(result.levels)} buckling modes of the {b['modes']} asked "
                           "(too few converged pairs above the base pressure)",

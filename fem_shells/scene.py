@@ -130,6 +130,11 @@ SCHEMA: dict[str, list[Field]] = {
               choices=("linearised", "path")),
         Field("onset_rtol", NUMBER, 1e-4, "1", "'path' onset: stop when |Δp| ≤ onset_rtol · p", low=0.0),
         Field("onset_iterations", int, 12, "1", "'path' onset: at most this many re-linearisations", low=0),
+        Field("shift_ratio", NUMBER, 0.0, "1",
+              "'linearised' onset: shift of the eigen-solve as p/p_c, just above the levels wanted "
+              "(e.g. 1.015 × a neighbouring run's last level): its inertia counts the levels below it "
+              "and all are asked, one factorisation (0: automatic, 0.95 of the uniform sphere's lowest level)",
+              at_least=0.0),
     ],
     "analysis.path": [
         Field("ds", NUMBER, 0.05, "1", "first arc-length step, in the norm ds² = ⟨Δu,Δu⟩/(N_u R²) + (Δp/p_c)²",
@@ -341,6 +346,14 @@ def _check_consistency(scene: Scene, given: dict) -> None:
                              "under volume control give volume_ratio")
         if "pressure" in eq and "pressure_ratio" in eq:
             raise SceneError("analysis.equilibrium.pressure and pressure_ratio: give one of them")
+    if scene.asks("buckling") and scene["analysis.buckling"]["shift_ratio"] and \
+            scene["analysis.buckling"]["onset"] != "linearised":
+        raise SceneError("analysis.buckling.shift_ratio: only for onset = 'linearised'; the 'path' onset "
+                         "chooses its own shifts (remove shift_ratio or set onset = 'linearised')")
+    if scene.asks("buckling") and scene["analysis.buckling"]["shift_ratio"] and \
+            scene["shell"]["bending_model"] == "none":
+        raise SceneError("analysis.buckling.shift_ratio: is a ratio to p_c = 4 sqrt(κY)/R², which a pure "
+                         "membrane (shell.bending_model = 'none') has not; remove shift_ratio")
     if scene.asks("cycle") and load["control"] == "volume" and scene["analysis.cycle"]["p_max"]:
         raise SceneError("analysis.cycle.p_max: needs load.control = 'pressure'; a volume-controlled "
                          "cycle deflates to analysis.cycle.v_min")

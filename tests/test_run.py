@@ -4,6 +4,7 @@ Each run uses a coarse P2 sphere so that the file stays fast; the physics
 numbers behind these runs are asserted in the shell and buckling tests.
 """
 import json
+import math
 
 import pytest
 
@@ -138,6 +139,30 @@ modes = 11
     assert modes == sorted(modes, key=lambda m: m["pressure"])
     assert (out / "modes.xdmf").exists()
     assert results["computed"][-1] == "buckling" and "equilibrium" not in results
+
+
+def test_buckling_run_takes_the_shift_it_is_given(tmp_path):
+    """analysis.buckling.shift_ratio = 0.91 puts the shift between the l = 5 multiplet (0.89 p_c
+    by the theory, 0.7 % higher on this mesh) and the next level (6 % higher): the inertia of
+    its one factorisation counts the 11 levels below it and the one solve finds them all."""
+    text = """
+[shell]
+young = 1000.0
+fvk = 1000.0
+[mesh]
+size = 0.3
+[analysis.buckling]
+modes = 11
+shift_ratio = 0.91
+"""
+    out = tmp_path / "out"
+    assert main(["run", str(_scene(tmp_path, text)), "-o", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    pc = 4 * math.sqrt(1000.0 * 1.0)       # 4 sqrt(κY)/R², κ = Y R²/γ = 1
+    only, = results["buckling"]["eigensolves"]
+    assert only["shift"] == pytest.approx(0.91 * pc, rel=1e-12) and only["mode"] == "lean"
+    assert only["levels_below_shift"] == only["found_below_shift"] == only["nev"] == 11
+    assert [m["l"] for m in results["buckling"]["modes"]] == [5] * 11
 
 
 @pytest.mark.mpi

@@ -207,3 +207,17 @@ def test_volume_controlled_cycle_refuses_p_max():
         load_scene(None, ["load.control=volume", "analysis.cycle.p_max=1.0"])
     scene = load_scene(None, ["load.control=volume", "analysis.cycle.v_min=0.8"])
     assert scene["analysis.cycle"]["v_min"] == 0.8
+
+
+def test_buckling_shift_ratio_is_refused_where_it_cannot_apply():
+    """analysis.buckling.shift_ratio is a shift of the linearised eigen-solve as p/p_c: a path
+    onset (which chooses its own shifts), a pure membrane (no p_c) and a negative ratio are
+    refused by name."""
+    buckling = ["analysis.buckling.modes=5", "analysis.buckling.shift_ratio=0.9"]
+    with pytest.raises(SceneError, match=r"analysis\.buckling\.shift_ratio: only for onset = 'linearised'"):
+        load_scene(None, buckling + ["analysis.buckling.onset=path"])
+    with pytest.raises(SceneError, match=r"analysis\.buckling\.shift_ratio: is a ratio to p_c"):
+        load_scene(None, buckling + ["shell.bending_model=none"])
+    with pytest.raises(SceneError, match=r"analysis\.buckling\.shift_ratio: must be >= 0"):
+        load_scene(None, ["analysis.buckling.shift_ratio=-0.5"])
+    assert load_scene(None, buckling)["analysis.buckling"]["shift_ratio"] == 0.9
