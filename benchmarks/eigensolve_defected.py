@@ -40,16 +40,20 @@ from factorisation import factorisation_time  # noqa: E402
 
 def paired(K, solve, repeats):
     """``repeats`` pairs of one LDLᵀ factorisation of K timed and ``solve()`` right after it:
-    (median ratio, lowest, highest, median wall time [s], the last solve's result)."""
+    (median ratio, lowest, highest, median wall time [s], numeric LDLᵀ factorisations of the
+    last solve (PETSc's MatCholFctrNum count), the last solve's result)."""
+    numeric = PETSc.Log.Event("MatCholFctrNum")
     pairs = []
     for _ in range(repeats):
         unit = factorisation_time(K, "cholesky", repeats=1)
+        before = numeric.getPerfInfo()["count"]
         t = time.perf_counter()
         result = solve()
         dt = time.perf_counter() - t
-        pairs.append((dt / unit, dt))
-    ratios = [r for r, _ in pairs]
-    return float(np.median(ratios)), min(ratios), max(ratios), float(np.median([d for _, d in pairs])), result
+        pairs.append((dt / unit, dt, numeric.getPerfInfo()["count"] - before))
+    ratios = [r for r, _, _ in pairs]
+    return (float(np.median(ratios)), min(ratios), max(ratios), float(np.median([d for _, d, _ in pairs])),
+            pairs[-1][2], result)
 
 
 def main():
@@ -68,6 +72,7 @@ def main():
     ap.add_argument("--nmodes", type=int, default=7, help="levels wanted (default: the triplet and quadruplet)")
     ap.add_argument("--repeats", type=int, default=5, help="factorisation + eigen-solve pairs per row")
     args = ap.parse_args()
+    PETSc.Log.begin()                      # for the MatCholFctrNum count
 
     d = layout_disclinations("icosahedral")
     mesh = sphere_mesh(1.0, args.size, 2, refine_points=[x.position for x in d], core_size=args.core / 2,
@@ -101,26 +106,30 @@ def main():
         second = generalized_eigen(K, B, nmodes + extra, target=0.0, **common)
         return first, missed, second
 
-    def now():
-        return generalized_eigen(K, B, nmodes, target=shift, below_first=below_first, **common)
+    def counted(target):       # linear_buckling's solve about a shift: below_first and its edge count
+        def count_edge(values):
+            if np.sum((values > 0) & (values < target)) >= nmodes:
+                return ab.edge_above_shift(values, nmodes, target, edge)
+            return edge(values)
+        return generalized_eigen(K, B, nmodes, target=target, below_first=below_first, count_below=count_edge,
+                                 **common)
+
+    def found(res, target):
+        return f"{res.shift_inertia[0] - n_sigma} levels below it, {int(np.sum(res.values < target))} found"
 
     rows = []
-    ratio, lo, hi, dt, (first, missed, second) = paired(K, before, args.repeats)
+    ratio, lo, hi, dt, numeric, (first, missed, second) = paired(K, before, args.repeats)
     rows.append((f"before: nearest ranking about the automatic shift {shift / pc:.4f} p_c (nev {nmodes}, "
                  f"missed {missed} of the {first.shift_inertia[0] - n_sigma} below it), then about 0 with "
-                 f"the margin (nev {nmodes + extra})", dt, ratio, lo, hi, 3,
+                 f"the margin (nev {nmodes + extra})", dt, ratio, lo, hi, numeric,
                  second.values[:nmodes] / pc))
-    ratio, lo, hi, dt, res = paired(K, now, args.repeats)
-    n_below = res.shift_inertia[0] - n_sigma
-    found = int(np.sum(res.values < shift))
-    rows.append((f"**now: the automatic shift {shift / pc:.4f} p_c, its inertia counts {n_below} levels "
-                 f"below it, all asked and {found} found**", dt, ratio, lo, hi, 1, res.values[:nmodes] / pc))
+    ratio, lo, hi, dt, numeric, res = paired(K, lambda: counted(shift), args.repeats)
+    rows.append((f"**now: the automatic shift {shift / pc:.4f} p_c; its inertia counts {found(res, shift)}, "
+                 "all asked at once**", dt, ratio, lo, hi, numeric, res.values[:nmodes] / pc))
     hint = 1.015 * float(np.sort(res.values)[nmodes - 1])
-    ratio, lo, hi, dt, near = paired(
-        K, lambda: generalized_eigen(K, B, nmodes, target=hint, below_first=below_first, **common), args.repeats)
+    ratio, lo, hi, dt, numeric, near = paired(K, lambda: counted(hint), args.repeats)
     rows.append((f"a neighbour's shift, 1.015 × the {nmodes}th level = {hint / pc:.4f} p_c: "
-                 f"{near.shift_inertia[0] - n_sigma} below it, all found", dt, ratio, lo, hi, 1,
-                 near.values[:nmodes] / pc))
+                 f"{found(near, hint)}", dt, ratio, lo, hi, numeric, near.values[:nmodes] / pc))
     for row in rows:
         print(row[:6], flush=True)
 
@@ -145,7 +154,8 @@ def main():
              f"h = {args.size:g}, {K.getSize()[0]} dofs. The {nmodes} levels wanted are its lowest split "
              "multiplets; they lie near 0.5 p_c, far below the uniform sphere's lowest level "
              "(0.89 p_c at γ = 10³), and so below the automatic shift (0.95 of it).", "",
-             "| eigen-solve | wall [s] | factorisations (range) | numeric factorisations | lowest levels p/p_c |",
+             "| eigen-solve | wall [s] | factorisations (range) | numeric factorisations (measured) "
+             "| lowest levels p/p_c |",
              "|---|---|---|---|---|"]
     for label, dt, ratio, lo, hi, numeric, levels in rows:
         lines.append(f"| {label} | {dt:.2f} | {ratio:.1f} ({lo:.1f}–{hi:.1f}) | {numeric} | "

@@ -226,9 +226,9 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
         results.flush()
     if scene.asks("buckling"):
         with stage("buckling"), _timed(timings, "buckling"):
-            results["buckling"], modes = _buckling(scene, model, petsc_options)
+            results["buckling"], modes, shift_warnings = _buckling(scene, model, petsc_options)
         computed.append("buckling")
-        for text in mode_warnings(results["buckling"]["modes"]):
+        for text in shift_warnings + mode_warnings(results["buckling"]["modes"]):
             _warn(results, log, text)
         pc = derived["p_c_classical"]
         for level in _level_summary(results["buckling"]["modes"]):
@@ -538,7 +538,7 @@ def _buckling(scene: Scene, model, petsc_options):
     """Linear buckling about the current equilibrium; without [analysis.equilibrium] that is
     the p = 0 equilibrium (the rest state itself only for a stress-free rest curvature).
     ``onset = "path"``: re-linearised about the path until the level stops moving (the
-    model is put back at its base state after)."""
+    model is put back at its base state after). Returns (results, mode functions, warnings)."""
     from fem_shells.analyses.buckling import buckling_onset, linear_buckling
     from fem_shells.solvers.buckling import SLEPC_OPTION_PREFIXES, eigen_options
     from fem_shells.solvers.errors import SolverError
@@ -549,6 +549,7 @@ def _buckling(scene: Scene, model, petsc_options):
         solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=ksp_options)
 
     b, control = scene["analysis.buckling"], scene["load"]["control"]
+    warnings = []
     with eigen_options("fem_shells_buckling_", petsc_options):  # the prefix linear_buckling's EPS uses
         if b["onset"] == "path":
             result = buckling_onset(model, b["modes"], control=control, rtol=b["onset_rtol"],
@@ -556,6 +557,11 @@ def _buckling(scene: Scene, model, petsc_options):
         else:
             shift = b["shift_ratio"] * model.params.critical_pressure - float(model.pressure.value) \
                 if b["shift_ratio"] else None      # Δp about the base state
+            if shift is not None and shift <= 0:   # a volume-controlled base above it (known only now)
+                warnings.append(f"analysis.buckling.shift_ratio = {b['shift_ratio']:g} lies at or below the "
+                                f"base state's p/p_c = {float(model.pressure.value) / model.params.critical_pressure:.6g}; "
+                                "the automatic shift was used instead")
+                shift = None
             result = linear_buckling(model, b["modes"], control=control, petsc_options=ksp_options, target=shift)
     if b["onset"] == "linearised" and len(result.levels) < b["modes"]:   # a path onset keeps its last multiplet
         raise SolverError(f"the eigensolver gave {len(result.levels)} buckling modes of the {b['modes']} asked "
@@ -569,7 +575,7 @@ def _buckling(scene: Scene, model, petsc_options):
         first = solve["iterations"][0]
         out.update(base_pressure=first["pressure"], negative_count=first["negative_count"],
                    iterations=solve["iterations"], onset_rtol=solve["rtol"])
-    return out, result.mode_functions
+    return out, result.mode_functions, warnings
 
 
 def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: bool) -> None:

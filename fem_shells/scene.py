@@ -133,8 +133,8 @@ SCHEMA: dict[str, list[Field]] = {
         Field("shift_ratio", NUMBER, 0.0, "1",
               "'linearised' onset: shift of the eigen-solve as p/p_c, just above the levels wanted "
               "(e.g. 1.015 × a neighbouring run's last level): its inertia counts the levels below it "
-              "and all are asked, one factorisation (0: automatic, 0.95 of the uniform sphere's lowest level)",
-              at_least=0.0),
+              "and all are asked, one factorisation (0: automatic, docs/theory.md; at or below the base "
+              "state's p/p_c: refused)", at_least=0.0),
     ],
     "analysis.path": [
         Field("ds", NUMBER, 0.05, "1", "first arc-length step, in the norm ds² = ⟨Δu,Δu⟩/(N_u R²) + (Δp/p_c)²",
@@ -350,6 +350,16 @@ def _check_consistency(scene: Scene, given: dict) -> None:
             scene["analysis.buckling"]["onset"] != "linearised":
         raise SceneError("analysis.buckling.shift_ratio: only for onset = 'linearised'; the 'path' onset "
                          "chooses its own shifts (remove shift_ratio or set onset = 'linearised')")
+    shift_ratio = scene["analysis.buckling"]["shift_ratio"] if scene.asks("buckling") else 0.0
+    base_ratio = 0.0
+    if shift_ratio and scene.asks("equilibrium") and load["control"] == "pressure" and \
+            scene["shell"]["bending_model"] != "none":
+        eq_ = scene["analysis.equilibrium"]
+        base_ratio = eq_["pressure_ratio"] or eq_["pressure"] / scene.parameters().critical_pressure
+    if shift_ratio and shift_ratio <= base_ratio:
+        raise SceneError(f"analysis.buckling.shift_ratio: {shift_ratio:g} is not above the base state's "
+                         f"analysis.equilibrium.pressure_ratio {base_ratio:g}; the shift must lie above it, "
+                         "just above the levels wanted")
     if scene.asks("buckling") and scene["analysis.buckling"]["shift_ratio"] and \
             scene["shell"]["bending_model"] == "none":
         raise SceneError("analysis.buckling.shift_ratio: is a ratio to p_c = 4 sqrt(κY)/R², which a pure "

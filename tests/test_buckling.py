@@ -362,6 +362,13 @@ def test_levels_below_the_shift_of_a_defected_shell_take_one_solve():
     assert [m["pressure"] for m in res.levels] == pytest.approx([m["pressure"] for m in safe.levels], rel=1e-8)
     assert [(m["l"], m["multiplicity"]) for m in res.levels] == [(3, 3)] * 3 + [(4, 4)] * 4
     assert res.levels[-1]["pressure"] < 0.6 * par.critical_pressure < only["shift"]
+    # a shift at 2 p_c lies above more levels than are worth asking (4 (nmodes + extra) = 80,
+    # extra = 2 γ^{1/4} + 3 = 15): the count before the solve sends it about Δp = 0 at once
+    capped = linear_buckling(model, 5, target=2.0 * par.critical_pressure)
+    skipped, margin = capped.solve["eigensolves"]
+    assert skipped["levels_below_shift"] > 4 * (5 + 15) and "skipped" in skipped
+    assert "iterations" not in skipped and margin["mode"] == "margin" and margin["shift"] == 0.0
+    assert [m["pressure"] for m in capped.levels] == pytest.approx([m["pressure"] for m in res.levels], rel=1e-8)
 
 
 def test_base_state_negative_count():

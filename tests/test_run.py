@@ -141,27 +141,36 @@ modes = 11
     assert results["computed"][-1] == "buckling" and "equilibrium" not in results
 
 
-def test_buckling_run_takes_the_shift_it_is_given(tmp_path):
-    """analysis.buckling.shift_ratio = 0.91 puts the shift between the l = 5 multiplet (0.89 p_c
-    by the theory, 0.7 % higher on this mesh) and the next level (6 % higher): the inertia of
-    its one factorisation counts the 11 levels below it and the one solve finds them all."""
-    text = """
+@pytest.mark.parametrize("base_ratio, shift_ratio", [(0.0, 0.91), (0.3, 0.935)])
+def test_buckling_run_takes_the_shift_it_is_given(tmp_path, base_ratio, shift_ratio):
+    """analysis.buckling.shift_ratio puts the shift between the l = 5 multiplet and the next
+    level, about the rest state and about the uniform state at 0.3 p_c: by the theory about
+    those states (theory.buckling_levels) l = 5 lies at 0.889 and 0.908 p_c, the next level 6 %
+    higher, and this mesh puts the levels 0.7 % above the theory's. With 7 modes asked, the
+    inertia of the shift's one factorisation counts the 11 levels below it, the one solve asks
+    and finds them all, and nothing is refactored (no edge count)."""
+    text = f"""
 [shell]
 young = 1000.0
 fvk = 1000.0
 [mesh]
 size = 0.3
+[analysis.equilibrium]
+pressure_ratio = {base_ratio}
+steps = 2
 [analysis.buckling]
-modes = 11
-shift_ratio = 0.91
+modes = 7
+shift_ratio = {shift_ratio}
 """
     out = tmp_path / "out"
     assert main(["run", str(_scene(tmp_path, text)), "-o", str(out)]) == 0
     results = json.loads((out / "results.json").read_text())
     pc = 4 * math.sqrt(1000.0 * 1.0)       # 4 sqrt(κY)/R², κ = Y R²/γ = 1
+    assert results["buckling"]["base_pressure"] == pytest.approx(base_ratio * pc, rel=1e-12)
     only, = results["buckling"]["eigensolves"]
-    assert only["shift"] == pytest.approx(0.91 * pc, rel=1e-12) and only["mode"] == "lean"
+    assert only["shift"] == pytest.approx((shift_ratio - base_ratio) * pc, rel=1e-12) and only["mode"] == "lean"
     assert only["levels_below_shift"] == only["found_below_shift"] == only["nev"] == 11
+    assert "edge" not in only
     assert [m["l"] for m in results["buckling"]["modes"]] == [5] * 11
 
 

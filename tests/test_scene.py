@@ -211,8 +211,8 @@ def test_volume_controlled_cycle_refuses_p_max():
 
 def test_buckling_shift_ratio_is_refused_where_it_cannot_apply():
     """analysis.buckling.shift_ratio is a shift of the linearised eigen-solve as p/p_c: a path
-    onset (which chooses its own shifts), a pure membrane (no p_c) and a negative ratio are
-    refused by name."""
+    onset (which chooses its own shifts), a pure membrane (no p_c), a negative ratio and one
+    not above the base state's pressure are refused by name."""
     buckling = ["analysis.buckling.modes=5", "analysis.buckling.shift_ratio=0.9"]
     with pytest.raises(SceneError, match=r"analysis\.buckling\.shift_ratio: only for onset = 'linearised'"):
         load_scene(None, buckling + ["analysis.buckling.onset=path"])
@@ -220,4 +220,6 @@ def test_buckling_shift_ratio_is_refused_where_it_cannot_apply():
         load_scene(None, buckling + ["shell.bending_model=none"])
     with pytest.raises(SceneError, match=r"analysis\.buckling\.shift_ratio: must be >= 0"):
         load_scene(None, ["analysis.buckling.shift_ratio=-0.5"])
+    with pytest.raises(SceneError, match=r"analysis\.buckling\.shift_ratio: 0\.9 is not above the base"):
+        load_scene(None, buckling + ["analysis.equilibrium.pressure_ratio=0.95"])
     assert load_scene(None, buckling)["analysis.buckling"]["shift_ratio"] == 0.9

@@ -295,12 +295,20 @@ def _moment_dofs(model) -> int:
     return n - Vu.dofmap.index_map.size_global * Vu.dofmap.index_map_bs if model.has_bending else 0
 
 
+class _TooManyBelow(Exception):
+    """Raised from the count before the solve: more levels below the shift than are worth asking."""
+
+    def __init__(self, count: int):
+        super().__init__(count)
+        self.count = count
+
+
 def _automatic_shift(model, p0, negative):
     """Shift Δp of the shift-and-invert: 0.95 (p_1 - p0), p_1 the lowest level of the exact
     theory of the uniform sphere about p0 (:func:`theory.buckling_levels`; p_c = 4 sqrt(κY)/R²
     if it has none), when the base state is stable and below it; else 0. Near the lowest
     levels Krylov–Schur converges in a few restarts; the shift's inertia counts the levels
-    below it (a defected or buckled shell's lie lower) and :func:`linear_buckling` asks them."""
+    below it (a defected or loaded shell's may lie lower) and :func:`linear_buckling` asks them."""
     par = model.params
     pc = par.critical_pressure
     if negative > 0 or not pc or not math.isfinite(pc):
@@ -420,8 +428,10 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     which the shift-and-invert factorises anyway, counts the n levels below the shift σ.
     When n > 0 (a defected or loaded shell whose levels lie below the uniform sphere's) the
     solve asks max(nmodes, n) pairs ranked below σ first (``generalized_eigen``'s
-    ``below_first``): it finds all n, so they are complete with no other factorisation.
-    When n = 0 it asks ``nmodes`` pairs, then counts by the inertia of A - s·B (the same
+    ``below_first``); when it finds all n they are complete, and if n ≥ nmodes and the
+    nmodes-th level's multiplet ends below σ no other factorisation is needed.
+    Otherwise (n < nmodes, n = 0 included, or that multiplet reaching past σ) it counts
+    again by the inertia of A - s·B (the same
     factorisation, refactored numerically) the levels below s = Δp_last + multiplet_tol
     |p_last|: if more lie there than were found, the last multiplet goes on, and
     the solve is repeated with ``extra`` more eigenpairs (2·γ^{1/4} + 3, the size
@@ -430,8 +440,8 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     (:func:`_is_uniform_sphere`, pressure control) is solved about a shift just above
     the theory's lowest multiplets instead (:func:`_gap_shift`), the same way, so no
     refactorisation is needed unless the mesh moves the last level's edge past the shift.
-    More than 4 (nmodes + extra) levels below the shift, or levels missed below it, send
-    the solve about Δp = 0 with the margin.
+    More than 4 (nmodes + extra) levels below the shift (known from the inertia before any
+    solve), or levels missed below it, send the solve about Δp = 0 with the margin.
     ``result.solve["eigensolves"]`` records each solve: its mode ("gap", "lean",
     "margin"), shift, nev and the counts.
 
@@ -509,7 +519,9 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
 
     def below_first(inertia):
         n = levels_below(inertia)
-        return n if 0 < n <= cap else None
+        if n > cap:
+            raise _TooManyBelow(n)   # known before the solve: go about 0 without solving here
+        return n if n > 0 else None
 
     attempts = []
     while True:
@@ -519,6 +531,11 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
                                     prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
                                     count_below=count_edge if mode in ("gap", "lean") else None,
                                     below_first=below_first if lean and s > 0 else None)
+        except _TooManyBelow as many:
+            attempts.append({"mode": mode, "shift": s, "nev": nev, "levels_below_shift": many.count,
+                             "skipped": f"{many.count} levels below the shift, more than {cap}"})
+            shift, mode = 0.0, "margin"   # solve about Δp = 0 (the slow, safe shift)
+            continue
         except SolverError as err:
             if mode != "gap":
                 raise
@@ -527,7 +544,7 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
             continue
         below = levels_below(res.shift_inertia) if s > 0 else 0
         inside = np.sort(res.values[(res.values > 0) & (res.values < s)])
-        if lean and s > 0 and 0 < below <= cap:
+        if lean and s > 0 and below > 0:
             nev = max(nev, below)        # what below_first asked
         attempt = {"mode": mode, "shift": s, "nev": nev, "iterations": int(res.iterations),
                    "nconv": int(res.nconv), "levels_below_shift": below, "found_below_shift": len(inside)}
@@ -540,7 +557,7 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
         if len(inside) < below and not (negative > 0 or shift <= 0):
             shift = 0.0   # levels were missed below the shift: solve about Δp = 0 (the slow, safe shift)
             mode = "margin"
-        elif mode != "margin" and attempt.get("found_below_edge", 0) < attempt.get("levels_below_edge", 0):
+        elif attempt.get("found_below_edge", 0) < attempt.get("levels_below_edge", 0):
             mode = "margin"  # the last level's multiplet goes on past nmodes: ask the margin too
         else:
             break

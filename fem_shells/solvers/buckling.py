@@ -109,13 +109,13 @@ def eigen_options(prefix: str, options: dict | None):
 
 
 def _below_first_rank(target: float, filter):
-    """The ranking key of :func:`generalized_eigen`'s ``below_first``: (0, target - λ) for
-    the λ below the target that pass ``filter``, (1, λ - target) above it, (2, |λ - target|)
+    """The ranking key of :func:`generalized_eigen`'s ``below_first``, for the λ that pass
+    ``filter``: (0, target - λ) below the target, (1, λ - target) above it; (2, |λ - target|)
     for the rest."""
     def rank(lam):
-        if lam < target and (filter is None or filter(lam)):
-            return (0, target - lam)
-        return (1, lam - target) if lam >= target else (2, abs(lam - target))
+        if filter is not None and not filter(lam):
+            return (2, abs(lam - target))
+        return (0, target - lam) if lam < target else (1, lam - target)
     return rank
 
 
@@ -138,8 +138,9 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     ``below_first``: with ``symmetric``, a callable (the inertia of A - target·B) -> n or
     None, n the eigenvalues it counts below the target. For n > 0 the solve then asks
     max(nev, n) pairs and ranks first the λ below the target that pass ``filter`` (nearest
-    first), then those above it (nearest first): all n are found, where the nearest-target
-    ranking would take the levels just above the target instead of the farthest below it.
+    first), then those above it (nearest first): all n are asked, where the nearest-target
+    ranking would take the levels just above the target instead of the farthest below it
+    (whether all converged is the caller's count to compare).
     Raises SolverError when fewer than ``nev`` pairs converge (before ``filter``) or a
     backward error exceeds ``max_backward_error``.
     """
@@ -176,8 +177,10 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
         if n_below:
             nev = max(nev, n_below)
             rank = _below_first_rank(target, filter)
-            # new dimensions and ranking keep the ST and its factorisation (no refactorisation)
-            eps.setDimensions(nev=nev, ncv=ncv if ncv and ncv > nev else max(2 * nev + 10, nev + 20))
+            # new dimensions and ranking keep the ST and its factorisation (no refactorisation);
+            # a subspace the options made larger stays
+            ncv_set = eps.getDimensions()[1]
+            eps.setDimensions(nev=nev, ncv=max(ncv_set, 2 * nev + 10, nev + 20))
             eps.setWhichEigenpairs(SLEPc.EPS.Which.USER)
             eps.setEigenvalueComparison(lambda a, b, *_: (rank(a.real) > rank(b.real)) - (rank(a.real) < rank(b.real)))
         eps.solve()
