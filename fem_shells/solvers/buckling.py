@@ -179,8 +179,9 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
             rank = _below_first_rank(target, filter)
             # new dimensions and ranking keep the ST and its factorisation (no refactorisation);
             # a subspace the options made larger stays
-            ncv_set = eps.getDimensions()[1]
-            eps.setDimensions(nev=nev, ncv=max(ncv_set, 2 * nev + 10, nev + 20))
+            # (mpd given too: SLEPc 3.25 keeps the old one, which may no longer cover ncv)
+            ncv_new = max(eps.getDimensions()[1], 2 * nev + 10, nev + 20)
+            eps.setDimensions(nev=nev, ncv=ncv_new, mpd=ncv_new)
             eps.setWhichEigenpairs(SLEPc.EPS.Which.USER)
             eps.setEigenvalueComparison(lambda a, b, *_: (rank(a.real) > rank(b.real)) - (rank(a.real) < rank(b.real)))
         eps.solve()
