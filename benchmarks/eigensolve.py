@@ -42,12 +42,27 @@ from docs_section import write_section  # noqa: E402  (benchmarks/ is the script
 from factorisation import factorisation_time  # noqa: E402
 
 
+def buckling_pencil(model):
+    """(K, B) of the model's equilibrium, as ``linear_buckling`` forms them: the tangent K and
+    B = -dK/dp along the path (z = dw/dp by an LDLᵀ solve, the central difference of ε·max|z| = 1e-5 R)."""
+    from fem_shells.analyses import buckling as ab
+    from fem_shells.solvers.buckling import ldlt_solve
+
+    K = model.assemble_jacobian()
+    rhs = model.assemble_dvolume()
+    rhs.scale(-1.0)
+    z = dolfinx.fem.Function(model.space)
+    ldlt_solve(K, rhs, compat.petsc_vec(z))
+    B, _ = ab._dK_dp_central_difference(model, z, 1e-5)
+    return K, B
+
+
 def main():
     from fem_shells.analyses import buckling as ab
     from fem_shells.mesh import sphere_mesh
     from fem_shells.physics import theory
     from fem_shells.physics.shell import ShellModel, ShellParameters
-    from fem_shells.solvers.buckling import generalized_eigen, ldlt_solve
+    from fem_shells.solvers.buckling import generalized_eigen
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--gamma", type=float, default=1e3)
@@ -60,12 +75,7 @@ def main():
     (p_th, l, mult), = theory.buckling_levels(par.young, par.poisson, par.bending, 1.0, nlevels=1)
     nev = mult + 2 * int(round(args.gamma ** 0.25)) + 3
 
-    K = model.assemble_jacobian()
-    rhs = model.assemble_dvolume()
-    rhs.scale(-1.0)
-    z = dolfinx.fem.Function(model.space)
-    ldlt_solve(K, rhs, compat.petsc_vec(z))
-    B, dg = ab._dK_dp_central_difference(model, z, 1e-5)
+    K, B = buckling_pencil(model)
     t_lu, t_ldlt = factorisation_time(K, "lu"), factorisation_time(K, "cholesky")
 
     old_shift = 0.85 * pc    # the automatic shift of 2026-12-16/17, kept for the history rows

@@ -30,11 +30,9 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-import dolfinx
-from fem_shells import compat
-
 ROOT = Path(__file__).resolve().parents[1]
 from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
+from eigensolve import buckling_pencil  # noqa: E402
 from factorisation import factorisation_time  # noqa: E402
 
 
@@ -63,7 +61,7 @@ def main():
     from fem_shells.mesh import sphere_mesh
     from fem_shells.physics.defects import layout_disclinations
     from fem_shells.physics.shell import ShellModel, ShellParameters
-    from fem_shells.solvers.buckling import generalized_eigen, ldlt_solve
+    from fem_shells.solvers.buckling import generalized_eigen
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--gamma", type=float, default=1e3)
@@ -82,12 +80,7 @@ def main():
     ramp_rest_metric(model, d, steps=4, branch="outward")
     pc = par.critical_pressure
 
-    K = model.assemble_jacobian()
-    rhs = model.assemble_dvolume()
-    rhs.scale(-1.0)
-    z = dolfinx.fem.Function(model.space)
-    ldlt_solve(K, rhs, compat.petsc_vec(z))
-    B, _ = ab._dK_dp_central_difference(model, z, 1e-5)
+    K, B = buckling_pencil(model)
     n_sigma = ab._moment_dofs(model)
     nmodes = args.nmodes
     extra = 2 * int(round(args.gamma ** 0.25)) + 3
@@ -107,12 +100,8 @@ def main():
         return first, missed, second
 
     def counted(target):       # linear_buckling's solve about a shift: below_first and its edge count
-        def count_edge(values):
-            if np.sum((values > 0) & (values < target)) >= nmodes:
-                return ab.edge_above_shift(values, nmodes, target, edge)
-            return edge(values)
-        return generalized_eigen(K, B, nmodes, target=target, below_first=below_first, count_below=count_edge,
-                                 **common)
+        return generalized_eigen(K, B, nmodes, target=target, below_first=below_first,
+                                 count_below=lambda values: ab.recount_edge(values, nmodes, target, edge), **common)
 
     def found(res, target):
         return f"{res.shift_inertia[0] - n_sigma} levels below it, {int(np.sum(res.values < target))} found"

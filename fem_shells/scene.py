@@ -346,24 +346,21 @@ def _check_consistency(scene: Scene, given: dict) -> None:
                              "under volume control give volume_ratio")
         if "pressure" in eq and "pressure_ratio" in eq:
             raise SceneError("analysis.equilibrium.pressure and pressure_ratio: give one of them")
-    if scene.asks("buckling") and scene["analysis.buckling"]["shift_ratio"] and \
-            scene["analysis.buckling"]["onset"] != "linearised":
-        raise SceneError("analysis.buckling.shift_ratio: only for onset = 'linearised'; the 'path' onset "
-                         "chooses its own shifts (remove shift_ratio or set onset = 'linearised')")
     shift_ratio = scene["analysis.buckling"]["shift_ratio"] if scene.asks("buckling") else 0.0
-    base_ratio = 0.0
-    if shift_ratio and scene.asks("equilibrium") and load["control"] == "pressure" and \
-            scene["shell"]["bending_model"] != "none":
-        eq_ = scene["analysis.equilibrium"]
-        base_ratio = eq_["pressure_ratio"] or eq_["pressure"] / scene.parameters().critical_pressure
-    if shift_ratio and shift_ratio <= base_ratio:
-        raise SceneError(f"analysis.buckling.shift_ratio: {shift_ratio:g} is not above the base state's "
-                         f"analysis.equilibrium.pressure_ratio {base_ratio:g}; the shift must lie above it, "
-                         "just above the levels wanted")
-    if scene.asks("buckling") and scene["analysis.buckling"]["shift_ratio"] and \
-            scene["shell"]["bending_model"] == "none":
-        raise SceneError("analysis.buckling.shift_ratio: is a ratio to p_c = 4 sqrt(κY)/R², which a pure "
-                         "membrane (shell.bending_model = 'none') has not; remove shift_ratio")
+    if shift_ratio:
+        if scene["analysis.buckling"]["onset"] != "linearised":
+            raise SceneError("analysis.buckling.shift_ratio: only for onset = 'linearised'; the 'path' onset "
+                             "chooses its own shifts (remove shift_ratio or set onset = 'linearised')")
+        if shell["bending_model"] == "none":
+            raise SceneError("analysis.buckling.shift_ratio: is a ratio to p_c = 4 sqrt(κY)/R², which a pure "
+                             "membrane (shell.bending_model = 'none') has not; remove shift_ratio")
+        if scene.asks("equilibrium") and load["control"] == "pressure":
+            base = scene["analysis.equilibrium"]
+            base_ratio = base["pressure_ratio"] or base["pressure"] / scene.parameters().critical_pressure
+            if shift_ratio <= base_ratio:
+                raise SceneError(f"analysis.buckling.shift_ratio: {shift_ratio:g} is not above the base state's "
+                                 f"p/p_c = {base_ratio:g} (analysis.equilibrium); the shift must lie above it, "
+                                 "just above the levels wanted")
     if scene.asks("cycle") and load["control"] == "volume" and scene["analysis.cycle"]["p_max"]:
         raise SceneError("analysis.cycle.p_max: needs load.control = 'pressure'; a volume-controlled "
                          "cycle deflates to analysis.cycle.v_min")

@@ -287,12 +287,8 @@ def test_the_automatic_shift_lies_below_the_lowest_level_at_small_gamma():
     assert [m["l"] for m in res.levels] == [2] * 5
 
 
-def test_generalized_eigen_reports_too_few_converged_pairs_and_the_inertia():
-    """Too few converged pairs raise SolverError naming the count; with symmetric=True the
-    LDLᵀ inertia of A - σB counts the eigenvalues below the shift (B = I: those < σ)."""
-    from fem_shells.solvers.errors import SolverError
-
-    n = 200
+def _diagonal_pencil(n: int = 200):
+    """(A, B, a): A = diag(a) with n unevenly spaced a from 1 (n = 200: up to 3.5), B = I, so the λ are a."""
     A = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
     B = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
     a = 1.0 + np.arange(n) * 0.01 * (1 + 0.3 * np.sin(np.arange(n)))
@@ -300,6 +296,15 @@ def test_generalized_eigen_reports_too_few_converged_pairs_and_the_inertia():
         A[i, i] = a[i]
         B[i, i] = 1.0
     A.assemble(); B.assemble()
+    return A, B, a
+
+
+def test_generalized_eigen_reports_too_few_converged_pairs_and_the_inertia():
+    """Too few converged pairs raise SolverError naming the count; with symmetric=True the
+    LDLᵀ inertia of A - σB counts the eigenvalues below the shift (B = I: those < σ)."""
+    from fem_shells.solvers.errors import SolverError
+
+    A, B, a = _diagonal_pencil()
     with pytest.raises(SolverError, match=r"of 40 eigenpairs converged"):
         generalized_eigen(A, B, 40, target=0.0, ncv=41, max_it=1)
     res = generalized_eigen(A, B, 5, target=1.1, symmetric=True, same_pattern=True,
@@ -318,14 +323,7 @@ def test_below_first_asks_every_eigenvalue_the_shift_counts_below_it():
     """With ``below_first`` the solve asks as many pairs as the inertia counts below the shift
     and ranks those first: all of them come out, the farthest below included, where the
     nearest-shift ranking takes the ones just above instead (B = I: the λ are A's diagonal)."""
-    n = 200
-    A = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
-    B = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
-    a = 1.0 + np.arange(n) * 0.01 * (1 + 0.3 * np.sin(np.arange(n)))
-    for i in range(n):
-        A[i, i] = a[i]
-        B[i, i] = 1.0
-    A.assemble(); B.assemble()
+    A, B, a = _diagonal_pencil()
     target = 1.1
     below = np.sort(a[a < target])
     assert len(below) > 3 and np.min(a[a > target]) - target < target - below[0]

@@ -379,6 +379,16 @@ def edge_above_shift(values, nmodes: int, shift: float, edge):
     return None if k + 1 < len(inside) or edge(inside[:k + 1]) <= shift else edge(inside[:k + 1])
 
 
+def recount_edge(values, nmodes: int, shift: float, edge):
+    """Where the ascending ``values`` (Δp) found about ``shift`` must be counted again by a
+    refactorisation: None when the shift's own inertia already proves the ``nmodes`` lowest and
+    their multiplet complete (:func:`edge_above_shift`), else ``edge`` just above the last one
+    found (fewer than ``nmodes`` lie below the shift)."""
+    if np.sum((values > 0) & (values < shift)) >= nmodes:
+        return edge_above_shift(values, nmodes, shift, edge)
+    return edge(values)
+
+
 def multiplet_edge(values, p0: float, multiplet_tol: float) -> float:
     """Δp just above the last of the ascending ``values`` (Δp above p0): the last level plus
     ``multiplet_tol`` of its pressure, where a level of the same multiplet could still lie."""
@@ -502,11 +512,7 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
         return multiplet_edge(values, p0, multiplet_tol)
 
     def count_edge(values):
-        # where the levels must be counted again: none when the shift's inertia already proves
-        # the nmodes lowest and their multiplet complete, else just above the last level found
-        if np.sum((values > 0) & (values < s)) >= nmodes:
-            return edge_above_shift(values, nmodes, s, edge)
-        return edge(values)
+        return recount_edge(values, nmodes, s, edge)
 
     def levels_below(inertia):
         # Sylvester: with a stable base (negative = 0) the negative pivots of A - σB beyond
