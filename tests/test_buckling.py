@@ -324,7 +324,7 @@ def test_below_first_asks_every_eigenvalue_the_shift_counts_below_it():
     and ranks those first: all of them come out, the farthest below included, where the
     nearest-shift ranking takes the ones just above instead (B = I: the λ are A's diagonal)."""
     A, B, a = _diagonal_pencil()
-    target = 1.1
+    target = np.float64(1.1)   # a NumPy scalar, as a caller computes one, ranks as a float does
     below = np.sort(a[a < target])
     assert len(below) > 3 and np.min(a[a > target]) - target < target - below[0]
     nearest = generalized_eigen(A, B, len(below), target=target, symmetric=True, same_pattern=True)
@@ -335,13 +335,9 @@ def test_below_first_asks_every_eigenvalue_the_shift_counts_below_it():
     A.destroy(); B.destroy()
 
 
-def test_levels_below_the_shift_of_a_defected_shell_take_one_solve():
-    """An icosahedral shell (12 disclinations, core a = 0.15, γ = 10³, flat rest curvature):
-    its levels lie near 0.5 p_c, far below the automatic shift (0.95 of the uniform sphere's
-    lowest level). The inertia of the shift's factorisation counts them, one solve asks them
-    all and finds every one, with no refactorisation; the levels are those of the slow, safe
-    solve about Δp = 0 with the margin. By icosahedral symmetry the lowest come as a triplet
-    (l = 3: T2u) and a quadruplet (l = 4: Gg), dimensions of irreducible representations of I_h."""
+def _icosahedral_shell():
+    """(parameters, model) of an icosahedral shell at rest: 12 disclinations of charge +1,
+    core a = 0.15, γ = 10³, flat rest curvature, h = 0.3."""
     from fem_shells.analyses import metric as am
     from fem_shells.analyses.defects import ramp_rest_metric
     from fem_shells.physics.defects import layout_disclinations
@@ -351,6 +347,17 @@ def test_levels_below_the_shift_of_a_defected_shell_take_one_solve():
     par = ShellParameters.from_gamma(1e3, rest_curvature="flat")
     model = ShellModel(mesh, par, omega=am.rest_conformal_factor(mesh, d, 0.15, 1.0, "fem"))
     ramp_rest_metric(model, d, steps=2, branch="outward")
+    return par, model
+
+
+def test_levels_below_the_shift_of_a_defected_shell_take_one_solve():
+    """An icosahedral shell (12 disclinations, core a = 0.15, γ = 10³, flat rest curvature):
+    its levels lie near 0.5 p_c, far below the automatic shift (0.95 of the uniform sphere's
+    lowest level). The inertia of the shift's factorisation counts them, one solve asks them
+    all and finds every one, with no refactorisation; the levels are those of the slow, safe
+    solve about Δp = 0 with the margin. By icosahedral symmetry the lowest come as a triplet
+    (l = 3: T2u) and a quadruplet (l = 4: Gg), dimensions of irreducible representations of I_h."""
+    par, model = _icosahedral_shell()
     res = linear_buckling(model, 5)
     only, = res.solve["eigensolves"]
     assert only["mode"] == "lean" and only["levels_below_shift"] > 5
@@ -367,6 +374,25 @@ def test_levels_below_the_shift_of_a_defected_shell_take_one_solve():
     assert skipped["levels_below_shift"] > 4 * (5 + 15) and "skipped" in skipped
     assert "iterations" not in skipped and margin["mode"] == "margin" and margin["shift"] == 0.0
     assert [m["pressure"] for m in capped.levels] == pytest.approx([m["pressure"] for m in res.levels], rel=1e-8)
+
+
+def test_levels_below_a_shift_that_do_not_converge_send_the_solve_about_zero():
+    """The icosahedral shell of the test above with a shift at 1.3 p_c: some 50 levels lie below
+    it (fewer than the cap of 80), the lowest of them far from the shift amid the dense band near
+    p_c, and Krylov–Schur does not converge them all within ``BELOW_FIRST_RESTARTS``. The failed
+    solve is recorded and the levels come from the solve about Δp = 0, equal to those of the
+    automatic shift."""
+    from fem_shells.analyses import buckling as ab
+
+    par, model = _icosahedral_shell()
+    far = linear_buckling(model, 5, target=1.3 * par.critical_pressure)
+    failed, margin = far.solve["eigensolves"]
+    assert failed["mode"] == "lean" and 4 * (5 + 15) >= failed["levels_below_shift"] > 5 + 15
+    assert f"after {ab.BELOW_FIRST_RESTARTS} iterations" in failed["failed"]
+    assert margin["mode"] == "margin" and margin["shift"] == 0.0
+    near = linear_buckling(model, 5)
+    assert [m["pressure"] for m in far.levels] == pytest.approx([m["pressure"] for m in near.levels], rel=1e-8)
+    assert [(m["l"], m["multiplicity"]) for m in far.levels] == [(3, 3)] * 3 + [(4, 4)] * 4
 
 
 def test_base_state_negative_count():

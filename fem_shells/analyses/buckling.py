@@ -295,6 +295,11 @@ def _moment_dofs(model) -> int:
     return n - Vu.dofmap.index_map.size_global * Vu.dofmap.index_map_bs if model.has_bending else 0
 
 
+#: restarts allowed to a solve that asks the levels counted below its shift (Krylov–Schur
+#: converges them in 2–3 when they are its extremes; past this it goes about Δp = 0)
+BELOW_FIRST_RESTARTS = 10
+
+
 class _TooManyBelow(Exception):
     """Raised from the count before the solve: more levels below the shift than are worth asking."""
 
@@ -451,7 +456,8 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     the theory's lowest multiplets instead (:func:`_gap_shift`), the same way, so no
     refactorisation is needed unless the mesh moves the last level's edge past the shift.
     More than 4 (nmodes + extra) levels below the shift (known from the inertia before any
-    solve), or levels missed below it, send the solve about Δp = 0 with the margin.
+    solve), levels missed below it, or a solve that asks them and does not converge within
+    ``BELOW_FIRST_RESTARTS``, send the solve about Δp = 0 with the margin.
     ``result.solve["eigensolves"]`` records each solve: its mode ("gap", "lean",
     "margin"), shift, nev and the counts.
 
@@ -522,9 +528,10 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     # with levels below the shift, ask them all (ranked below it first, so that none is
     # traded for one just above it), unless they are so many that solving about 0 is cheaper
     cap = 4 * (nmodes + extra)
+    counted = {}
 
     def below_first(inertia):
-        n = levels_below(inertia)
+        n = counted["below"] = levels_below(inertia)
         if n > cap:
             raise _TooManyBelow(n)   # known before the solve: go about 0 without solving here
         return n if n > 0 else None
@@ -532,17 +539,26 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     attempts = []
     while True:
         s, nev = gap if mode == "gap" else (shift, nmodes if mode == "lean" else nmodes + extra)
+        counted.clear()
         try:
             res = generalized_eigen(A_, B_, nev, target=s, tol=tol, filter=lambda lam: p0 + lam > floor,
                                     prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
                                     count_below=count_edge if mode in ("gap", "lean") else None,
-                                    below_first=below_first if lean and s > 0 else None)
+                                    below_first=below_first if lean and s > 0 else None,
+                                    max_it_below=BELOW_FIRST_RESTARTS)
         except _TooManyBelow as many:
             attempts.append({"mode": mode, "shift": s, "nev": nev, "levels_below_shift": many.count,
                              "skipped": f"{many.count} levels below the shift, more than {cap}"})
             shift, mode = 0.0, "margin"   # solve about Δp = 0 (the slow, safe shift)
             continue
         except SolverError as err:
+            if mode == "lean" and counted.get("below", 0) > 0:
+                # the levels counted below the shift did not all converge (a shift far above
+                # them, amid a dense band): solve about Δp = 0 instead of failing
+                attempts.append({"mode": mode, "shift": s, "nev": max(nev, counted["below"]),
+                                 "levels_below_shift": counted["below"], "failed": str(err)})
+                shift, mode = 0.0, "margin"
+                continue
             if mode != "gap":
                 raise
             attempts.append({"mode": mode, "shift": s, "nev": nev, "failed": str(err)})

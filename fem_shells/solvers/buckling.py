@@ -123,7 +123,7 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
                       max_it: int = 500, problem_type: str = "gnhep", sort: str = "real",
                       filter=None, prefix: str | None = None, symmetric: bool = False,
                       max_backward_error: float = 1e-8, same_pattern: bool = False,
-                      count_below=None, below_first=None) -> EigenResult:
+                      count_below=None, below_first=None, max_it_below: int | None = None) -> EigenResult:
     """``nev`` eigenpairs of A x = λ B x nearest ``target`` (shift-and-invert, MUMPS).
 
     sort: "real" (ascending λ) or "distance" (ascending |λ - target|).
@@ -140,11 +140,14 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     max(nev, n) pairs and ranks first the λ below the target that pass ``filter`` (nearest
     first), then those above it (nearest first): all n are asked, where the nearest-target
     ranking would take the levels just above the target instead of the farthest below it
-    (whether all converged is the caller's count to compare).
+    (whether all converged is the caller's count to compare); ``max_it_below`` then bounds
+    the restarts instead of ``max_it`` (many levels below a shift far above them can converge
+    slowly, and a caller may have a safer shift to go to).
     Raises SolverError when fewer than ``nev`` pairs converge (before ``filter``) or a
     backward error exceeds ``max_backward_error``.
     """
     comm = A.getComm()
+    target = float(target)   # a NumPy scalar would make the ranking's comparisons NumPy booleans
     eps = SLEPc.EPS().create(comm)
     eps.setOperators(A, B)
     types = {"gnhep": SLEPc.EPS.ProblemType.GNHEP, "ghep": SLEPc.EPS.ProblemType.GHEP,
@@ -184,6 +187,8 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
             eps.setDimensions(nev=nev, ncv=ncv_new, mpd=ncv_new)
             eps.setWhichEigenpairs(SLEPc.EPS.Which.USER)
             eps.setEigenvalueComparison(lambda a, b, *_: (rank(a.real) > rank(b.real)) - (rank(a.real) < rank(b.real)))
+            if max_it_below is not None:
+                eps.setTolerances(tol=tol, max_it=max_it_below)
         eps.solve()
         nconv = eps.getConverged()
         its = eps.getIterationNumber()
