@@ -141,8 +141,8 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     first), then those above it (nearest first): all n are asked, where the nearest-target
     ranking would take the levels just above the target instead of the farthest below it
     (whether all converged is the caller's count to compare); ``max_it_below`` then bounds
-    the restarts instead of ``max_it`` (many levels below a shift far above them can converge
-    slowly, and a caller may have a safer shift to go to).
+    the restarts instead of ``max_it``, unless ``-<prefix>eps_max_it`` is given (many levels
+    below a shift far above them can converge slowly, and a caller may have a safer shift).
     Raises SolverError when fewer than ``nev`` pairs converge (before ``filter``) or a
     backward error exceeds ``max_backward_error``.
     """
@@ -187,8 +187,8 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
             eps.setDimensions(nev=nev, ncv=ncv_new, mpd=ncv_new)
             eps.setWhichEigenpairs(SLEPc.EPS.Which.USER)
             eps.setEigenvalueComparison(lambda a, b, *_: (rank(a.real) > rank(b.real)) - (rank(a.real) < rank(b.real)))
-            if max_it_below is not None:
-                eps.setTolerances(tol=tol, max_it=max_it_below)
+            if max_it_below is not None and not PETSc.Options().hasName(prefix + "eps_max_it"):
+                eps.setTolerances(tol=eps.getTolerances()[0], max_it=max_it_below)
         eps.solve()
         nconv = eps.getConverged()
         its = eps.getIterationNumber()
