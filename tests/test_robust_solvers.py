@@ -80,3 +80,28 @@ def test_singular_tangent_is_reported_not_solved(mesh):
     for o in (A, b, x, K):
         o.destroy()
     solver.destroy()
+
+
+def test_a_failed_factorisation_names_the_mumps_error():
+    """A MUMPS factorisation that fails says MUMPS's own code, not only the KSP reason: with
+    ICNTL(23) = 1 (1 MB of working memory) the LU of a 150 × 150 five-point Laplacian
+    (22 500 unknowns, factors of several MB) fails with INFOG(1) = -19, which MUMPS documents as
+    "ICNTL(23) too small"."""
+    from petsc4py import PETSc
+
+    n = 150
+    A = PETSc.Mat().createAIJ([n * n, n * n], nnz=5, comm=MPI.COMM_WORLD)
+    for i in range(*A.getOwnershipRange()):
+        x, y = divmod(i, n)
+        A[i, i] = 4.0
+        for j, inside in ((i - n, x > 0), (i + n, x < n - 1), (i - 1, y > 0), (i + 1, y < n - 1)):
+            if inside:
+                A[i, j] = -1.0
+    A.assemble()
+    b, x = A.createVecs()
+    b.set(1.0)
+    solver = LinearSolver(A.getComm(), A, {"mat_mumps_icntl_23": 1})
+    with pytest.raises(SolverError, match=r"KSP reason -11, MUMPS INFOG\(1\) = -19"):
+        solver.solve(b, x)
+    for o in (solver, A, b, x):
+        o.destroy()

@@ -55,7 +55,7 @@ class LinearSolver:
         self.ksp.solve(b, x)
         reason = self.ksp.getConvergedReason()
         if reason < 0:
-            raise SolverError(f"linear solve failed (KSP reason {reason})")
+            raise SolverError(f"linear solve failed (KSP reason {reason}{self._mumps_error()})")
         null_pivots = self.null_pivots()
         if null_pivots:
             raise SolverError(f"singular matrix: MUMPS found {null_pivots} null pivot(s) (INFOG(28), "
@@ -76,6 +76,15 @@ class LinearSolver:
         self.ksp.setUp()
         neg, zero, pos = pc.getFactorMatrix().getInertia()
         return int(neg), int(zero), int(pos)
+
+    def _mumps_error(self) -> str:
+        """', MUMPS INFOG(1) = …, INFOG(2) = …' when the factorisation is MUMPS's, else ''
+        (INFOG(1) < 0 names the failure: -9/-8 workspace, raise ICNTL(14); -10 singular)."""
+        pc = self.ksp.getPC()
+        if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
+            return ""
+        F = pc.getFactorMatrix()
+        return f", MUMPS INFOG(1) = {F.getMumpsInfog(1)}, INFOG(2) = {F.getMumpsInfog(2)}"
 
     def null_pivots(self) -> int:
         """MUMPS INFOG(28) of the last factorisation: null pivots found (0 for other solvers)."""
