@@ -46,6 +46,10 @@ class LinearSolver:
             F.setMumpsCntl(3, 0.0)
             if pc.getType() == "cholesky":
                 F.setMumpsIcntl(13, 1)   # the LDLᵀ's inertia in parallel needs the root node sequential
+                if not db.hasName(f"{self.prefix}mat_mumps_icntl_14"):
+                    # 2×2 pivots delayed past the analysis' estimate: on 2 ranks the defected
+                    # shell's tangent failed 1 in ~10 partitions with INFOG(1) = -9 at the default 20 %
+                    F.setMumpsIcntl(14, 80)
 
     def set_operator(self, A):
         self.ksp.setOperators(A)
