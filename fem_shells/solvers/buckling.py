@@ -41,7 +41,7 @@ from petsc4py import PETSc
 from slepc4py import SLEPc
 
 from fem_shells.solvers.errors import SolverError
-from fem_shells.solvers.linear import DEFAULT_LU, LinearSolver
+from fem_shells.solvers.linear import DEFAULT_LU, INDEFINITE_WORKSPACE_PERCENT, LinearSolver
 
 _COUNTER = itertools.count()
 
@@ -73,7 +73,7 @@ def _lu_options(prefix, symmetric=False):
     written = []
     options = {"st_ksp_type": "preonly", "st_pc_type": "cholesky" if symmetric else "lu",
                "st_pc_factor_mat_solver_type": "mumps",
-               "st_mat_mumps_icntl_14": 80,  # workspace headroom for indefinite pivoting
+               "st_mat_mumps_icntl_14": INDEFINITE_WORKSPACE_PERCENT,  # headroom for indefinite pivoting
                "st_mat_mumps_icntl_24": 1,   # null pivot detection
                }
     if symmetric:

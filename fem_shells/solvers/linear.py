@@ -12,6 +12,11 @@ _COUNTER = itertools.count()
 
 DEFAULT_LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 
+#: MUMPS ICNTL(14), the workspace headroom in % over the analysis' estimate, for an indefinite
+#: LDLᵀ: its 2×2 pivots can be delayed past the estimate (INFOG(1) = -9 at the default 20 %,
+#: in 3 of 24 runs of a defected shell's tangent on 2 ranks)
+INDEFINITE_WORKSPACE_PERCENT = 80
+
 
 class LinearSolver:
     """KSP wrapper: defaults preonly + LU (MUMPS); ``petsc_options`` (dict) override
@@ -47,9 +52,7 @@ class LinearSolver:
             if pc.getType() == "cholesky":
                 F.setMumpsIcntl(13, 1)   # the LDLᵀ's inertia in parallel needs the root node sequential
                 if not db.hasName(f"{self.prefix}mat_mumps_icntl_14"):
-                    # 2×2 pivots delayed past the analysis' estimate: on 2 ranks the defected
-                    # shell's tangent failed 1 in ~10 partitions with INFOG(1) = -9 at the default 20 %
-                    F.setMumpsIcntl(14, 80)
+                    F.setMumpsIcntl(14, INDEFINITE_WORKSPACE_PERCENT)
 
     def set_operator(self, A):
         self.ksp.setOperators(A)
@@ -81,21 +84,23 @@ class LinearSolver:
         neg, zero, pos = pc.getFactorMatrix().getInertia()
         return int(neg), int(zero), int(pos)
 
+    def _mumps_factor(self):
+        """The MUMPS factor matrix of the last factorisation, or None for other solvers."""
+        pc = self.ksp.getPC()
+        if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
+            return None
+        return pc.getFactorMatrix()
+
     def _mumps_error(self) -> str:
         """', MUMPS INFOG(1) = …, INFOG(2) = …' when the factorisation is MUMPS's, else ''
         (INFOG(1) < 0 names the failure: -9/-8 workspace, raise ICNTL(14); -10 singular)."""
-        pc = self.ksp.getPC()
-        if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
-            return ""
-        F = pc.getFactorMatrix()
-        return f", MUMPS INFOG(1) = {F.getMumpsInfog(1)}, INFOG(2) = {F.getMumpsInfog(2)}"
+        F = self._mumps_factor()
+        return "" if F is None else f", MUMPS INFOG(1) = {F.getMumpsInfog(1)}, INFOG(2) = {F.getMumpsInfog(2)}"
 
     def null_pivots(self) -> int:
         """MUMPS INFOG(28) of the last factorisation: null pivots found (0 for other solvers)."""
-        pc = self.ksp.getPC()
-        if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
-            return 0
-        return int(pc.getFactorMatrix().getMumpsInfog(28))
+        F = self._mumps_factor()
+        return 0 if F is None else int(F.getMumpsInfog(28))
 
     def destroy(self):
         self.ksp.destroy()
