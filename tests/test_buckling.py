@@ -335,9 +335,10 @@ def test_below_first_asks_every_eigenvalue_the_shift_counts_below_it():
     A.destroy(); B.destroy()
 
 
-def _icosahedral_shell():
+@pytest.fixture(scope="module")
+def icosahedral_shell():
     """(parameters, model) of an icosahedral shell at rest: 12 disclinations of charge +1,
-    core a = 0.15, γ = 10³, flat rest curvature, h = 0.3."""
+    core a = 0.15, γ = 10³, flat rest curvature, h = 0.3 (linear_buckling leaves its state as it is)."""
     from fem_shells.analyses import metric as am
     from fem_shells.analyses.defects import ramp_rest_metric
     from fem_shells.physics.defects import layout_disclinations
@@ -350,14 +351,14 @@ def _icosahedral_shell():
     return par, model
 
 
-def test_levels_below_the_shift_of_a_defected_shell_take_one_solve():
+def test_levels_below_the_shift_of_a_defected_shell_take_one_solve(icosahedral_shell):
     """An icosahedral shell (12 disclinations, core a = 0.15, γ = 10³, flat rest curvature):
     its levels lie near 0.5 p_c, far below the automatic shift (0.95 of the uniform sphere's
     lowest level). The inertia of the shift's factorisation counts them, one solve asks them
     all and finds every one, with no refactorisation; the levels are those of the slow, safe
     solve about Δp = 0 with the margin. By icosahedral symmetry the lowest come as a triplet
     (l = 3: T2u) and a quadruplet (l = 4: Gg), dimensions of irreducible representations of I_h."""
-    par, model = _icosahedral_shell()
+    par, model = icosahedral_shell
     res = linear_buckling(model, 5)
     only, = res.solve["eigensolves"]
     assert only["mode"] == "lean" and only["levels_below_shift"] > 5
@@ -376,7 +377,7 @@ def test_levels_below_the_shift_of_a_defected_shell_take_one_solve():
     assert [m["pressure"] for m in capped.levels] == pytest.approx([m["pressure"] for m in res.levels], rel=1e-8)
 
 
-def test_levels_below_a_shift_that_do_not_converge_send_the_solve_about_zero():
+def test_levels_below_a_shift_that_do_not_converge_send_the_solve_about_zero(icosahedral_shell):
     """The icosahedral shell of the test above with a shift at 1.3 p_c: some 50 levels lie below
     it (fewer than the cap of 80), the lowest of them far from the shift amid the dense band near
     p_c, and Krylov–Schur does not converge them all within ``BELOW_FIRST_RESTARTS``. The failed
@@ -384,7 +385,7 @@ def test_levels_below_a_shift_that_do_not_converge_send_the_solve_about_zero():
     automatic shift."""
     from fem_shells.analyses import buckling as ab
 
-    par, model = _icosahedral_shell()
+    par, model = icosahedral_shell
     far = linear_buckling(model, 5, target=1.3 * par.critical_pressure)
     failed, margin = far.solve["eigensolves"]
     assert failed["mode"] == "lean" and 4 * (5 + 15) >= failed["levels_below_shift"] > 5 + 15
