@@ -18,6 +18,11 @@ and the eigen-solve right after it (this VM's speed drifts by up to 2× between 
   the n found are proven complete by Sylvester;
 * a shift from a neighbouring solve (1.5 % above the last wanted level, as a sweep or a
   path would pass it as ``target``): the same, with n = the levels wanted;
+* about Δp = 0 with the margin (``linear_buckling(target=0)``, the path onset's shift): K
+  factorised again by the shift-and-invert (before 2026-12-18), and the z solve's LDLᵀ of K
+  solving with it (now; ``generalized_eigen(factorised=...)``), its factorisation not timed;
+* two ways tried with that factorisation and not built: the nmodes about 0 and then the edge
+  count; a loose probe about 0 (tol 10⁻³) whose nmodes-th level × 1.015 is the shift;
 * the whole ``linear_buckling`` call (z solve, dK/dp, eigen-solve, classification).
 
 Writes the table into docs/benchmarks.md (section "Eigen-solve of a defected shell").
@@ -36,18 +41,25 @@ from eigensolve import buckling_pencil  # noqa: E402
 from factorisation import factorisation_time  # noqa: E402
 
 
-def paired(K, solve, repeats):
+def paired(K, solve, repeats, factorised=False):
     """``repeats`` pairs of one LDLᵀ factorisation of K timed and ``solve()`` right after it:
     (median ratio, lowest, highest, median wall time [s], numeric LDLᵀ factorisations of the
-    last solve (PETSc's MatCholFctrNum count), the last solve's result)."""
+    last solve (PETSc's MatCholFctrNum count), the last solve's result). ``factorised``: K's
+    LDLᵀ is done before the clock starts, as the z solve has done it in ``linear_buckling``,
+    and passed as ``solve(ksp)``."""
+    from fem_shells.solvers.buckling import ldlt_factorisation
+
     numeric = PETSc.Log.Event("MatCholFctrNum")
     pairs = []
     for _ in range(repeats):
         unit = factorisation_time(K, "cholesky", repeats=1)
-        before = numeric.getPerfInfo()["count"]
-        t = time.perf_counter()
-        result = solve()
-        dt = time.perf_counter() - t
+        with ldlt_factorisation(K) as ldlt:
+            if factorised:
+                ldlt.inertia()             # the z solve's factorisation, not timed
+            before = numeric.getPerfInfo()["count"]
+            t = time.perf_counter()
+            result = solve(ldlt.ksp) if factorised else solve()
+            dt = time.perf_counter() - t
         pairs.append((dt / unit, dt, numeric.getPerfInfo()["count"] - before))
     ratios = [r for r, _, _ in pairs]
     return (float(np.median(ratios)), min(ratios), max(ratios), float(np.median([d for _, d, _ in pairs])),
@@ -119,6 +131,40 @@ def main():
     ratio, lo, hi, dt, numeric, near = paired(K, lambda: counted(hint), args.repeats)
     rows.append((f"a neighbour's shift, 1.015 × the {nmodes}th level = {hint / pc:.4f} p_c: "
                  f"{found(near, hint)}", dt, ratio, lo, hi, numeric, near.values[:nmodes] / pc))
+    # about Δp = 0 with the margin, as linear_buckling(target=0) and the path onset solve: K
+    # factorised by the ST itself (before 2026-12-18) and the z solve's LDLᵀ of K reused (now)
+    def margin(ksp=None):
+        return generalized_eigen(K, B, nmodes + extra, target=0.0, factorised=ksp, **common)
+
+    ratio, lo, hi, dt, numeric, res0 = paired(K, margin, args.repeats)
+    rows.append((f"about Δp = 0 with the margin (nev {nmodes + extra}), K factorised again: `target=0` "
+                 "before 2026-12-18", dt, ratio, lo, hi, numeric, res0.values[:nmodes] / pc))
+    ratio, lo, hi, dt, numeric, res0 = paired(K, margin, args.repeats, factorised=True)
+    rows.append(("**now, `target=0`: the same with the z solve's LDLᵀ of K**", dt, ratio, lo, hi, numeric,
+                 res0.values[:nmodes] / pc))
+
+    # tried, not built: the z solve's LDLᵀ as the solver of a first solve about 0
+    def lean_about_zero(ksp):   # the nmodes, then the edge count
+        return generalized_eigen(K, B, nmodes, target=0.0, factorised=ksp, count_below=edge, **common)
+
+    ratio, lo, hi, dt, numeric, res0 = paired(K, lean_about_zero, args.repeats, factorised=True)
+    s_edge, inertia_edge = res0.edge_inertia
+    rows.append((f"tried: about Δp = 0 with the z solve's LDLᵀ (nev {nmodes}), then the edge count "
+                 f"({inertia_edge[0] - n_sigma} levels below the edge, {int(np.sum(res0.values < s_edge))} found)",
+                 dt, ratio, lo, hi, numeric, res0.values[:nmodes] / pc))
+
+    probed = {}
+
+    def probe_then_shift(ksp):  # a loose solve about 0 places the shift 1.5 % above its nmodes-th level
+        probe = generalized_eigen(K, B, nmodes, target=0.0, factorised=ksp, max_backward_error=1.0,
+                                  **(common | {"tol": 1e-3}))
+        probed["shift"] = 1.015 * float(probe.values[nmodes - 1])
+        return counted(probed["shift"])
+
+    ratio, lo, hi, dt, numeric, res0 = paired(K, probe_then_shift, args.repeats, factorised=True)
+    rows.append((f"tried: a probe about Δp = 0 with the z solve's LDLᵀ (tol 10⁻³), then its {nmodes}th "
+                 f"level × 1.015 = {probed['shift'] / pc:.4f} p_c as the shift: {found(res0, probed['shift'])}",
+                 dt, ratio, lo, hi, numeric, res0.values[:nmodes] / pc))
     for row in rows:
         print(row[:6], flush=True)
 
@@ -164,7 +210,7 @@ def main():
               "it and converges them (they are the extremes of θ < 0): one factorisation, and "
               "Sylvester's count proves them complete. It asks every level below the shift, more "
               "than the nmodes wanted when the shift lies far above them; a shift nearer the "
-              "levels (last row: passed as `target`, e.g. from a neighbouring point of a sweep) "
+              "levels (the third row: passed as `target`, e.g. from a neighbouring point of a sweep) "
               "asks only those.", ""]
     write_section(ROOT / "docs" / "benchmarks.md", lines)
     print("\n".join(lines))

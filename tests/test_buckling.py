@@ -15,7 +15,7 @@ from fem_shells.physics import theory
 from fem_shells.analyses.buckling import linear_buckling, tangent_eigenvalues
 from fem_shells.mesh import sphere_mesh
 from fem_shells.physics.shell import ShellModel, ShellParameters
-from fem_shells.solvers.buckling import generalized_eigen
+from fem_shells.solvers.buckling import generalized_eigen, ldlt_factorisation, ldlt_solve
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -319,6 +319,52 @@ def test_generalized_eigen_reports_too_few_converged_pairs_and_the_inertia():
     A.destroy(); B.destroy()
 
 
+def _factorisations(run):
+    """(numeric, symbolic) MUMPS LDLᵀ factorisations that ``run()`` performs (PETSc's log)."""
+    PETSc.Log.begin()
+    events = [PETSc.Log.Event(name) for name in ("MatCholFctrNum", "MatCholFctrSym")]
+    before = [e.getPerfInfo()["count"] for e in events]
+    result = run()
+    return result, tuple(e.getPerfInfo()["count"] - b for e, b in zip(events, before))
+
+
+def test_a_factorised_matrix_serves_the_solve_about_zero_without_a_second_factorisation():
+    """A KSP whose LDLᵀ of A is done already is the shift-and-invert's solver about 0: no
+    factorisation in the eigen-solve, the same eigenvalues as one that factorises A itself; about
+    any other shift it is refused."""
+    A, B, a = _diagonal_pencil()
+    plain = generalized_eigen(A, B, 5, target=0.0, symmetric=True)
+    with ldlt_factorisation(A) as ldlt:
+        assert ldlt.inertia() == (0, 0, len(a))   # factorised here
+        reused, counts = _factorisations(
+            lambda: generalized_eigen(A, B, 5, target=0.0, symmetric=True, factorised=ldlt.ksp))
+        with pytest.raises(ValueError, match="shift 0 only"):
+            generalized_eigen(A, B, 5, target=0.5, symmetric=True, factorised=ldlt.ksp)
+    assert counts == (0, 0)
+    assert reused.values == pytest.approx(np.sort(a)[:5], rel=1e-10)
+    assert reused.values == pytest.approx(plain.values, rel=1e-12)
+    assert reused.shift_inertia == plain.shift_inertia == (0, 0, len(a))
+    A.destroy(); B.destroy()
+
+
+def test_the_solve_about_zero_takes_the_z_solves_factorisation():
+    """linear_buckling about Δp = 0 (the path onset's and an unstable base's shift) factorises the
+    tangent K once: the LDLᵀ that solves K z = -dV/dw (and counts the base's inertia) is the
+    shift-and-invert's solver too. Its levels are the automatic shift's (the l = 5 multiplet)."""
+    par = ShellParameters.from_gamma(1e3)
+    model = ShellModel(sphere_mesh(1.0, 0.3, 2), par)
+    about0, counts = _factorisations(lambda: linear_buckling(model, 11, target=0.0))
+    assert counts == (1, 1)
+    only, = about0.solve["eigensolves"]
+    assert only["mode"] == "margin" and only["shift"] == 0.0
+    gap, counts_gap = _factorisations(lambda: linear_buckling(model, 11))
+    # the z solve's, then the shift's own, and at h = 0.3 its edge count's refactorisation (on
+    # several ranks PETSc's in-place K - sB redoes the analysis too)
+    assert counts_gap[0] == 3 and "edge" in gap.solve["eigensolves"][0]
+    assert [m["pressure"] for m in about0.levels] == pytest.approx([m["pressure"] for m in gap.levels], rel=1e-8)
+    assert [m["l"] for m in about0.levels] == [5] * 11
+
+
 def test_below_first_asks_every_eigenvalue_the_shift_counts_below_it():
     """With ``below_first`` the solve asks as many pairs as the inertia counts below the shift
     and ranks those first: all of them come out, the farthest below included, where the
@@ -465,7 +511,7 @@ def test_volume_border_keeps_the_path_derivative():
     # g' and the bordered B̂ as linear_buckling builds them
     K, g = model.assemble_jacobian(), model.assemble_dvolume()
     z = dolfinx.fem.Function(model.space)
-    ab.ldlt_solve(K, -g, compat.petsc_vec(z))
+    ldlt_solve(K, -g, compat.petsc_vec(z))
     B, dg = ab._dK_dp_central_difference(model, z, 1e-5)
     A0, Bhat = ab._bordered_by_volume(K, B, g, dg)
     e = Bhat.createVecRight()

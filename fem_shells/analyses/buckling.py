@@ -36,7 +36,8 @@ import dolfinx.fem.petsc
 from fem_shells import compat
 from fem_shells.analyses.modes import HarmonicProjector, group_multiplets
 from fem_shells.physics import theory
-from fem_shells.solvers.buckling import generalized_eigen, ldlt_solve, lowest_tangent_eigenvalues
+from fem_shells.solvers.buckling import (generalized_eigen, inertia_and_solve, ldlt_factorisation,
+                                         lowest_tangent_eigenvalues)
 from fem_shells.solvers.errors import SolverError
 
 __all__ = ["BucklingResult", "ONSETS", "buckling_onset", "linear_buckling", "tangent_eigenvalues"]
@@ -457,7 +458,9 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     refactorisation is needed unless the mesh moves the last level's edge past the shift.
     More than 4 (nmodes + extra) levels below the shift (known from the inertia before any
     solve), levels missed below it, or a solve that asks them and does not converge within
-    ``BELOW_FIRST_RESTARTS``, send the solve about Δp = 0 with the margin.
+    ``BELOW_FIRST_RESTARTS``, send the solve about Δp = 0 with the margin. A first solve
+    about Δp = 0 under pressure control (``target=0``, or an unstable base) factorises
+    nothing: the z solve's LDLᵀ of K is its shift-and-invert solver.
     ``result.solve["eigensolves"]`` records each solve: its mode ("gap", "lean",
     "margin"), shift, nev and the counts.
 
@@ -482,109 +485,116 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     K = model.assemble_jacobian()
     rhs = model.assemble_dvolume()
     rhs.scale(-1.0)
-    inertia = ldlt_solve(K, rhs, compat.petsc_vec(z), petsc_options, prefix="fem_shells_buckling_path_")
-    z.x.scatter_forward()
-    n_sigma = _moment_dofs(model)
-    dV = model.assemble_dvolume()
-    dV_dp = dV.dot(compat.petsc_vec(z))           # gᵀz = dV/dp along the path
-    negative = inertia[0] - n_sigma     # Haynsworth: K_σσ < 0 holds n_σ of K's negative pivots
-    if control == "volume":             # on gᵀx = 0: one fewer when gᵀK⁻¹g < 0, i.e. gᵀz > 0
-        negative -= int(dV_dp > 0)
-    B, dg = _dK_dp_central_difference(model, z, fd_strain)
-    timings["assemble"] = time.perf_counter() - t
+    with ldlt_factorisation(K, petsc_options, prefix="fem_shells_buckling_path_") as z_ldlt:
+        inertia = inertia_and_solve(z_ldlt, rhs, compat.petsc_vec(z))
+        z.x.scatter_forward()
+        n_sigma = _moment_dofs(model)
+        dV = model.assemble_dvolume()
+        dV_dp = dV.dot(compat.petsc_vec(z))           # gᵀz = dV/dp along the path
+        negative = inertia[0] - n_sigma     # Haynsworth: K_σσ < 0 holds n_σ of K's negative pivots
+        if control == "volume":             # on gᵀx = 0: one fewer when gᵀK⁻¹g < 0, i.e. gᵀz > 0
+            negative -= int(dV_dp > 0)
+        B, dg = _dK_dp_central_difference(model, z, fd_strain)
+        timings["assemble"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    floor = p0 if above_pressure is None else float(above_pressure)
-    shift = _automatic_shift(model, p0, negative) if target is None else float(target)
-    if control == "volume":
-        A_, B_ = _bordered_by_volume(K, B, dV, dg)
-    else:
-        A_, B_ = K, B
-    border = 1 if control == "volume" else 0
-    # Three ways to ask, cheapest first. "gap": the uniform sphere, whose exact theory puts a
-    # shift just above the wanted multiplets; the inertia of that one factorisation proves
-    # them complete. "lean": a shift below the theory's lowest level; when levels lie below it
-    # (a defected or loaded shell) its inertia counts them and they are all asked, and the
-    # levels found are then proven complete the same way; when none do, the nmodes asked, then
-    # the inertia at the edge just above the last one (a relative multiplet_tol, one numeric
-    # refactorisation) says whether its multiplet goes on. "margin": nmodes + extra at once.
-    # (Asking levels that cut into the next multiplet is what makes Krylov–Schur slow.)
-    lean = not extra_given and negative == 0 and shift > 0 and floor == p0
-    gap = _gap_shift(model, p0, nmodes, multiplet_tol) if lean and target is None and control == "pressure" \
-        else None
-    mode = "gap" if gap else "lean" if lean else "margin"
-
-    def edge(values):
-        return multiplet_edge(values, p0, multiplet_tol)
-
-    def count_edge(values):
-        return recount_edge(values, nmodes, s, edge)
-
-    def levels_below(inertia):
-        # Sylvester: with a stable base (negative = 0) the negative pivots of A - σB beyond
-        # the moments' (and the border's) count the levels Δp in (0, σ)
-        return inertia[0] - n_sigma - border - negative
-
-    # with levels below the shift, ask them all (ranked below it first, so that none is
-    # traded for one just above it), unless they are so many that solving about 0 is cheaper
-    cap = 4 * (nmodes + extra)
-    counted = {}
-
-    def below_first(inertia):
-        n = counted["below"] = levels_below(inertia)
-        if n > cap:
-            raise _TooManyBelow(n)   # known before the solve: go about 0 without solving here
-        return n if n > 0 else None
-
-    attempts = []
-    while True:
-        s, nev = gap if mode == "gap" else (shift, nmodes if mode == "lean" else nmodes + extra)
-        counted.clear()
-        try:
-            res = generalized_eigen(A_, B_, nev, target=s, tol=tol, filter=lambda lam: p0 + lam > floor,
-                                    prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
-                                    count_below=count_edge if mode in ("gap", "lean") else None,
-                                    below_first=below_first if lean and s > 0 else None,
-                                    max_it_below=BELOW_FIRST_RESTARTS)
-        except _TooManyBelow as many:
-            attempts.append({"mode": mode, "shift": s, "nev": nev, "levels_below_shift": many.count,
-                             "skipped": f"{many.count} levels below the shift, more than {cap}"})
-            shift, mode = 0.0, "margin"   # solve about Δp = 0 (the slow, safe shift)
-            continue
-        except SolverError as err:
-            if mode == "lean" and counted.get("below", 0) > 0:
-                # the levels counted below the shift did not all converge (a shift far above
-                # them, amid a dense band): solve about Δp = 0 instead of failing
-                attempts.append({"mode": mode, "shift": s, "nev": max(nev, counted["below"]),
-                                 "levels_below_shift": counted["below"], "failed": str(err)})
-                shift, mode = 0.0, "margin"
-                continue
-            if mode != "gap":
-                raise
-            attempts.append({"mode": mode, "shift": s, "nev": nev, "failed": str(err)})
-            mode = "lean"   # the shift above the levels did not converge: the general way
-            continue
-        below = levels_below(res.shift_inertia) if s > 0 else 0
-        inside = np.sort(res.values[(res.values > 0) & (res.values < s)])
-        if lean and s > 0 and below > 0:
-            nev = max(nev, below)        # what below_first asked
-        attempt = {"mode": mode, "shift": s, "nev": nev, "iterations": int(res.iterations),
-                   "nconv": int(res.nconv), "levels_below_shift": below, "found_below_shift": len(inside)}
-        if res.edge_inertia is not None:
-            s_edge, inertia_edge = res.edge_inertia
-            attempt["edge"] = s_edge
-            attempt["levels_below_edge"] = levels_below(inertia_edge)
-            attempt["found_below_edge"] = int(np.sum((res.values > 0) & (res.values < s_edge)))
-        attempts.append(attempt)
-        if len(inside) < below and not (negative > 0 or shift <= 0):
-            shift = 0.0   # levels were missed below the shift: solve about Δp = 0 (the slow, safe shift)
-            mode = "margin"
-        elif attempt.get("found_below_edge", 0) < attempt.get("levels_below_edge", 0):
-            mode = "margin"  # the last level's multiplet goes on past nmodes: ask the margin too
+        t = time.perf_counter()
+        floor = p0 if above_pressure is None else float(above_pressure)
+        shift = _automatic_shift(model, p0, negative) if target is None else float(target)
+        if control == "volume":
+            A_, B_ = _bordered_by_volume(K, B, dV, dg)
         else:
-            break
-        for v in res.vectors:
-            v.destroy()
+            A_, B_ = K, B
+        border = 1 if control == "volume" else 0
+        # Three ways to ask, cheapest first. "gap": the uniform sphere, whose exact theory puts a
+        # shift just above the wanted multiplets; the inertia of that one factorisation proves
+        # them complete. "lean": a shift below the theory's lowest level; when levels lie below it
+        # (a defected or loaded shell) its inertia counts them and they are all asked, and the
+        # levels found are then proven complete the same way; when none do, the nmodes asked, then
+        # the inertia at the edge just above the last one (a relative multiplet_tol, one numeric
+        # refactorisation) says whether its multiplet goes on. "margin": nmodes + extra at once.
+        # (Asking levels that cut into the next multiplet is what makes Krylov–Schur slow.)
+        lean = not extra_given and negative == 0 and shift > 0 and floor == p0
+        gap = _gap_shift(model, p0, nmodes, multiplet_tol) if lean and target is None and control == "pressure" \
+            else None
+        mode = "gap" if gap else "lean" if lean else "margin"
+
+        def edge(values):
+            return multiplet_edge(values, p0, multiplet_tol)
+
+        def count_edge(values):
+            return recount_edge(values, nmodes, s, edge)
+
+        def levels_below(inertia):
+            # Sylvester: with a stable base (negative = 0) the negative pivots of A - σB beyond
+            # the moments' (and the border's) count the levels Δp in (0, σ)
+            return inertia[0] - n_sigma - border - negative
+
+        # with levels below the shift, ask them all (ranked below it first, so that none is
+        # traded for one just above it), unless they are so many that solving about 0 is cheaper
+        cap = 4 * (nmodes + extra)
+        counted = {}
+
+        def below_first(inertia):
+            n = counted["below"] = levels_below(inertia)
+            if n > cap:
+                raise _TooManyBelow(n)   # known before the solve: go about 0 without solving here
+            return n if n > 0 else None
+
+        # the z solve factorised K itself: a first solve about Δp = 0 under pressure control
+        # solves with that factorisation; any other first solve has it freed before its own
+        reuse = z_ldlt.ksp if mode == "margin" and shift == 0.0 and control == "pressure" else None
+        if reuse is None:
+            z_ldlt.ksp.reset()
+        attempts = []
+        while True:
+            s, nev = gap if mode == "gap" else (shift, nmodes if mode == "lean" else nmodes + extra)
+            counted.clear()
+            factorised, reuse = reuse, None   # it serves one solve (SLEPc resets it after)
+            try:
+                res = generalized_eigen(A_, B_, nev, target=s, tol=tol, filter=lambda lam: p0 + lam > floor,
+                                        prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
+                                        count_below=count_edge if mode in ("gap", "lean") else None,
+                                        below_first=below_first if lean and s > 0 else None,
+                                        max_it_below=BELOW_FIRST_RESTARTS, factorised=factorised)
+            except _TooManyBelow as many:
+                attempts.append({"mode": mode, "shift": s, "nev": nev, "levels_below_shift": many.count,
+                                 "skipped": f"{many.count} levels below the shift, more than {cap}"})
+                shift, mode = 0.0, "margin"   # solve about Δp = 0 (the slow, safe shift)
+                continue
+            except SolverError as err:
+                if mode == "lean" and counted.get("below", 0) > 0:
+                    # the levels counted below the shift did not all converge (a shift far above
+                    # them, amid a dense band): solve about Δp = 0 instead of failing
+                    attempts.append({"mode": mode, "shift": s, "nev": max(nev, counted["below"]),
+                                     "levels_below_shift": counted["below"], "failed": str(err)})
+                    shift, mode = 0.0, "margin"
+                    continue
+                if mode != "gap":
+                    raise
+                attempts.append({"mode": mode, "shift": s, "nev": nev, "failed": str(err)})
+                mode = "lean"   # the shift above the levels did not converge: the general way
+                continue
+            below = levels_below(res.shift_inertia) if s > 0 else 0
+            inside = np.sort(res.values[(res.values > 0) & (res.values < s)])
+            if lean and s > 0 and below > 0:
+                nev = max(nev, below)        # what below_first asked
+            attempt = {"mode": mode, "shift": s, "nev": nev, "iterations": int(res.iterations),
+                       "nconv": int(res.nconv), "levels_below_shift": below, "found_below_shift": len(inside)}
+            if res.edge_inertia is not None:
+                s_edge, inertia_edge = res.edge_inertia
+                attempt["edge"] = s_edge
+                attempt["levels_below_edge"] = levels_below(inertia_edge)
+                attempt["found_below_edge"] = int(np.sum((res.values > 0) & (res.values < s_edge)))
+            attempts.append(attempt)
+            if len(inside) < below and not (negative > 0 or shift <= 0):
+                shift = 0.0   # levels were missed below the shift: solve about Δp = 0 (the slow, safe shift)
+                mode = "margin"
+            elif attempt.get("found_below_edge", 0) < attempt.get("levels_below_edge", 0):
+                mode = "margin"  # the last level's multiplet goes on past nmodes: ask the margin too
+            else:
+                break
+            for v in res.vectors:
+                v.destroy()
     if control == "volume":
         res.vectors = [_restrict(v, K) for v in res.vectors]
         A_.destroy(); B_.destroy()

@@ -123,7 +123,8 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
                       max_it: int = 500, problem_type: str = "gnhep", sort: str = "real",
                       filter=None, prefix: str | None = None, symmetric: bool = False,
                       max_backward_error: float = 1e-8, same_pattern: bool = False,
-                      count_below=None, below_first=None, max_it_below: int | None = None) -> EigenResult:
+                      count_below=None, below_first=None, max_it_below: int | None = None,
+                      factorised=None) -> EigenResult:
     """``nev`` eigenpairs of A x = λ B x nearest ``target`` (shift-and-invert, MUMPS).
 
     sort: "real" (ascending λ) or "distance" (ascending |λ - target|).
@@ -143,11 +144,17 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     (whether all converged is the caller's count to compare); ``max_it_below`` then bounds
     the restarts instead of ``max_it``, unless ``-<prefix>eps_max_it`` is given (many levels
     below a shift far above them can converge slowly, and a caller may have a safer shift).
+    ``factorised``: a KSP that holds a factorisation of A already (its operator A, MUMPS LDLᵀ
+    with ``symmetric``), e.g. the one that solved for the base state; with target 0 the
+    shift-and-invert solves with it instead of factorising A again. SLEPc resets it when the
+    solve ends, so it serves one solve.
     Raises SolverError when fewer than ``nev`` pairs converge (before ``filter``) or a
     backward error exceeds ``max_backward_error``.
     """
     comm = A.getComm()
     target = float(target)   # a NumPy scalar would make the ranking's comparisons NumPy booleans
+    if factorised is not None and target != 0.0:
+        raise ValueError(f"generalized_eigen: a factorisation of A serves the shift 0 only, not {target:g}")
     eps = SLEPc.EPS().create(comm)
     eps.setOperators(A, B)
     types = {"gnhep": SLEPc.EPS.ProblemType.GNHEP, "ghep": SLEPc.EPS.ProblemType.GHEP,
@@ -163,6 +170,8 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     st = eps.getST()
     st.setType(SLEPc.ST.Type.SINVERT)
     st.setShift(target)
+    if factorised is not None:
+        st.setKSP(factorised)   # its operator is A = A - 0·B: STSetUp finds it factorised
     if same_pattern and B is not None:
         st.setMatStructure(PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
     prefix = prefix or f"fem_shells_eig{next(_COUNTER)}_"
@@ -259,14 +268,12 @@ def lowest_tangent_eigenvalues(K, nev: int, M=None, target: float = 0.0, tol: fl
                              problem_type="gnhep")
 
 
-def ldlt_solve(A, b, x, petsc_options=None, prefix: str | None = None) -> tuple:
-    """Solve A x = b (A symmetric, possibly indefinite) by MUMPS LDLᵀ; return A's inertia
-    (negative, zero, positive pivots: INFOG(12), INFOG(28) null pivots by ICNTL(24)).
-
-    ``petsc_options`` (dict, e.g. the run's MUMPS settings) go under ``prefix``; the
-    factorisation is LDLᵀ whatever they say about the KSP and PC types.  A solve that
-    fails, or a singular A (null pivots: a critical point), raises SolverError.
-    """
+@contextmanager
+def ldlt_factorisation(A, petsc_options=None, prefix: str | None = None):
+    """A :class:`LinearSolver` of the symmetric (possibly indefinite) A by MUMPS LDLᵀ while the
+    block runs, whatever ``petsc_options`` (dict, e.g. the run's MUMPS settings, put under
+    ``prefix``) say about the KSP and PC types; destroyed after, and the options it wrote
+    removed from the database."""
     prefix = prefix or f"fem_shells_ldlt{next(_COUNTER)}_"
     opts = {k: v for k, v in (petsc_options or {}).items() if not k.startswith(("ksp_type", "pc_type"))}
     opts = dict(DEFAULT_LU) | opts | {"pc_type": "cholesky"}
@@ -274,13 +281,27 @@ def ldlt_solve(A, b, x, petsc_options=None, prefix: str | None = None) -> tuple:
     written = [prefix + k for k in opts if not db.hasName(prefix + k)]   # removed again below
     ldlt = LinearSolver(A.getComm(), A, opts, prefix=prefix)
     try:
-        inertia = ldlt.inertia()
-        if inertia[1] > 0:
-            raise SolverError(f"LDLᵀ: the matrix is singular ({inertia[1]} null pivots); the state is a "
-                              "critical point (fold or bifurcation), not a base state for linear buckling")
-        ldlt.solve(b, x)
+        yield ldlt
     finally:
         ldlt.destroy()
         for name in written:
             db.delValue(name)
+
+
+def inertia_and_solve(ldlt: LinearSolver, b, x) -> tuple:
+    """Factorise (LDLᵀ, :func:`ldlt_factorisation`) and solve A x = b; return A's inertia
+    (negative, zero, positive pivots: INFOG(12), INFOG(28) null pivots by ICNTL(24)).
+    A failed solve, or a singular A (null pivots: a critical point), raises SolverError."""
+    inertia = ldlt.inertia()
+    if inertia[1] > 0:
+        raise SolverError(f"LDLᵀ: the matrix is singular ({inertia[1]} null pivots); the state is a "
+                          "critical point (fold or bifurcation), not a base state for linear buckling")
+    ldlt.solve(b, x)
     return inertia
+
+
+def ldlt_solve(A, b, x, petsc_options=None, prefix: str | None = None) -> tuple:
+    """Solve A x = b (A symmetric, possibly indefinite) by MUMPS LDLᵀ and return A's inertia
+    (:func:`inertia_and_solve`), the factorisation destroyed after."""
+    with ldlt_factorisation(A, petsc_options, prefix) as ldlt:
+        return inertia_and_solve(ldlt, b, x)
