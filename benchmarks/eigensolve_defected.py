@@ -13,9 +13,13 @@ and the eigen-solve right after it (this VM's speed drifts by up to 2× between 
 * "before" (the general way until 2026-12-17): the nearest-shift ranking at the automatic
   shift asks ``nmodes``, the inertia shows levels below the shift that it missed, and the
   solve is repeated about Δp = 0 with the margin (nev = nmodes + 2γ^{1/4} + 3);
-* "now": the shift's inertia counts the n levels below it and the solve asks all n, ranked
-  below the shift first (``generalized_eigen(below_first=...)``): one factorisation, and
-  the n found are proven complete by Sylvester;
+* the automatic shift (2026-12-17 until the probe; now when it is passed as ``target``): the
+  shift's inertia counts the n levels below it and the solve asks all n, ranked below the
+  shift first (``generalized_eigen(below_first=...)``): one factorisation, and the n found
+  are proven complete by Sylvester;
+* "now": the probe, ``block_krylov_levels`` on K⁻¹B with the z solve's LDLᵀ of K (multi-RHS
+  solves), estimates the nmodes lowest; the shift goes 1.5 % above the last estimate and
+  the same solve follows there, with the n its inertia counts below it;
 * a shift from a neighbouring solve (1.5 % above the last wanted level, as a sweep or a
   path would pass it as ``target``): the same, with n = the levels wanted;
 * about Δp = 0 with the margin (``linear_buckling(target=0)``, the path onset's shift): K
@@ -73,7 +77,7 @@ def main():
     from fem_shells.mesh import sphere_mesh
     from fem_shells.physics.defects import layout_disclinations
     from fem_shells.physics.shell import ShellModel, ShellParameters
-    from fem_shells.solvers.buckling import generalized_eigen
+    from fem_shells.solvers.buckling import block_krylov_levels, generalized_eigen
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--gamma", type=float, default=1e3)
@@ -125,8 +129,21 @@ def main():
                  f"the margin (nev {nmodes + extra})", dt, ratio, lo, hi, numeric,
                  second.values[:nmodes] / pc))
     ratio, lo, hi, dt, numeric, res = paired(K, lambda: counted(shift), args.repeats)
-    rows.append((f"**now: the automatic shift {shift / pc:.4f} p_c; its inertia counts {found(res, shift)}, "
-                 "all asked at once**", dt, ratio, lo, hi, numeric, res.values[:nmodes] / pc))
+    rows.append((f"the automatic shift {shift / pc:.4f} p_c (2026-12-17 until the probe; now with a `target` "
+                 f"there): its inertia counts {found(res, shift)}, all asked at once", dt, ratio, lo, hi, numeric,
+                 res.values[:nmodes] / pc))
+    probed = {}
+
+    def probe_and_solve(ksp):  # linear_buckling now: the block Krylov probe with the z solve's LDLᵀ
+        estimates, probed["rhs"] = block_krylov_levels(ksp.getPC().getFactorMatrix(), B, nmodes)
+        probed["shift"] = 1.015 * float(estimates[nmodes - 1])
+        return counted(probed["shift"])
+
+    ratio, lo, hi, dt, numeric, res_p = paired(K, probe_and_solve, args.repeats, factorised=True)
+    rows.append((f"**now: the probe (block Krylov on K⁻¹B with the z solve's LDLᵀ, {probed['rhs']} right-hand "
+                 f"sides in blocks of {nmodes + 1}), then 1.015 × its {nmodes}th estimate = {probed['shift'] / pc:.4f} "
+                 f"p_c as the shift: {found(res_p, probed['shift'])}**", dt, ratio, lo, hi, numeric,
+                 res_p.values[:nmodes] / pc))
     hint = 1.015 * float(np.sort(res.values)[nmodes - 1])
     ratio, lo, hi, dt, numeric, near = paired(K, lambda: counted(hint), args.repeats)
     rows.append((f"a neighbour's shift, 1.015 × the {nmodes}th level = {hint / pc:.4f} p_c: "
@@ -153,18 +170,16 @@ def main():
                  f"({inertia_edge[0] - n_sigma} levels below the edge, {int(np.sum(res0.values < s_edge))} found)",
                  dt, ratio, lo, hi, numeric, res0.values[:nmodes] / pc))
 
-    probed = {}
-
     def probe_then_shift(ksp):  # a loose solve about 0 places the shift 1.5 % above its nmodes-th level
         probe = generalized_eigen(K, B, nmodes, target=0.0, factorised=ksp, max_backward_error=1.0,
                                   **(common | {"tol": 1e-3}))
-        probed["shift"] = 1.015 * float(probe.values[nmodes - 1])
-        return counted(probed["shift"])
+        probed["loose"] = 1.015 * float(probe.values[nmodes - 1])
+        return counted(probed["loose"])
 
     ratio, lo, hi, dt, numeric, res0 = paired(K, probe_then_shift, args.repeats, factorised=True)
-    rows.append((f"tried: a probe about Δp = 0 with the z solve's LDLᵀ (tol 10⁻³), then its {nmodes}th "
-                 f"level × 1.015 = {probed['shift'] / pc:.4f} p_c as the shift: {found(res0, probed['shift'])}",
-                 dt, ratio, lo, hi, numeric, res0.values[:nmodes] / pc))
+    rows.append((f"tried: a Krylov–Schur probe about Δp = 0 with the z solve's LDLᵀ (tol 10⁻³), then its "
+                 f"{nmodes}th level × 1.015 = {probed['loose'] / pc:.4f} p_c as the shift: "
+                 f"{found(res0, probed['loose'])}", dt, ratio, lo, hi, numeric, res0.values[:nmodes] / pc))
     for row in rows:
         print(row[:6], flush=True)
 
@@ -198,7 +213,8 @@ def main():
     lines += ["", f"Whole `linear_buckling(model, {nmodes})`: {t_full:.2f} s = {t_full / unit:.1f} LDLᵀ "
               f"factorisations of {unit:.2f} s timed right before it (z solve with inertia + dK/dp "
               f"{tm['assemble']:.2f} s, eigen-solve {tm['eigensolve']:.2f} s, classification "
-              f"{tm['classify']:.2f} s; its solves: {solves}). Its {len(full.levels)} levels (the last "
+              f"{tm['classify']:.2f} s; its probe: {full.solve['shift_probe']['right_hand_sides']} right-hand sides, "
+              f"shift {full.solve['shift_probe']['shift'] / pc:.4f} p_c; its solves: {solves}). Its {len(full.levels)} levels (the last "
               f"multiplet completed) agree with the slow, safe solve about Δp = 0 with a margin of 20 "
               f"({t_safe:.2f} s) to {agree:.1e} relative.", "",
               "Why the nearest-shift ranking failed here: shift-and-invert maps a level Δp to "
@@ -210,7 +226,7 @@ def main():
               "it and converges them (they are the extremes of θ < 0): one factorisation, and "
               "Sylvester's count proves them complete. It asks every level below the shift, more "
               "than the nmodes wanted when the shift lies far above them; a shift nearer the "
-              "levels (the third row: passed as `target`, e.g. from a neighbouring point of a sweep) "
+              "levels (the fourth row: passed as `target`, e.g. from a neighbouring point of a sweep) "
               "asks only those.", ""]
     write_section(ROOT / "docs" / "benchmarks.md", lines)
     print("\n".join(lines))

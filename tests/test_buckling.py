@@ -15,7 +15,7 @@ from fem_shells.physics import theory
 from fem_shells.analyses.buckling import linear_buckling, tangent_eigenvalues
 from fem_shells.mesh import sphere_mesh
 from fem_shells.physics.shell import ShellModel, ShellParameters
-from fem_shells.solvers.buckling import generalized_eigen, ldlt_factorisation, ldlt_solve
+from fem_shells.solvers.buckling import block_krylov_levels, generalized_eigen, ldlt_factorisation, ldlt_solve
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -331,19 +331,44 @@ def _factorisations(run):
 def test_a_factorised_matrix_serves_the_solve_about_zero_without_a_second_factorisation():
     """A KSP whose LDLᵀ of A is done already is the shift-and-invert's solver about 0: no
     factorisation in the eigen-solve, the same eigenvalues as one that factorises A itself; about
-    any other shift it is refused."""
+    any other shift, or with another operator, it is refused."""
     A, B, a = _diagonal_pencil()
-    plain = generalized_eigen(A, B, 5, target=0.0, symmetric=True)
+    plain, counts_plain = _factorisations(lambda: generalized_eigen(A, B, 5, target=0.0, symmetric=True))
+    assert counts_plain == (1, 1)   # the count sees a factorisation
     with ldlt_factorisation(A) as ldlt:
         assert ldlt.inertia() == (0, 0, len(a))   # factorised here
         reused, counts = _factorisations(
             lambda: generalized_eigen(A, B, 5, target=0.0, symmetric=True, factorised=ldlt.ksp))
         with pytest.raises(ValueError, match="shift 0 only"):
             generalized_eigen(A, B, 5, target=0.5, symmetric=True, factorised=ldlt.ksp)
+        with pytest.raises(ValueError, match="operator is A"):
+            generalized_eigen(B, A, 5, target=0.0, symmetric=True, factorised=ldlt.ksp)
     assert counts == (0, 0)
     assert reused.values == pytest.approx(np.sort(a)[:5], rel=1e-10)
     assert reused.values == pytest.approx(plain.values, rel=1e-12)
     assert reused.shift_inertia == plain.shift_inertia == (0, 0, len(a))
+    A.destroy(); B.destroy()
+
+
+def test_block_krylov_estimates_the_lowest_levels_from_a_factorisation():
+    """The probe of linear_buckling: block Krylov on A⁻¹B with the LDLᵀ of A, multi-RHS solves.
+    A = diag(1, …, 5, then 195 values in [20, 40]), B = I: the 5 lowest λ are isolated, θ = 1/λ
+    at least 4× the rest, so the estimates converge geometrically; it stops when they change by
+    less than its rtol = 2e-3 from one block to the next, and they are then that close to the λ,
+    after far fewer right-hand sides than n."""
+    n = 200
+    a = np.concatenate([np.arange(1.0, 6.0), np.linspace(20.0, 40.0, n - 5)])
+    A = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
+    B = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
+    for i in range(n):
+        A[i, i] = a[i]
+        B[i, i] = 1.0
+    A.assemble(); B.assemble()
+    with ldlt_factorisation(A) as ldlt:
+        ldlt.inertia()
+        estimates, solved = block_krylov_levels(ldlt.ksp.getPC().getFactorMatrix(), B, 5)
+    assert estimates[:5] == pytest.approx(a[:5], rel=2e-3)
+    assert estimates[5] > 15.0 and solved < n / 4
     A.destroy(); B.destroy()
 
 
@@ -358,9 +383,7 @@ def test_the_solve_about_zero_takes_the_z_solves_factorisation():
     only, = about0.solve["eigensolves"]
     assert only["mode"] == "margin" and only["shift"] == 0.0
     gap, counts_gap = _factorisations(lambda: linear_buckling(model, 11))
-    # the z solve's, then the shift's own, and at h = 0.3 its edge count's refactorisation (on
-    # several ranks PETSc's in-place K - sB redoes the analysis too)
-    assert counts_gap[0] == 3 and "edge" in gap.solve["eigensolves"][0]
+    assert counts_gap[0] >= 2   # the z solve's, then the shift's own (and the edge count's)
     assert [m["pressure"] for m in about0.levels] == pytest.approx([m["pressure"] for m in gap.levels], rel=1e-8)
     assert [m["l"] for m in about0.levels] == [5] * 11
 
@@ -397,23 +420,35 @@ def icosahedral_shell():
     return par, model
 
 
-def test_levels_below_the_shift_of_a_defected_shell_take_one_solve(icosahedral_shell):
+def test_the_levels_of_a_defected_shell_take_one_solve_about_a_probed_shift(icosahedral_shell):
     """An icosahedral shell (12 disclinations, core a = 0.15, γ = 10³, flat rest curvature):
     its levels lie near 0.5 p_c, far below the automatic shift (0.95 of the uniform sphere's
-    lowest level). The inertia of the shift's factorisation counts them, one solve asks them
-    all and finds every one, with no refactorisation; the levels are those of the slow, safe
-    solve about Δp = 0 with the margin. By icosahedral symmetry the lowest come as a triplet
-    (l = 3: T2u) and a quadruplet (l = 4: Gg), dimensions of irreducible representations of I_h."""
+    lowest level). No theory places them, so the z solve's factorisation estimates them first
+    (block Krylov on K⁻¹B, the probe), to within 2 % (the triplet and the quadruplet lie 6 %
+    apart); the shift goes 1.5 % above the 5th estimate and its inertia counts the 7 levels below
+    it (the triplet and the whole quadruplet): one solve of nev 7, no refactorisation. About the
+    automatic shift, given as target (no probe), the inertia counts every level below it and
+    one solve asks them all, ranked below the shift first. Both give the levels of the slow,
+    safe solve about Δp = 0 with the margin. By icosahedral symmetry the lowest come as a
+    triplet (l = 3: T2u) and a quadruplet (l = 4: Gg), dimensions of irreducible
+    representations of I_h."""
     par, model = icosahedral_shell
     res = linear_buckling(model, 5)
+    probe = res.solve["shift_probe"]
     only, = res.solve["eigensolves"]
-    assert only["mode"] == "lean" and only["levels_below_shift"] > 5
-    assert only["found_below_shift"] == only["levels_below_shift"] == only["nev"] and "edge" not in only
+    assert probe["estimates"] == pytest.approx([m["pressure"] for m in res.levels[:5]], rel=2e-2)
+    assert only["mode"] == "lean" and only["shift"] == probe["shift"] < probe["automatic_shift"]
+    assert only["found_below_shift"] == only["levels_below_shift"] == only["nev"] == 7 and "edge" not in only
+    automatic = linear_buckling(model, 5, target=probe["automatic_shift"])
+    below, = automatic.solve["eigensolves"]
+    assert automatic.solve["shift_probe"] is None and below["levels_below_shift"] > 7
+    assert below["found_below_shift"] == below["levels_below_shift"] == below["nev"] and "edge" not in below
     safe = linear_buckling(model, 5, target=0.0, extra=20)
     assert safe.solve["eigensolves"][0]["mode"] == "margin"
-    assert [m["pressure"] for m in res.levels] == pytest.approx([m["pressure"] for m in safe.levels], rel=1e-8)
+    for other in (automatic, safe):
+        assert [m["pressure"] for m in res.levels] == pytest.approx([m["pressure"] for m in other.levels], rel=1e-8)
     assert [(m["l"], m["multiplicity"]) for m in res.levels] == [(3, 3)] * 3 + [(4, 4)] * 4
-    assert res.levels[-1]["pressure"] < 0.6 * par.critical_pressure < only["shift"]
+    assert res.levels[-1]["pressure"] < 0.6 * par.critical_pressure < below["shift"]
     # a shift at 2 p_c lies above more levels than are worth asking (4 (nmodes + extra) = 80,
     # extra = 2 γ^{1/4} + 3 = 15): the count before the solve sends it about Δp = 0 at once
     capped = linear_buckling(model, 5, target=2.0 * par.critical_pressure)

@@ -26,14 +26,15 @@ lmax = 6
 
 def _numbers(results):
     """Every number of results.json except timings and the eigensolver's diagnostics (its
-    largest backward error, ~1e-16 relative, and the record of its solves: iterations and
+    largest backward error, ~1e-16 relative, and the record of its solves and of its shift probe: iterations and
     converged pairs follow the Krylov sequence, which the parallel reductions perturb — the
     lean first solve stops at a different member of the cut multiplet on two ranks — while
     the levels it returns agree), flattened in a fixed order."""
     out = []
 
     def walk(v, key=""):
-        if key.startswith("timings") or key.endswith("max_backward_error") or ".eigensolves" in key:
+        if key.startswith("timings") or key.endswith("max_backward_error") or ".eigensolves" in key \
+                or ".shift_probe" in key:
             return
         if isinstance(v, dict):
             for k in sorted(v):

@@ -36,8 +36,8 @@ import dolfinx.fem.petsc
 from fem_shells import compat
 from fem_shells.analyses.modes import HarmonicProjector, group_multiplets
 from fem_shells.physics import theory
-from fem_shells.solvers.buckling import (generalized_eigen, inertia_and_solve, ldlt_factorisation,
-                                         lowest_tangent_eigenvalues)
+from fem_shells.solvers.buckling import (block_krylov_levels, generalized_eigen, inertia_and_solve,
+                                         ldlt_factorisation, lowest_tangent_eigenvalues)
 from fem_shells.solvers.errors import SolverError
 
 __all__ = ["BucklingResult", "ONSETS", "buckling_onset", "linear_buckling", "tangent_eigenvalues"]
@@ -456,6 +456,13 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     (:func:`_is_uniform_sphere`, pressure control) is solved about a shift just above
     the theory's lowest multiplets instead (:func:`_gap_shift`), the same way, so no
     refactorisation is needed unless the mesh moves the last level's edge past the shift.
+    Any other shell under pressure control with no ``target`` (a defected or non-spherical
+    one, whose levels no theory places) is probed first: block Krylov on K⁻¹B with the z
+    solve's LDLᵀ of K (:func:`block_krylov_levels`, multi-RHS solves) estimates its lowest
+    nmodes levels, and the shift goes 1.5 multiplet_tol above the last estimate, as the gap
+    shift goes above the theory's; the solve there is the one above, with the n its inertia
+    counts below it (a poor estimate costs time, not correctness: the inertia proves what is
+    found); ``result.solve["shift_probe"]`` has the estimates, right-hand sides and shift.
     More than 4 (nmodes + extra) levels below the shift (known from the inertia before any
     solve), levels missed below it, or a solve that asks them and does not converge within
     ``BELOW_FIRST_RESTARTS``, send the solve about Δp = 0 with the margin. A first solve
@@ -494,16 +501,8 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
         negative = inertia[0] - n_sigma     # Haynsworth: K_σσ < 0 holds n_σ of K's negative pivots
         if control == "volume":             # on gᵀx = 0: one fewer when gᵀK⁻¹g < 0, i.e. gᵀz > 0
             negative -= int(dV_dp > 0)
-        B, dg = _dK_dp_central_difference(model, z, fd_strain)
-        timings["assemble"] = time.perf_counter() - t
-
-        t = time.perf_counter()
         floor = p0 if above_pressure is None else float(above_pressure)
         shift = _automatic_shift(model, p0, negative) if target is None else float(target)
-        if control == "volume":
-            A_, B_ = _bordered_by_volume(K, B, dV, dg)
-        else:
-            A_, B_ = K, B
         border = 1 if control == "volume" else 0
         # Three ways to ask, cheapest first. "gap": the uniform sphere, whose exact theory puts a
         # shift just above the wanted multiplets; the inertia of that one factorisation proves
@@ -517,6 +516,33 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
         gap = _gap_shift(model, p0, nmodes, multiplet_tol) if lean and target is None and control == "pressure" \
             else None
         mode = "gap" if gap else "lean" if lean else "margin"
+        # where no theory places the shift (a defected or non-spherical shell), the z solve's
+        # factorisation estimates the levels first (the "probe"); a first solve about Δp = 0 under
+        # pressure control solves with it; else it is freed before dK/dp and the shift's own
+        probing = mode == "lean" and target is None and control == "pressure" and not _is_uniform_sphere(model)
+        reuse = z_ldlt.ksp if mode == "margin" and shift == 0.0 and control == "pressure" else None
+        if not (probing or reuse):
+            z_ldlt.ksp.reset()
+        B, dg = _dK_dp_central_difference(model, z, fd_strain)
+        timings["assemble"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        if control == "volume":
+            A_, B_ = _bordered_by_volume(K, B, dV, dg)
+        else:
+            A_, B_ = K, B
+        probe = None
+        if probing:
+            # block Krylov on K⁻¹B with multi-RHS solves, ~1 factorisation's worth; the shift goes
+            # just above the nmodes-th estimate, as the theory puts it for the uniform sphere, and
+            # its inertia proves what is found (a poor estimate costs time, not correctness)
+            estimates, solved = block_krylov_levels(z_ldlt.ksp.getPC().getFactorMatrix(), B, nmodes)
+            z_ldlt.ksp.reset()
+            probe = {"estimates": [float(v) for v in estimates[:nmodes]], "right_hand_sides": int(solved),
+                     "automatic_shift": shift}
+            if len(estimates) >= nmodes:
+                shift = (p0 + float(estimates[nmodes - 1])) * (1 + 1.5 * multiplet_tol) - p0
+            probe["shift"] = shift
 
         def edge(values):
             return multiplet_edge(values, p0, multiplet_tol)
@@ -540,11 +566,6 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
                 raise _TooManyBelow(n)   # known before the solve: go about 0 without solving here
             return n if n > 0 else None
 
-        # the z solve factorised K itself: a first solve about Δp = 0 under pressure control
-        # solves with that factorisation; any other first solve has it freed before its own
-        reuse = z_ldlt.ksp if mode == "margin" and shift == 0.0 and control == "pressure" else None
-        if reuse is None:
-            z_ldlt.ksp.reset()
         attempts = []
         while True:
             s, nev = gap if mode == "gap" else (shift, nmodes if mode == "lean" else nmodes + extra)
@@ -653,7 +674,7 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     timings["total"] = time.perf_counter() - t0
     dofs = model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs
     solve = {"negative_count": int(negative), "negative_count_from": "MUMPS LDLᵀ inertia of the tangent",
-             "dvolume_dpressure": float(dV_dp), "eigensolves": attempts,
+             "dvolume_dpressure": float(dV_dp), "eigensolves": attempts, "shift_probe": probe,
              "max_backward_error": float(np.max(res.backward_errors)) if len(res.values) else 0.0}
     return BucklingResult(levels, outs, p0, rs, timings, dofs, modes, solve)
 

@@ -146,15 +146,21 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
     below a shift far above them can converge slowly, and a caller may have a safer shift).
     ``factorised``: a KSP that holds a factorisation of A already (its operator A, MUMPS LDLᵀ
     with ``symmetric``), e.g. the one that solved for the base state; with target 0 the
-    shift-and-invert solves with it instead of factorising A again. SLEPc resets it when the
-    solve ends, so it serves one solve.
+    shift-and-invert solves with it instead of factorising A again (it takes the options prefix
+    ``<prefix>st_``; MUMPS options for the eigen-solve no longer apply). SLEPc resets it when
+    the solve ends, so it serves one solve.
     Raises SolverError when fewer than ``nev`` pairs converge (before ``filter``) or a
     backward error exceeds ``max_backward_error``.
     """
     comm = A.getComm()
     target = float(target)   # a NumPy scalar would make the ranking's comparisons NumPy booleans
-    if factorised is not None and target != 0.0:
-        raise ValueError(f"generalized_eigen: a factorisation of A serves the shift 0 only, not {target:g}")
+    if factorised is not None:
+        if target != 0.0:
+            raise ValueError(f"generalized_eigen: a factorisation of A serves the shift 0 only, not {target:g}")
+        kind = "cholesky" if symmetric else "lu"
+        if factorised.getOperators()[0].handle != A.handle or factorised.getPC().getType() != kind:
+            raise ValueError(f"generalized_eigen: 'factorised' must be a KSP whose operator is A, "
+                             f"factorised by {kind} (symmetric={symmetric})")
     eps = SLEPc.EPS().create(comm)
     eps.setOperators(A, B)
     types = {"gnhep": SLEPc.EPS.ProblemType.GNHEP, "ghep": SLEPc.EPS.ProblemType.GHEP,
@@ -259,6 +265,83 @@ def generalized_eigen(A, B, nev: int, target: float = 0.0, tol: float = 1e-10, n
                        res[order], its, nconv, bwd[order], inertia, edge)
 
 
+def _dense(comm, rows: int, columns: int, array=None):
+    """A PETSc dense matrix of ``rows`` local rows and ``columns`` columns (``array``: its
+    local rows, copied)."""
+    M = PETSc.Mat().createDense(((rows, PETSc.DECIDE), (PETSc.DECIDE, columns)), comm=comm,
+                                array=None if array is None else np.asfortranarray(array))
+    M.setUp()
+    return M
+
+
+def _orthonormal(W, comm):
+    """W's columns orthonormalised (Cholesky QR, twice): (Q, R) with W = Q R; None when W is
+    numerically rank-deficient (the space is exhausted)."""
+    R = np.eye(W.shape[1])
+    for _ in range(2):
+        try:
+            C = np.linalg.cholesky(comm.allreduce(W.T @ W)).T
+        except np.linalg.LinAlgError:
+            return None
+        W = np.linalg.solve(C.T, W.T).T
+        R = C @ R
+    return W, R
+
+
+def block_krylov_levels(factor, B, nev: int, block: int | None = None, max_steps: int = 12,
+                        rtol: float = 2e-3, seed: int = 0):
+    """Estimates of the ``nev`` eigenvalues λ > 0 of A x = λ B x nearest 0, cheaply, from a
+    factorisation of A that exists already (``factor``: its MUMPS factor matrix, e.g. the LDLᵀ
+    that solved for the base state): block Arnoldi on A⁻¹B with MUMPS multi-right-hand-side
+    solves (a block of b columns costs far less than b single solves), blocks of ``block``
+    (default nev + 1) columns, the λ = 1/θ of the real θ > 0 among the Ritz values of the block
+    Hessenberg projection H = Vᵀ A⁻¹B V. It stops when the lowest nev change by less than
+    ``rtol`` (relative) from one block to the next, or after ``max_steps`` blocks.
+
+    Returns (the estimates ascending, fewer than nev if the space holds fewer; right-hand sides
+    solved). They are neither bounds nor proven: a caller who places a shift by them counts the
+    levels below it by Sylvester's law."""
+    comm = B.getComm()
+    mpi = comm.tompi4py()
+    rows = B.getLocalSize()[0]
+    b = int(block or nev + 1)
+    rng = np.random.default_rng(seed + 7919 * mpi.rank)
+    start = _orthonormal(rng.standard_normal((rows, b)), mpi)
+    if start is None:
+        return np.array([]), 0
+    V = [start[0]]
+    H = np.zeros(((max_steps + 1) * b, max_steps * b))
+    previous, estimates, solved = None, np.array([]), 0
+    for j in range(max_steps):
+        X = _dense(comm, rows, b, V[j])
+        BX = B.matMult(X)
+        Y = _dense(comm, rows, b)
+        factor.matSolve(BX, Y)
+        W = Y.getDenseArray().copy()
+        for M in (X, BX, Y):
+            M.destroy()
+        solved += b
+        basis = np.hstack(V)
+        for _ in range(2):            # block Gram-Schmidt, twice: the coefficients are H's column
+            c = mpi.allreduce(basis.T @ W)
+            W -= basis @ c
+            H[:(j + 1) * b, j * b:(j + 1) * b] += c
+        theta = np.linalg.eigvals(H[:(j + 1) * b, :(j + 1) * b])
+        # the levels are real; an unconverged near-degenerate pair can come out as θ ± iε
+        real = theta[(theta.real > 0) & (np.abs(theta.imag) <= 0.05 * theta.real)].real
+        estimates = np.sort(1.0 / real)
+        if previous is not None and len(estimates) >= nev and len(previous) >= nev and \
+                np.max(np.abs(estimates[:nev] - previous[:nev]) / estimates[:nev]) < rtol:
+            break
+        previous = estimates
+        nxt = _orthonormal(W, mpi)
+        if nxt is None:
+            break
+        V.append(nxt[0])
+        H[(j + 1) * b:(j + 2) * b, j * b:(j + 1) * b] = nxt[1]
+    return estimates, solved
+
+
 def lowest_tangent_eigenvalues(K, nev: int, M=None, target: float = 0.0, tol: float = 1e-10,
                                prefix: str | None = None) -> EigenResult:
     """The ``nev`` eigenvalues μ of K x = μ M x (or K x = μ x) nearest ``target``, by
@@ -279,11 +362,13 @@ def ldlt_factorisation(A, petsc_options=None, prefix: str | None = None):
     opts = dict(DEFAULT_LU) | opts | {"pc_type": "cholesky"}
     db = PETSc.Options()
     written = [prefix + k for k in opts if not db.hasName(prefix + k)]   # removed again below
-    ldlt = LinearSolver(A.getComm(), A, opts, prefix=prefix)
+    ldlt = None
     try:
+        ldlt = LinearSolver(A.getComm(), A, opts, prefix=prefix)
         yield ldlt
     finally:
-        ldlt.destroy()
+        if ldlt is not None:
+            ldlt.destroy()
         for name in written:
             db.delValue(name)
 
