@@ -458,6 +458,25 @@ def test_the_levels_of_a_defected_shell_take_one_solve_about_a_probed_shift(icos
     assert [m["pressure"] for m in capped.levels] == pytest.approx([m["pressure"] for m in res.levels], rel=1e-8)
 
 
+def test_a_probe_that_fails_leaves_the_automatic_shift(icosahedral_shell, monkeypatch):
+    """If the probe raises (here: made to), the solve goes about the automatic shift, as with no
+    probe, the record says why, and the levels are the same."""
+    from fem_shells.analyses import buckling as ab
+
+    def failing(*args, **kw):
+        raise np.linalg.LinAlgError("made to fail")
+
+    par, model = icosahedral_shell
+    probed = linear_buckling(model, 5)
+    monkeypatch.setattr(ab, "block_krylov_levels", failing)
+    res = linear_buckling(model, 5)
+    probe = res.solve["shift_probe"]
+    assert "made to fail" in probe["failed"] and probe["shift"] == probe["automatic_shift"]
+    only, = res.solve["eigensolves"]
+    assert only["shift"] == probe["automatic_shift"] and only["levels_below_shift"] > 7
+    assert [m["pressure"] for m in res.levels] == pytest.approx([m["pressure"] for m in probed.levels], rel=1e-8)
+
+
 def test_levels_below_a_shift_that_do_not_converge_send_the_solve_about_zero(icosahedral_shell):
     """The icosahedral shell of the test above with a shift at 1.3 p_c: some 50 levels lie below
     it (fewer than the cap of 80), the lowest of them far from the shift amid the dense band near

@@ -536,10 +536,14 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
             # block Krylov on K⁻¹B with multi-RHS solves, ~1 factorisation's worth; the shift goes
             # just above the nmodes-th estimate, as the theory puts it for the uniform sphere, and
             # its inertia proves what is found (a poor estimate costs time, not correctness)
-            estimates, solved = block_krylov_levels(z_ldlt.ksp.getPC().getFactorMatrix(), B, nmodes)
+            probe = {"automatic_shift": shift}
+            try:
+                estimates, solved = block_krylov_levels(z_ldlt.ksp.getPC().getFactorMatrix(), B, nmodes)
+            except (PETSc.Error, np.linalg.LinAlgError) as err:   # a failed probe costs its time only
+                estimates, solved = np.array([]), 0
+                probe["failed"] = f"{type(err).__name__}: {err}"
             z_ldlt.ksp.reset()
-            probe = {"estimates": [float(v) for v in estimates[:nmodes]], "right_hand_sides": int(solved),
-                     "automatic_shift": shift}
+            probe.update(estimates=[float(v) for v in estimates[:nmodes]], right_hand_sides=int(solved))
             if len(estimates) >= nmodes:
                 shift = (p0 + float(estimates[nmodes - 1])) * (1 + 1.5 * multiplet_tol) - p0
             probe["shift"] = shift

@@ -294,7 +294,7 @@ def block_krylov_levels(factor, B, nev: int, block: int | None = None, max_steps
     factorisation of A that exists already (``factor``: its MUMPS factor matrix, e.g. the LDLᵀ
     that solved for the base state): block Arnoldi on A⁻¹B with MUMPS multi-right-hand-side
     solves (a block of b columns costs far less than b single solves), blocks of ``block``
-    (default nev + 1) columns, the λ = 1/θ of the real θ > 0 among the Ritz values of the block
+    (default nev + 1, at most 16: the basis holds up to ``max_steps`` blocks) columns, the λ = 1/θ of the real θ > 0 among the Ritz values of the block
     Hessenberg projection H = Vᵀ A⁻¹B V. It stops when the lowest nev change by less than
     ``rtol`` (relative) from one block to the next, or after ``max_steps`` blocks.
 
@@ -304,7 +304,7 @@ def block_krylov_levels(factor, B, nev: int, block: int | None = None, max_steps
     comm = B.getComm()
     mpi = comm.tompi4py()
     rows = B.getLocalSize()[0]
-    b = int(block or nev + 1)
+    b = int(block or min(nev + 1, 16))
     rng = np.random.default_rng(seed + 7919 * mpi.rank)
     start = _orthonormal(rng.standard_normal((rows, b)), mpi)
     if start is None:
