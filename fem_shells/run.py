@@ -570,7 +570,7 @@ def _buckling(scene: Scene, model, petsc_options):
     solve = result.solve
     out = {"modes": result.levels, "onset": b["onset"], "base_pressure": result.pressure0,
            "negative_count": solve["negative_count"], "negative_count_from": solve["negative_count_from"],
-           "eigensolves": solve["eigensolves"], "shift_probe": solve.get("shift_probe"),
+           "eigensolves": solve["eigensolves"], "shift_probe": solve["shift_probe"],
            "max_backward_error": solve["max_backward_error"]}
     if b["onset"] == "path":   # base state = where the run started; each step's count in "iterations"
         first = solve["iterations"][0]

@@ -287,11 +287,13 @@ def test_the_automatic_shift_lies_below_the_lowest_level_at_small_gamma():
     assert [m["l"] for m in res.levels] == [2] * 5
 
 
-def _diagonal_pencil(n: int = 200):
-    """(A, B, a): A = diag(a) with n unevenly spaced a from 1 (n = 200: up to 3.5), B = I, so the λ are a."""
+def _diagonal_pencil(n: int = 200, a=None):
+    """(A, B, a): A = diag(a), by default with n unevenly spaced a from 1 (n = 200: up to 3.5),
+    B = I, so the λ are a."""
+    a = 1.0 + np.arange(n) * 0.01 * (1 + 0.3 * np.sin(np.arange(n))) if a is None else np.asarray(a)
+    n = len(a)
     A = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
     B = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
-    a = 1.0 + np.arange(n) * 0.01 * (1 + 0.3 * np.sin(np.arange(n)))
     for i in range(n):
         A[i, i] = a[i]
         B[i, i] = 1.0
@@ -357,13 +359,7 @@ def test_block_krylov_estimates_the_lowest_levels_from_a_factorisation():
     less than its rtol = 2e-3 from one block to the next, and they are then that close to the λ,
     after far fewer right-hand sides than n."""
     n = 200
-    a = np.concatenate([np.arange(1.0, 6.0), np.linspace(20.0, 40.0, n - 5)])
-    A = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
-    B = PETSc.Mat().createAIJ([n, n], nnz=1, comm=MPI.COMM_SELF)
-    for i in range(n):
-        A[i, i] = a[i]
-        B[i, i] = 1.0
-    A.assemble(); B.assemble()
+    A, B, a = _diagonal_pencil(a=np.concatenate([np.arange(1.0, 6.0), np.linspace(20.0, 40.0, n - 5)]))
     with ldlt_factorisation(A) as ldlt:
         ldlt.inertia()
         estimates, solved = block_krylov_levels(ldlt.ksp.getPC().getFactorMatrix(), B, 5)

@@ -347,6 +347,12 @@ def _is_uniform_sphere(model, rtol: float = 1e-4) -> bool:
     return hi - lo <= rtol * par.radius
 
 
+def _just_above(p: float, multiplet_tol: float) -> float:
+    """The shift just above a level p (absolute pressure): p (1 + 1.5 multiplet_tol), past the
+    edge of its multiplet (multiplet_tol) with room to spare."""
+    return p * (1 + 1.5 * multiplet_tol)
+
+
 def _gap_shift(model, p0: float, nmodes: int, multiplet_tol: float):
     """(Δσ, n): a shift just above the lowest ``nmodes`` levels of the exact theory of the
     uniform sphere about p0 (:func:`theory.buckling_levels`, whole multiplets, n of them),
@@ -362,7 +368,7 @@ def _gap_shift(model, p0: float, nmodes: int, multiplet_tol: float):
     count = 0
     for k, (p, l, mult) in enumerate(levels[:-1]):
         count += mult
-        sigma = p * (1 + 1.5 * multiplet_tol)
+        sigma = _just_above(p, multiplet_tol)
         p_next = levels[k + 1][0]
         if count >= nmodes and p_next > sigma:
             if p_next - sigma < 2 * (sigma - levels[0][0]):
@@ -545,7 +551,7 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
             z_ldlt.ksp.reset()
             probe.update(estimates=[float(v) for v in estimates[:nmodes]], right_hand_sides=int(solved))
             if len(estimates) >= nmodes:
-                shift = (p0 + float(estimates[nmodes - 1])) * (1 + 1.5 * multiplet_tol) - p0
+                shift = _just_above(p0 + float(estimates[nmodes - 1]), multiplet_tol) - p0
             probe["shift"] = shift
 
         def edge(values):

@@ -294,9 +294,11 @@ def block_krylov_levels(factor, B, nev: int, block: int | None = None, max_steps
     factorisation of A that exists already (``factor``: its MUMPS factor matrix, e.g. the LDLᵀ
     that solved for the base state): block Arnoldi on A⁻¹B with MUMPS multi-right-hand-side
     solves (a block of b columns costs far less than b single solves), blocks of ``block``
-    (default nev + 1, at most 16: the basis holds up to ``max_steps`` blocks) columns, the λ = 1/θ of the real θ > 0 among the Ritz values of the block
-    Hessenberg projection H = Vᵀ A⁻¹B V. It stops when the lowest nev change by less than
-    ``rtol`` (relative) from one block to the next, or after ``max_steps`` blocks.
+    columns (default nev + 1, at most 16: the basis holds up to ``max_steps`` blocks). The
+    estimates are λ = 1/Re θ for the Ritz values θ of the block Hessenberg projection
+    H = Vᵀ A⁻¹B V with Re θ > 0 and |Im θ| ≤ 0.05 Re θ (the λ are real; an unconverged
+    near-degenerate pair comes out as θ ± iε). It stops when the lowest nev change by less
+    than ``rtol`` (relative) from one block to the next, or after ``max_steps`` blocks.
 
     Returns (the estimates ascending, fewer than nev if the space holds fewer; right-hand sides
     solved). They are neither bounds nor proven: a caller who places a shift by them counts the
