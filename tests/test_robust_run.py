@@ -35,11 +35,12 @@ def _scene(tmp_path, text, name="scene.toml"):
 
 def _Levels(levels):
     """A linear_buckling result holding just ``levels`` (no modes, a base state with no
-    negative eigenvalue, one eigensolve)."""
+    negative eigenvalue, one eigensolve, no shift probe)."""
     from fem_shells.analyses.buckling import BucklingResult
 
     return BucklingResult(levels, [], 0.0, solve={"negative_count": 0, "negative_count_from": "test",
-                                                  "eigensolves": 1, "max_backward_error": 0.0})
+                                                  "eigensolves": 1, "shift_probe": None,
+                                                  "max_backward_error": 0.0})
 
 
 def _level(l, fraction=1.0, group=0, mult=None):
