@@ -81,10 +81,11 @@ def main():
     two = [r["seconds"] for r in results[2] if r["seconds"]]
     ones = [r["seconds"] for r in results[1] if r["seconds"]]
     # an ordering counts as better only if its 2-rank gain over the default exceeds the spread of
-    # the serial times, which are all factorisations of the same matrix
+    # the five serial times (factorisations of the same matrix, which differ by about as much
+    # between repeated runs of one setting on this machine)
     spread, gain = max(ones) / min(ones), results[2][0]["seconds"] / min(two) if results[2][0]["seconds"] else 1.0
-    verdict = ("no ordering or ScaLAPACK setting moves the 2-rank factorisation past the machine's spread "
-               "between repeated runs, so the options stay PETSc's defaults" if gain <= spread else
+    verdict = ("no ordering or ScaLAPACK setting beats the 2-rank default by more than the serial settings "
+               "differ from each other, so the options stay PETSc's defaults" if gain <= spread else
                f"the fastest 2-rank setting beats the default by {gain:.2f}×, more than the serial spread "
                f"({spread:.2f}×)")
     lines += ["", f"On 2 ranks every ordering takes {min(two):.2f}–{max(two):.2f} s, "
