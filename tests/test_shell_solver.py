@@ -47,3 +47,13 @@ def test_failure_is_reported_and_last_state_kept(mesh):
     b = model.assemble_residual()
     assert b.norm() < 1e-8
     b.destroy()
+
+
+def test_a_failed_step_names_the_cause_of_its_last_attempt(mesh):
+    """The error of a step that failed after its cutbacks says why its last attempt failed, not
+    only its residuals: here MUMPS's own code, INFOG(1) = -19 ("ICNTL(23) too small": the LU
+    gets 1 MB of working memory, the tangent's factors need several)."""
+    model = ShellModel(mesh, ShellParameters.from_gamma(1e3))
+    with pytest.raises(SolverError, match=r"the last attempt: Newton did not converge \(linear solve failed "
+                                          r"\(KSP reason -11, MUMPS INFOG\(1\) = -19"):
+        solve_equilibrium(model, pressure=0.1, steps=1, max_cutbacks=1, petsc_options={"mat_mumps_icntl_23": 1})

@@ -244,7 +244,7 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
                         f"Newton failed at step {step}, load {load:.6g} "
                         f"({'V/V0' if vol_ctrl else 'p'}), after {max_cutbacks} cutbacks; last converged "
                         f"state kept (p = {last['pressure']:.6g}, V/V0 = {last['volume_ratio']:.6g}); "
-                        f"residuals of the last attempt: "
+                        f"the last attempt: {e}, residuals "
                         f"{[h.get('residual') for h in e.history if 'residual' in h]}",
                         step=step, load=load, history=history, last_good=last) from None
                 dt *= 0.5
@@ -315,7 +315,7 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
                 if cut > max_cutbacks:
                     raise SolverError(
                         f"Newton failed at parameter step {step}, t = {t_new:.6g}, after {max_cutbacks} "
-                        f"cutbacks; state kept at t = {t:.6g}; residuals of the last attempt: "
+                        f"cutbacks; state kept at t = {t:.6g}; the last attempt: {e}, residuals "
                         f"{[h.get('residual') for h in e.history if 'residual' in h]}",
                         step=step, load=t_new, history=e.history, last_good={"parameter": t}) from None
                 dt *= 0.5
