@@ -66,7 +66,8 @@ benchmarks: setup
 	  --fine 0.80 0.81 0.002 --fine 0.87 0.88 0.002
 	$(VPY) benchmarks/evolver/evolver_benchmark.py --side-by-side
 	$(VPY) benchmarks/hybrid_hhj.py --sizes 0.15 0.08
-	$(VPY) benchmarks/newton_iteration.py --sizes 0.15 0.08 --ranks 1 2 --path-sizes 0.15
+	$(VPY) benchmarks/newton_iteration.py --sizes 0.08 0.05 --ranks 1 2 --path-sizes 0.08 0.05 --rounds 2
+	$(VPY) benchmarks/largest_problem.py --sizes 0.05 0.03
 	$(VPY) benchmarks/mumps_orderings.py --size 0.08
 	$(VPY) benchmarks/eigensolve.py --gamma 1000 --size 0.15
 	$(VPY) benchmarks/eigensolve_defected.py --gamma 1000 --size 0.15 --core 0.1

@@ -11,7 +11,8 @@ geometry, P2 × HHJ1, quadrature 4):
 * Newton (pressure control) from the equilibrium at 0.4 p_c to 0.5 p_c, every call
   timed: Jacobian assembly, residual assembly (with the line search's), dV assembly,
   the MUMPS LU factorisation + solve; the rest of the iteration is Python overhead
-  (norms, copies, the convergence test);
+  (norms, copies, the convergence test); then the same solve again with MUMPS LDLᵀ
+  (``-pc_type cholesky``) as its linear solver, its wall time only;
 * memory: MUMPS INFOG(22) (MB used by the factorisation, all ranks) and the peak RSS
   of every rank, per dof;
 * pseudo-arclength continuation (``ArcLengthContinuation``, the path tracer's
@@ -69,6 +70,7 @@ def worker(args):
     from fem_shells.mesh import sphere_mesh
     from fem_shells.physics.shell import ShellModel, ShellParameters
     from fem_shells.solvers.continuation import ArcLengthContinuation
+    from fem_shells.solvers.errors import SolverError
     from fem_shells.solvers.newton import NewtonSolver, solve_equilibrium
     from fem_shells import compat
 
@@ -83,7 +85,14 @@ def worker(args):
         model = ShellModel(mesh, par)
         rec["setup"] = comm.allreduce(time.perf_counter() - t, op=MPI.MAX)
         rec["dofs"] = model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs
-        solve_equilibrium(model, pressure=0.4 * pc, steps=2)
+        try:
+            solve_equilibrium(model, pressure=0.4 * pc, steps=2)
+        except SolverError as e:   # reported in the section; the other sizes still run
+            rec["failed"] = str(e)
+            out.append(rec)
+            if comm.rank == 0:
+                print(json.dumps(rec), flush=True)
+            continue
         x0 = compat.petsc_vec(model.state).copy()
 
         # -- one instrumented Newton solve ----------------------------------
@@ -114,8 +123,20 @@ def worker(args):
             if k.startswith("t_") or k == "total":
                 rec["newton"][k] = comm.allreduce(v, op=MPI.MAX)
 
-        # -- continuation steps ------------------------------------------------
         x1 = compat.petsc_vec(model.state).copy()
+
+        # -- the same Newton solve with MUMPS LDLᵀ (-pc_type cholesky) as its linear solver --
+        x0.copy(compat.petsc_vec(model.state))
+        model.state.x.scatter_forward()
+        model.pressure.value = 0.4 * pc
+        ns = NewtonSolver(model, {"pc_type": "cholesky"})
+        comm.Barrier()
+        t = time.perf_counter()
+        its_ldlt, _ = ns.solve(pressure=0.5 * pc)
+        rec["newton_ldlt"] = {"iterations": its_ldlt, "total": comm.allreduce(time.perf_counter() - t, op=MPI.MAX)}
+        ns.destroy()
+
+        # -- continuation steps ------------------------------------------------
         rec["path"] = {}
         variants = {} if size not in args.path_sizes else None
         variants = {"Newton": {"pc_type": "lu"}, "chord (lag -2)": {"snes_lag_jacobian": "-2", "pc_type": "lu"},
@@ -202,7 +223,8 @@ def table(results, args, t_total, versions):
              "| h | ranks | round | dofs | iterations | per iteration [s] | J assembly | residual assembly (calls) | "
              "dV assembly | LU factor + solve | Python overhead | assembly + overhead share | CPU per iteration [s] |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    results = sorted(results, key=lambda r: (-r["size"], r["ranks"], r.get("round", 1)))
+    failed = [r for r in results if "failed" in r]
+    results = sorted((r for r in results if "failed" not in r), key=lambda r: (-r["size"], r["ranks"], r.get("round", 1)))
     for r in results:
         nw = r["newton"]
         tot = nw["total"]
@@ -213,6 +235,16 @@ def table(results, args, t_total, versions):
         lines.append(f"| {r['size']:g} | {r['ranks']} | {r.get('round', 1)} | {r['dofs']} | {nw['iterations']} | {tot / its:.2f} | "
                      f"{tj / tot:.1%} | {tr / tot:.1%} ({nw.get('n_assemble_residual', 0)}) | {tv / tot:.1%} | "
                      f"{tf / tot:.1%} | {over / tot:.1%} | {(tot - tf) / tot:.1%} | {nw['cpu_max_rank'] / its:.2f} |")
+    ldlt = [r for r in results if "newton_ldlt" in r]
+    if ldlt:
+        lines += ["", "The same Newton solve with MUMPS LDLᵀ as its linear solver (`-pc_type cholesky`), from the same "
+                  "state, right after the LU one:", "",
+                  "| h | ranks | round | dofs | iterations | per iteration [s] | LDLᵀ / LU per iteration |", "|---|---|---|---|---|---|---|"]
+        for r in ldlt:
+            nl, nw = r["newton_ldlt"], r["newton"]
+            per, per_lu = nl["total"] / max(nl["iterations"], 1), nw["total"] / max(nw["iterations"], 1)
+            lines.append(f"| {r['size']:g} | {r['ranks']} | {r.get('round', 1)} | {r['dofs']} | {nl['iterations']} | "
+                         f"{per:.2f} | {per / per_lu:.2f} |")
     lines += ["", "Continuation (pseudo-arclength, pressure control, from 0.5 p_c, Δs = 0.05, 2 steps): wall per "
               "step, corrector iterations, factorisations per step (of the bordering, LU or LDLᵀ as named; the "
               "separate LDLᵀ of the inertia at each accepted point, needed only with an LU bordering).", "",
@@ -238,6 +270,9 @@ def table(results, args, t_total, versions):
     def per_iteration(r, key):
         return r["newton"][key] / max(r["newton"]["iterations"], 1)
 
+    def per_iteration_ldlt(r):
+        return r["newton_ldlt"]["total"] / max(r["newton_ldlt"]["iterations"], 1)
+
     sp = []
     for s in args.sizes:
         pairs = round_pairs(results, s)
@@ -249,6 +284,8 @@ def table(results, args, t_total, versions):
                                               for a, b in pairs],
                     "its J assembly": [a["newton"]["t_assemble_jacobian"] / b["newton"]["t_assemble_jacobian"]
                                        for a, b in pairs]}
+        if all("newton_ldlt" in a and "newton_ldlt" in b for a, b in pairs):
+            measures["Newton iteration with LDLᵀ"] = [per_iteration_ldlt(a) / per_iteration_ldlt(b) for a, b in pairs]
         for name in ("Newton", "Newton, LDLᵀ bordering"):
             if all(name in a["path"] and name in b["path"] for a, b in pairs):
                 label = "continuation step (LU bordering)" if name == "Newton" else \
@@ -262,6 +299,9 @@ def table(results, args, t_total, versions):
         sp.append(f"h = {s:g} ({pairs[0][0]['dofs']} dofs): " + ", ".join(parts))
     if sp:
         lines += ["", "Speedup 2 ranks / 1 rank, wall time, the median over the rounds: " + "; ".join(sp) + "."]
+    for r in failed:
+        lines += ["", f"Failed (not in the tables): h = {r['size']:g}, {r['ranks']} rank(s), round {r.get('round', 1)}, "
+                  f"{r['dofs']} dofs, the equilibrium at 0.4 p_c: {r['failed']}"]
     qs = [r for r in results if "quadrature" in r]
     if qs:
         lines += ["", "Jacobian assembly time against the quadrature degree (serial, best of 3): " + "; ".join(
@@ -322,8 +362,8 @@ def main():
         versions["load"] = f"{load:.1f} when rendered"
     lines = table(results, args, time.perf_counter() - t0, versions)
     print("\n".join(lines))
-    Path(ROOT / "docs" / "newton_iteration.json").write_text(json.dumps(results, indent=1))
     if not args.no_write:
+        Path(ROOT / "docs" / "newton_iteration.json").write_text(json.dumps(results, indent=1))
         write_section(ROOT / "docs" / "benchmarks.md", lines)
 
 
