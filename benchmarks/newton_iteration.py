@@ -223,6 +223,10 @@ def table(results, args, t_total, versions):
              "| h | ranks | round | dofs | iterations | per iteration [s] | J assembly | residual assembly (calls) | "
              "dV assembly | LU factor + solve | Python overhead | assembly + overhead share | CPU per iteration [s] |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    def per_iteration(r, key="total", solve="newton"):
+        """Seconds per Newton iteration of record r's ``solve`` ("newton": LU, "newton_ldlt")."""
+        return r[solve][key] / max(r[solve]["iterations"], 1)
+
     failed = [r for r in results if "failed" in r]
     results = sorted((r for r in results if "failed" not in r), key=lambda r: (-r["size"], r["ranks"], r.get("round", 1)))
     for r in results:
@@ -241,10 +245,9 @@ def table(results, args, t_total, versions):
                   "state, right after the LU one:", "",
                   "| h | ranks | round | dofs | iterations | per iteration [s] | LDLᵀ / LU per iteration |", "|---|---|---|---|---|---|---|"]
         for r in ldlt:
-            nl, nw = r["newton_ldlt"], r["newton"]
-            per, per_lu = nl["total"] / max(nl["iterations"], 1), nw["total"] / max(nw["iterations"], 1)
-            lines.append(f"| {r['size']:g} | {r['ranks']} | {r.get('round', 1)} | {r['dofs']} | {nl['iterations']} | "
-                         f"{per:.2f} | {per / per_lu:.2f} |")
+            per = per_iteration(r, solve="newton_ldlt")
+            lines.append(f"| {r['size']:g} | {r['ranks']} | {r.get('round', 1)} | {r['dofs']} | "
+                         f"{r['newton_ldlt']['iterations']} | {per:.2f} | {per / per_iteration(r):.2f} |")
     lines += ["", "Continuation (pseudo-arclength, pressure control, from 0.5 p_c, Δs = 0.05, 2 steps): wall per "
               "step, corrector iterations, factorisations per step (of the bordering, LU or LDLᵀ as named; the "
               "separate LDLᵀ of the inertia at each accepted point, needed only with an LU bordering).", "",
@@ -267,12 +270,6 @@ def table(results, args, t_total, versions):
                      f"{1024 * r['mumps_mb_total'] / r['dofs']:.1f} | {r['rss_mb_total']:.0f} | "
                      f"{1024 * r['rss_mb_total'] / r['dofs']:.1f} |")
     # speedups: same size and round, ranks 2 vs 1; per round, then the median over the rounds
-    def per_iteration(r, key):
-        return r["newton"][key] / max(r["newton"]["iterations"], 1)
-
-    def per_iteration_ldlt(r):
-        return r["newton_ldlt"]["total"] / max(r["newton_ldlt"]["iterations"], 1)
-
     sp = []
     for s in args.sizes:
         pairs = round_pairs(results, s)
@@ -285,7 +282,8 @@ def table(results, args, t_total, versions):
                     "its J assembly": [a["newton"]["t_assemble_jacobian"] / b["newton"]["t_assemble_jacobian"]
                                        for a, b in pairs]}
         if all("newton_ldlt" in a and "newton_ldlt" in b for a, b in pairs):
-            measures["Newton iteration with LDLᵀ"] = [per_iteration_ldlt(a) / per_iteration_ldlt(b) for a, b in pairs]
+            measures["Newton iteration with LDLᵀ"] = [per_iteration(a, solve="newton_ldlt") / per_iteration(b, solve="newton_ldlt")
+                                                     for a, b in pairs]
         for name in ("Newton", "Newton, LDLᵀ bordering"):
             if all(name in a["path"] and name in b["path"] for a, b in pairs):
                 label = "continuation step (LU bordering)" if name == "Newton" else \

@@ -194,6 +194,11 @@ class NewtonSolver:
         raise SolverError(f"Newton did not converge ({reason})", history=history)
 
 
+def _last_attempt(error: SolverError) -> str:
+    """What a step's failed last Newton attempt says of itself: its error and its residuals."""
+    return f"the last attempt: {error}, residuals {[h['residual'] for h in error.history if 'residual' in h]}"
+
+
 def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_options=None,
                       options_prefix=None, progress=None, max_cutbacks=6, rtol=1e-10, atol=0.0,
                       stol=1e-9, max_it=25) -> EquilibriumResult:
@@ -244,9 +249,7 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
                         f"Newton failed at step {step}, load {load:.6g} "
                         f"({'V/V0' if vol_ctrl else 'p'}), after {max_cutbacks} cutbacks; last converged "
                         f"state kept (p = {last['pressure']:.6g}, V/V0 = {last['volume_ratio']:.6g}); "
-                        f"the last attempt: {e}, residuals "
-                        f"{[h.get('residual') for h in e.history if 'residual' in h]}",
-                        step=step, load=load, history=history, last_good=last) from None
+                        f"{_last_attempt(e)}", step=step, load=load, history=history, last_good=last) from None
                 dt *= 0.5
                 continue
             total_it += its
@@ -315,8 +318,7 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
                 if cut > max_cutbacks:
                     raise SolverError(
                         f"Newton failed at parameter step {step}, t = {t_new:.6g}, after {max_cutbacks} "
-                        f"cutbacks; state kept at t = {t:.6g}; the last attempt: {e}, residuals "
-                        f"{[h.get('residual') for h in e.history if 'residual' in h]}",
+                        f"cutbacks; state kept at t = {t:.6g}; {_last_attempt(e)}",
                         step=step, load=t_new, history=e.history, last_good={"parameter": t}) from None
                 dt *= 0.5
                 if progress:
