@@ -71,12 +71,19 @@ vtk_mesh = _stack.vtk_mesh
 write_vtx = _stack.write_vtx
 petsc_option_used = _stack.petsc_option_used
 wait_for_concurrent_jit = _stack.wait_for_concurrent_jit     # (seconds) JIT cache lock wait
-jit_timeout = _stack.jit_timeout                             # () -> that wait now, in seconds
 patch_ffcx_hessian = _stack.patch_ffcx_hessian
 patch_ufl_mixed_hessian = _stack.patch_ufl_mixed_hessian
 
 patch_ffcx_hessian()
 patch_ufl_mixed_hessian()
+
+JIT_WAIT = 900
+"""Seconds a process waits for a form that another process is compiling into the shared JIT
+cache. ffcx locks a form by creating its ``.c`` file and the others poll for it for dolfinx's
+``timeout`` (10 s by default), then raise TimeoutError: less than the shell's Hessian forms take
+to compile on a busy machine, so two runs, sweep workers, MPI groups or test processes started
+together on a cold cache failed. Set here, at import, for every entry point."""
+wait_for_concurrent_jit(JIT_WAIT)
 
 
 def import_gmsh():

@@ -169,10 +169,3 @@ def wait_for_concurrent_jit(seconds: int) -> None:
 
     value, doc = dolfinx.jit.DOLFINX_DEFAULT_JIT_OPTIONS["timeout"]
     dolfinx.jit.DOLFINX_DEFAULT_JIT_OPTIONS["timeout"] = (max(value, seconds), doc)
-
-
-def jit_timeout() -> int:
-    """The seconds this process waits for a form another process is compiling."""
-    import dolfinx.jit
-
-    return dolfinx.jit.DOLFINX_DEFAULT_JIT_OPTIONS["timeout"][0]

@@ -265,10 +265,3 @@ def wait_for_concurrent_jit(seconds: int) -> None:
 
     value, doc = dolfinx.jit.DOLFINX_DEFAULT_JIT_PARAMETERS["timeout"]
     dolfinx.jit.DOLFINX_DEFAULT_JIT_PARAMETERS["timeout"] = (max(value, seconds), doc)
-
-
-def jit_timeout() -> int:
-    """The seconds this process waits for a form another process is compiling."""
-    import dolfinx.jit
-
-    return dolfinx.jit.get_parameters()["timeout"]

@@ -50,10 +50,6 @@ STATUSES = ("ok", "failed", "refused", "error")
 """ok: the run finished; failed: a solver gave up (exit status 3 of ``run``); refused: the
 scene asks for what this version cannot run; error: anything else (traceback in point.json)."""
 
-JIT_WAIT = 900
-"""Seconds a point waits for a form another point (worker or MPI group) is compiling:
-dolfinx 0.5 waits 10 s, less than the shell's Hessian forms can take to compile on a busy machine."""
-
 CSV_OUTCOMES = ("class", "solid", "asphericity", "dominant_l", "pattern", "W", "fvk", "aspect_ratio",
                 "lattice_ratio", "pressure", "p_over_pc", "volume_ratio", "buckling_l", "buckling_p_over_pc",
                 "elapsed_s", "finished", "worker", "reason")
@@ -268,9 +264,6 @@ def _classification(folder: Path) -> dict:
 
 def _pool_task(point: Point, out: str, petsc_options) -> dict:
     """A ``-j`` worker: a fresh interpreter, one rank (COMM_SELF)."""
-    from fem_shells import compat
-
-    compat.wait_for_concurrent_jit(JIT_WAIT)
     return run_point(point, Path(out), petsc_options, MPI.COMM_SELF, worker=f"pid {os.getpid()}")
 
 
@@ -352,10 +345,8 @@ def run_sweep(points: list[Point], out, petsc_options=(), jobs: int = 1, ranks_p
     Under MPI: groups of ``ranks_per_point`` ranks, points dealt round-robin to the groups.
     ``plot_axes``: (x, y[, label]) of ``DIR/phase_diagram.png`` (default: the first two
     varied keys), False for no plot."""
-    from fem_shells import compat
     from fem_shells.run import _petsc_dict, check_petsc_options
 
-    compat.wait_for_concurrent_jit(JIT_WAIT)  # MPI groups compile the same forms at once
     out = Path(out)
     if jobs < 1:
         raise SceneError(f"-j {jobs}: give a number of local workers >= 1")

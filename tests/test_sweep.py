@@ -200,15 +200,6 @@ def test_one_group_of_two_ranks_gives_the_serial_results(serial, scene, tmp_path
     assert {row["worker"] for row in _rows(out).values()} == {"ranks 0-1"}
 
 
-def test_a_sweep_waits_for_forms_other_processes_compile():
-    """dolfinx waits 10 s for a form another process compiles; sweeps wait JIT_WAIT."""
-    from fem_shells import compat
-    from fem_shells.sweep import JIT_WAIT
-
-    compat.wait_for_concurrent_jit(JIT_WAIT)
-    assert compat.jit_timeout() == JIT_WAIT
-
-
 @pytest.mark.mpi
 def test_mpirun_groups_end_when_the_other_group_finished_first():
     """The other group's "done" message, taken by rank 0 between its own points, still counts
