@@ -16,6 +16,8 @@ APT_PKGS := python3-dolfinx python3-petsc4py python3-slepc4py python3-gmsh pytho
             evolver-nox
 STAMP    := $(VENV)/.installed
 STACK    ?= debian
+# every suite run lists its 25 slowest tests, so that a new slow one is seen the day it arrives
+PYTEST_REPORT := --durations=25
 
 .PHONY: setup demo test test-all benchmarks clean setup-current test-current test-all-current
 
@@ -25,7 +27,7 @@ test: test-current
 else
 setup: $(STAMP)
 test: setup
-	$(VPY) -m pytest -q
+	$(VPY) -m pytest -q $(PYTEST_REPORT)
 endif
 
 .apt-done: Makefile
@@ -102,7 +104,7 @@ $(STAMP_CUR): pyproject.toml constraints-current.txt requirements-current.txt
 	@touch $@
 
 test-current: setup-current
-	$(VPY_CUR) -m pytest -q
+	$(VPY_CUR) -m pytest -q $(PYTEST_REPORT)
 
 test-all-current: setup-current
 	$(VPY_CUR) -m pytest -q -m "slow or not slow"
