@@ -52,8 +52,13 @@ class NewtonSolver:
 
     (the increment on the "u" rows; at iteration 0 the residual test alone).  A
     problem without ``residual_blocks`` is one block with f = max(1, |p|) ‖dV‖.
-    Backtracking line search on Σ_b ‖R_b‖/f_b + |V − V*|/V0 (halving up to
-    ``max_halvings`` times).  History records per iteration: ``residual`` (‖R‖),
+    Backtracking line search on the merit Σ_b ‖R_b‖/f_b + |V − V*|/V0 (halving up to
+    ``max_halvings`` times).  Where no halving decreases it, the solve fails at once: the
+    exact Newton direction decreases every block's norm at the rate ‖R_b‖ for a small
+    enough step, so a direction that does not within 2^-max_halvings of its length comes
+    from a (nearly) singular tangent, with no solution near (a load step past a fold);
+    iterating on to ``max_it`` only wanders, and a load-stepping caller halves its step
+    instead.  History records per iteration: ``residual`` (‖R‖),
     ``residual_<block>`` (‖R_b‖/f_b), ``volume_error``, ``pressure``, ``increment``.
     """
 
@@ -172,15 +177,12 @@ class NewtonSolver:
                         break
                     alpha *= 0.5
                 else:
-                    # no decrease found: take the full Newton step (the iteration limit
-                    # catches a real failure)
-                    self.w0.copy(x)
-                    x.axpy(-1.0, self.dw)
-                    prob.state.x.scatter_forward()
-                    if vol_ctrl:
-                        prob.pressure.value = p0 + dp
-                    norms_new, g_new = self._residual_norms(target_volume, blocks)
-                    alpha = 1.0
+                    # no step down to 2^-max_halvings of the Newton step decreases the merit,
+                    # which the exact Newton direction does for a small enough step unless the
+                    # tangent is (nearly) singular along it: no solution near (past a fold)
+                    reason = (f"the line search found no decrease of the residual in {self.max_halvings} "
+                              f"halvings of the Newton step (a singular tangent: past a fold?)")
+                    break
                 rec["step_length"] = alpha
                 inc = alpha * self._max_on(self.dw, u_rows)
                 norms, g = norms_new, g_new
