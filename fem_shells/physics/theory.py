@@ -365,6 +365,23 @@ def uniform_bifurcation_levels(young: float, poisson: float, bending: float, rad
     return levels[:nlevels]
 
 
+def zonal_load_energies(l: int, load: float, young: float, poisson: float, bending: float) -> tuple:
+    r"""(stored, bending) energy of the unit stress-free sphere's linear response to the dead
+    normal load of surface density ``load`` · P_l(cos θ) (outward N; force per area).
+
+    The load does work only on the normal amplitude a of Y_l0 (u = a Y_l0 N + c ∇Y_l0):
+    ∫ load P_l a Y_l0 dΩ = b a with b = load √(4π/(2l+1)) (P_l = √(4π/(2l+1)) Y_l0).  With
+    H of :func:`harmonic_energy_matrix` (λ = 1, p = 0), the equilibrium is q = H⁻¹ (b, 0), the
+    stored energy ½ qᵀ H q = ½ b q_a (Clapeyron), its bending part ½ qᵀ κ Q_b q = ½ qᵀ (H − H|_{κ=0}) q
+    (at λ = 1 the membrane part does not depend on κ).  Energies in units of Y R² for Y, R = 1.
+    """
+    H = harmonic_energy_matrix(l, young, poisson, bending, 1.0, 0.0)
+    membrane = harmonic_energy_matrix(l, young, poisson, 0.0, 1.0, 0.0)
+    b = np.array([load * math.sqrt(4 * math.pi / (2 * l + 1)), 0.0])
+    q = np.linalg.solve(H, b)
+    return 0.5 * float(b @ q), 0.5 * float(q @ (H - membrane) @ q)
+
+
 def pole_pinch_deflection(force: float, young: float, poisson: float, bending: float, radius: float = 1.0,
                           lmax: int = 4000) -> float:
     r"""Exact linear pinch δ = u_z(N) − u_z(S) of the stress-free sphere pulled outward by
