@@ -74,7 +74,7 @@ def uniform_flat_threshold(poisson=1.0 / 3.0, lmax=60):
 def surface_spectrum(model, lmax=12):
     """(deformed nodes φ, spectrum dict with "Q" and "W" by the surface estimator) of the
     model's shape, on rank 0; None on the other ranks."""
-    from fem_shells.run import model_shape_arrays
+    from fem_shells.physics.shell import model_shape_arrays
     from fem_shells.shapes.spectroscopy import spectrum_of_mesh
 
     points, cells, u = model_shape_arrays(model)

@@ -19,7 +19,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fem_shells.run import SolverFailure, run_scene  # noqa: E402
+from fem_shells.failure import SolverFailure  # noqa: E402
+from fem_shells.run import run_scene  # noqa: E402
 from fem_shells.scene import resolve, apply_overrides, _flatten_sections  # noqa: E402
 
 import tomllib  # noqa: E402

@@ -16,8 +16,12 @@ import argparse
 import json
 import os
 import sys
+from pathlib import Path
 
-from fem_shells.scene import SceneError, load_scene, schema_markdown, to_toml
+# Imported where a command needs them, not here: run, sweep and failure (mpi4py, and through
+# run dolfinx: seconds), meshio, and the shapes package, so that `fem-shells check` and
+# `fem-shells schema` load only the dolfinx-free scene module (tests/test_architecture.py).
+from fem_shells.scene import LMAX_LIMIT, SceneError, load_scene, schema_markdown, to_toml
 
 EXIT_BAD_INPUT = 2
 EXIT_SOLVER_FAILED = 3
@@ -99,7 +103,6 @@ def _print_sites(scene) -> None:
 
 
 def _spectrum(args) -> int:
-    from fem_shells.scene import LMAX_LIMIT
     from fem_shells.shapes import platonic, spectroscopy
 
     if not 1 <= args.lmax <= LMAX_LIMIT:
@@ -136,11 +139,10 @@ def main(argv: list[str] | None = None) -> int:
             return _spectrum(args)
         if args.command == "sweep":
             return _sweep(args, petsc_options)
-        from fem_shells.run import SolverFailure, run_scene
+        from fem_shells.failure import SolverFailure
+        from fem_shells.run import run_scene
 
         if args.resume:
-            from pathlib import Path
-
             if args.scene:
                 raise SceneError("--resume DIR: give no scene (the run's DIR/scene.toml is used)")
             scene, output = load_scene(Path(args.resume) / "scene.toml", args.set), args.resume
@@ -189,8 +191,6 @@ def _sweep(args, petsc_options) -> int:
 
 
 def _default_output(scene_path: str) -> str:
-    from pathlib import Path
-
     return str(Path("results") / Path(scene_path).stem)
 
 

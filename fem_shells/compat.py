@@ -15,9 +15,15 @@ arrays, XDMF/VTX output and the plotting mesh all go through here.
 """
 from __future__ import annotations
 
+import numpy as np
 from mpi4py import MPI  # noqa: F401  before dolfinx: the PyPI wheels find libmpi through mpi4py
+from petsc4py import PETSc
 
 import dolfinx
+import dolfinx.fem
+
+# gmsh is imported by import_gmsh() when a mesh is made (0.26 s to import; a cached mesh
+# needs none); the stack modules import what only their stack has where they use it.
 
 #: (major, minor) of the dolfinx in use.
 DOLFINX_VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
@@ -35,8 +41,6 @@ HAS_VTX = _stack.HAS_VTX
 
 
 def _has_snes_newtonal() -> bool:
-    from petsc4py import PETSc
-
     return hasattr(PETSc.SNES, "setNewtonALFunction")
 
 
@@ -45,8 +49,6 @@ HAS_SNES_NEWTONAL = _has_snes_newtonal()
 
 
 def petsc_version() -> str:
-    from petsc4py import PETSc
-
     return ".".join(map(str, PETSc.Sys.getVersion()))
 
 vector_element = _stack.vector_element            # [P_k]^3 on the mesh's cell
@@ -104,9 +106,6 @@ def locate_point_dofs(space, collapsed, point, tol=1e-10):
     ``locate_dofs_geometrical((V_sub, V_collapsed), marker)`` returns
     ``[parent_dofs, collapsed_dofs]`` (0.5 and 0.11 alike); the parent dofs are returned.
     """
-    import numpy as np
-    import dolfinx.fem
-
     point = np.asarray(point, dtype=float).reshape(3, 1)
 
     def marker(x):
@@ -117,8 +116,6 @@ def locate_point_dofs(space, collapsed, point, tol=1e-10):
 
 def petsc_options(prefix: str, options: dict | None):
     """Write ``options`` into the PETSc options database under ``prefix``."""
-    from petsc4py import PETSc
-
     opts = PETSc.Options()
     for key, value in (options or {}).items():
         opts[f"{prefix}{key}"] = value

@@ -23,6 +23,17 @@ from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from fem_shells import io
+from fem_shells.analyses.defects import branch_indicator, ramp_rest_metric
+from fem_shells.analyses.equilibrium import energy_densities
+from fem_shells.analyses.landau import ONSET_RATIO, expansion_curves, landau_picture
+from fem_shells.analyses.loop import trace_loop
+from fem_shells.io.plots import jump_arrow, plot_landau, plot_loop, render_states
+from fem_shells.run import build_model
+from fem_shells.scene import load_scene
+from fem_shells.shapes.platonic import solid_spectrum
 
 #: the ideal solid's Q_l below this is a zero of its symmetry (round-off: 1e-16; the fingerprint l
 #: is the first above; the tetrahedron's smallest non-zero even one is Q_4 = 8e-4)
@@ -38,8 +49,6 @@ def argv_overrides(argv) -> list[str]:
 def fingerprint_l(solid: str, lmax: int = 12) -> int:
     """The lowest even l > 0 at which ``solid``'s Q_l does not vanish (6 for the icosahedral
     solids, 4 for the octahedral and tetrahedral ones; W_l of odd l vanishes identically)."""
-    from fem_shells.shapes.platonic import solid_spectrum
-
     q = solid_spectrum(solid, "surface", lmax=lmax)["Q"]
     return min(l for l in range(2, lmax + 1, 2) if q[l] > SOLID_Q_ZERO)
 
@@ -66,18 +75,6 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
 
     Returns the summary dict (also written to ``out/summary.json``); its "failure" is None, or
     why the loop ended early (a solver failure: the pictures show the points so far)."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from fem_shells import io
-    from fem_shells.analyses.defects import branch_indicator, ramp_rest_metric
-    from fem_shells.analyses.equilibrium import energy_densities
-    from fem_shells.analyses.landau import landau_picture
-    from fem_shells.analyses.loop import trace_loop
-    from fem_shells.io.plots import jump_arrow, plot_landau, plot_loop, render_states
-    from fem_shells.run import build_model
-    from fem_shells.scene import load_scene
-    from fem_shells.shapes.platonic import solid_spectrum
-
     out = Path(out)
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
@@ -152,7 +149,8 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
         plot_loop(loop.points, numbered, out / "loop.png", pc,
                   jumps=[jump_arrow(j) for j in loop.jumps],
                   title=f"{solid} shell, γ = {derived['fvk']:.4g}, R/a = {derived['lattice_ratio']:.3g}")
-        plot_landau(landau, loop.points, out / "landau.png", jumps=loop.jumps, title=f"{solid} shell: the Landau picture")
+        plot_landau(landau, loop.points, out / "landau.png", curves=expansion_curves(landau), jumps=loop.jumps,
+                    title=f"{solid} shell: the Landau picture")
     if comm.size == 1:
         panels = []
         for n, i in enumerate(numbered, 1):
@@ -188,8 +186,6 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
 def _say_landau(say, landau: dict) -> None:
     """Print the Landau picture's verdicts: the symmetry the cubic invariant selects, the
     fitted expansion's predicted snap, the modes outside the solid's set at each jump."""
-    from fem_shells.analyses.landau import ONSET_RATIO
-
     d, w = landau["dominant_l"], landau["W_dominant"]
     say(f"Landau: dominant mode l = {d}; W_{d} at the branch maximum {_fmt(w['branch_maximum'])}, "
         f"extrema of W_{d} over all l = {d} shapes {w['extrema'][0]:+.4f} / {w['extrema'][1]:+.4f}")

@@ -30,20 +30,31 @@ import hashlib
 import io as _io
 import itertools
 import json
+import logging
+import multiprocessing
 import os
 import re
 import sys
 import time
 import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager, redirect_stderr, redirect_stdout
 from dataclasses import dataclass
 from pathlib import Path
 
+import meshio
 import numpy as np
 from mpi4py import MPI
+from rich.console import Console
 
 from fem_shells import io
+from fem_shells.io.plots import phase_diagram
+from fem_shells.options import check_petsc_options, petsc_options_dict
+from fem_shells.run import SolverFailure, run_scene
 from fem_shells.scene import Scene, SceneError, load_scene, to_toml
+from fem_shells.shapes import classify
+from fem_shells.shapes.spectroscopy import shape_spectrum_from_file
 
 _RANGE = re.compile(r"^(linspace|logspace)\((.*)\)$")
 STATUSES = ("ok", "failed", "refused", "error")
@@ -182,8 +193,6 @@ def _read_json(path: Path):
 def _console_to(path: Path | None):
     """The run's console output into ``path`` (or nowhere): rich's log and progress, and the
     root logger's stream handlers (ffcx's import binds one to stderr; the JIT's compiler lines)."""
-    import logging
-
     with open(path if path is not None else os.devnull, "w") as f, redirect_stdout(f), redirect_stderr(f):
         handlers = [h for h in logging.getLogger().handlers
                     if type(h) is logging.StreamHandler]  # not FileHandler: a file stays a file
@@ -201,8 +210,6 @@ def run_point(point: Point, out: Path, petsc_options=(), comm: MPI.Comm = MPI.CO
     """Run one point with ``run_scene`` on ``comm``; write and return its record (rank 0 of ``comm``).
 
     Never raises for a failing run: the record's ``status`` and ``reason`` say what happened."""
-    from fem_shells.run import SolverFailure, run_scene
-
     folder = Path(out) / "points" / point.id
     if comm.rank == 0:
         folder.mkdir(parents=True, exist_ok=True)
@@ -248,13 +255,8 @@ def _outcomes(scene: Scene, results: dict) -> dict:
 
 def _classification(folder: Path) -> dict:
     """Class of the final shape (``shape.xdmf``) by :func:`fem_shells.shapes.classify.classify`."""
-    from fem_shells.shapes import classify
-    from fem_shells.shapes.spectroscopy import shape_spectrum_from_file
-
     if not (folder / "shape.xdmf").exists():
         return {"class": "", "reason": "no shape.xdmf (output.xdmf = false): not classified"}
-    import meshio
-
     try:
         spectrum = shape_spectrum_from_file(folder, lmax=classify.LMAX, estimator="surface")
     except (OSError, ValueError, KeyError, IndexError, meshio.ReadError) as err:
@@ -345,8 +347,6 @@ def run_sweep(points: list[Point], out, petsc_options=(), jobs: int = 1, ranks_p
     Under MPI: groups of ``ranks_per_point`` ranks, points dealt round-robin to the groups.
     ``plot_axes``: (x, y[, label]) of ``DIR/phase_diagram.png`` (default: the first two
     varied keys), False for no plot."""
-    from fem_shells.run import _petsc_dict, check_petsc_options
-
     out = Path(out)
     if jobs < 1:
         raise SceneError(f"-j {jobs}: give a number of local workers >= 1")
@@ -356,7 +356,7 @@ def run_sweep(points: list[Point], out, petsc_options=(), jobs: int = 1, ranks_p
         raise SceneError(f"--ranks-per-point {ranks_per_point}: must be >= 1 and divide the {comm.size} ranks")
     if out.exists() and not out.is_dir():
         raise SceneError(f"-o {out}: exists and is not a folder; give a folder for the sweep")
-    check_petsc_options(_petsc_dict(petsc_options))
+    check_petsc_options(petsc_options_dict(petsc_options))
     keys = list(points[0].values)
     say = _Reporter(comm)
 
@@ -398,8 +398,6 @@ def run_sweep(points: list[Point], out, petsc_options=(), jobs: int = 1, ranks_p
     say("sweep: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n)
         + " | " + ", ".join(f"{n} {c}" for c, n in classes.items() if n))
     if plot_axes is not False:
-        from fem_shells.io.plots import phase_diagram
-
         x, y, label = (list(plot_axes or keys[:2]) + [None, None])[:3]
         png = phase_diagram(records, x, y, out / "phase_diagram.png", label=label,
                             title=f"{len(points)} points")
@@ -420,8 +418,6 @@ class _Reporter:
     """One line per event on rank 0's stdout (the sweep's progress)."""
 
     def __init__(self, comm):
-        from rich.console import Console
-
         self.console = Console(file=sys.stdout, highlight=False, soft_wrap=True) if comm.rank == 0 else None
 
     def __call__(self, text: str) -> None:
@@ -435,10 +431,6 @@ class _Reporter:
 
 def _run_pool(todo, out, petsc_options, jobs, writer, say) -> None:
     """``-j N``: a ProcessPoolExecutor of spawned interpreters; this process is the writer."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
-
     with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {pool.submit(_pool_task, p, str(out), list(petsc_options)): p for p in todo}
         for k, future in enumerate(as_completed(futures), 1):

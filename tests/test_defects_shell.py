@@ -44,7 +44,7 @@ def test_mobius_conformal_factor_relaxes_to_zero_energy():
 
 
 def _shape_spectrum(model, lmax=10):
-    from fem_shells.run import model_shape_arrays
+    from fem_shells.physics.shell import model_shape_arrays
     from fem_shells.shapes.spectroscopy import spectrum_of_mesh
 
     points, cells, u = model_shape_arrays(model)

@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 import ufl
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -39,6 +40,7 @@ from fem_shells.physics import theory
 from fem_shells.solvers.buckling import (block_krylov_levels, generalized_eigen, inertia_and_solve,
                                          ldlt_factorisation, lowest_tangent_eigenvalues)
 from fem_shells.solvers.errors import SolverError
+from fem_shells.solvers.newton import solve_equilibrium
 
 __all__ = ["BucklingResult", "ONSETS", "buckling_onset", "linear_buckling", "tangent_eigenvalues"]
 
@@ -76,8 +78,6 @@ class BucklingResult:
 def _dK_dp_central_difference(model, z, fd_strain):
     """(-dK/dp, dg/dp) by central differences along the pre-buckling path (w0 ± εz, p0 ± ε):
     B = -[K(+) - K(-)]/(2ε) and g' = [g(+) - g(-)]/(2ε) = V''(w0) z, g = dV/dw."""
-    from mpi4py import MPI
-
     x0 = compat.petsc_vec(model.state).copy()
     p0 = float(model.pressure.value)
     zmax = model.comm.allreduce(float(np.max(np.abs(z.x.array))) if z.x.array.size else 0.0, op=MPI.MAX)
@@ -113,8 +113,6 @@ class _RigidRemover:
     and a translation would show up as l = 1 normal content."""
 
     def __init__(self, mesh, V, dx):
-        from mpi4py import MPI
-
         self.comm, self.MPI = mesh.comm, MPI
         x = ufl.SpatialCoordinate(mesh)
         self.u = dolfinx.fem.Function(V)
@@ -249,8 +247,6 @@ def _rotate_to_pure_l(cluster, vectors, dps, displacements, powers, K, B, proj, 
     combine the modes into ones of pure l (μ = l(l+1)) when the cluster spans
     whole multiplets; their pressures are the Rayleigh quotients yᵀKy / yᵀBy.
     """
-    import scipy.linalg
-
     C = np.array([powers[i][1] for i in cluster])
     lam = np.concatenate([[l * (l + 1)] * (2 * l + 1) for l in range(proj.lmax + 1)])
     _, Y = scipy.linalg.eigh((C * lam) @ C.T, C @ C.T)
@@ -742,8 +738,6 @@ def buckling_onset(model, nmodes: int = 10, control: str = "pressure", rtol: flo
     the state it started from.  SolverError when it does not converge in
     ``max_iterations`` (it says the last estimates) or an equilibrium solve fails.
     """
-    from fem_shells.solvers.newton import solve_equilibrium
-
     x_start = compat.petsc_vec(model.state).copy()
     p_start = float(model.pressure.value)
     v0 = model.reference_volume

@@ -30,6 +30,7 @@ import dolfinx
 import dolfinx.fem
 import ufl
 
+from fem_shells.physics.theory import uniform_equilibrium_stretch
 from fem_shells.solvers.newton import solve_parameter_path
 
 BRANCHES = ("outward", "inward", "none")
@@ -100,8 +101,6 @@ def _start_from_uniform_equilibrium(model) -> None:
     """From the rest state, move to the t = 0 equilibrium φ = λX (closed form, theory.
     uniform_equilibrium_stretch): for flat rest curvature at small γ it is far from X
     (λ² = 1 − 2(1−ν²)/γ at p = 0), too far for Newton from X."""
-    from fem_shells.physics.theory import uniform_equilibrium_stretch
-
     p = model.params
     if model.state.x.array.any() or (p.rest_curvature == "sphere" and p.rest_mean_curvature is not None):
         return

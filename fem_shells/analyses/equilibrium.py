@@ -1,6 +1,9 @@
 """Equilibrium analyses of a shell model that need a linear solver but no load path."""
 from __future__ import annotations
 
+import dolfinx.fem
+import ufl
+
 from fem_shells import compat
 from fem_shells.solvers.linear import LinearSolver
 
@@ -33,9 +36,6 @@ def energy_densities(model) -> dict:
     array over the local cells in cell order: ∫_T w dA / |T|.  The bending density is the
     complementary form ½ σ:A⁻¹σ, equal to the Koiter density at an equilibrium (σ solved).
     """
-    import dolfinx.fem
-    import ufl
-
     V0 = compat.function_space(model.mesh, ("DG", 0))   # one dof per cell, owned with its cell
     v = ufl.TestFunction(V0)
     dofs = compat.cell_dofs(V0)[:, 0]

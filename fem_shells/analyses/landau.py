@@ -35,6 +35,7 @@ import math
 from functools import lru_cache
 
 import numpy as np
+from scipy.optimize import minimize
 
 from fem_shells.shapes.spectroscopy import cubic_sum, wl_value
 
@@ -65,8 +66,6 @@ def real_shape_alm(l: int, b: np.ndarray) -> np.ndarray:
 def wl_extremum(l: int, starts: int = 24, seed: int = 0) -> tuple[float, tuple]:
     """(min W_l, its real coefficients b) over all real shapes with a pure l-mode, by BFGS from
     ``starts`` deterministic random starts (even l; for odd l W_l ≡ 0). max W_l = −min."""
-    from scipy.optimize import minimize
-
     if l % 2:
         return 0.0, tuple(np.eye(2 * l + 1)[l])
     rng = np.random.default_rng(seed)
@@ -186,3 +185,15 @@ def landau_picture(points, jumps, allowed_l, fit_fraction: float = 0.8, pressure
                                    cubic_invariant(points[a]["alm"], dominant, lp)]
                          for lp in range(2, lmax + 1, 2)}})
     return picture
+
+
+def expansion_curves(picture: dict, samples: int = 200) -> dict:
+    """The fitted expansions' p(A) (:func:`landau_pressure`) sampled for a plot: per fit name
+    ("cubic", "quartic") that was fitted, {"amplitude", "pressure"} on ``samples`` amplitudes of the
+    dominant mode from the loading branch's smallest to 1.05 × the largest of the branch's
+    and the predicted folds'."""
+    A = np.array(picture["amplitudes"])[picture["loading"], picture["dominant_l"]]
+    fits = {name: picture[name] for name in ("cubic", "quartic") if picture[name]}
+    hi = max([A.max()] + [f["fold"]["amplitude"] for f in fits.values() if f["fold"]])
+    grid = np.linspace(A.min(), 1.05 * hi, samples)
+    return {name: {"amplitude": grid, "pressure": landau_pressure(fit, grid)} for name, fit in fits.items()}

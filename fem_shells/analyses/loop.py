@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 from fem_shells.analyses.cycle import run_cycle
 from fem_shells.analyses.path import PathTracer, cycle_settings
+from fem_shells.physics.shell import model_shape_arrays
+from fem_shells.shapes.spectroscopy import mesh_alm, mesh_noise_floor, spectrum
 from fem_shells.solvers.errors import SolverError
 
 
@@ -44,16 +46,11 @@ class _Spectra:
     W_l, on rank 0 and broadcast; the mesh's noise floor of W_l is computed once."""
 
     def __init__(self, model, lmax):
-        from fem_shells.run import model_shape_arrays
-        from fem_shells.shapes.spectroscopy import mesh_noise_floor
-
         self.model, self.lmax, self._arrays = model, lmax, model_shape_arrays
         pts, cells, _ = model_shape_arrays(model)
         self.floor = mesh_noise_floor(pts, cells, lmax=lmax) if model.comm.rank == 0 else None
 
     def __call__(self) -> dict:
-        from fem_shells.shapes.spectroscopy import mesh_alm, spectrum
-
         pts, cells, disp = self._arrays(self.model)
         sp = None
         if self.model.comm.rank == 0:
@@ -84,13 +81,13 @@ def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int =
         v_start = model.volume() / model.reference_volume
         tracer = PathTracer(model, settings, out, control=scene["load"]["control"], pressure_scale=pc,
                             petsc_options=petsc_options, xdmf=False, log=log, name="cycle")
-        tracer._write_csv([], "w")
+        tracer.begin()
         leg_now = [0]
         tracer.progress = lambda rec: keep(rec, leg_now[0])
 
         def emit(pt, leg):
-            leg_now[0] = tracer.branch = leg
-            tracer._emit(pt)
+            leg_now[0] = leg
+            tracer.emit(pt, branch=leg)
 
         def on_jump(entry, before):
             entry["index_before"] = len(loop.points) - 1     # the last point traced before the jump

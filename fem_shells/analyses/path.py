@@ -43,10 +43,14 @@ import json
 import os
 from pathlib import Path
 
+import dolfinx.fem
 import numpy as np
 from mpi4py import MPI
 
-from fem_shells import compat
+from fem_shells import compat, io
+from fem_shells.analyses.modes import HarmonicProjector
+from fem_shells.physics.shell import model_shape_arrays
+from fem_shells.shapes.spectroscopy import spectrum_of_mesh
 from fem_shells.solvers.continuation import ArcLengthContinuation, PathPoint
 from fem_shells.solvers.errors import SolverError
 
@@ -88,8 +92,6 @@ class ShellPathProblem:
 
     def displacement_of(self, vec):
         """The displacement part of a state-layout Vec as a collapsed P2 Function."""
-        import dolfinx.fem
-
         Wu, Vu, umap = self.model.u_space
         f = dolfinx.fem.Function(self.model.space)
         vec.copy(compat.petsc_vec(f))
@@ -155,8 +157,6 @@ class PathTracer:
         self.critical: list[dict] = []
         self.branch = 0
         self.switched = False
-        from fem_shells.analyses.modes import HarmonicProjector
-
         self.projector = HarmonicProjector(model.mesh, max(12, lmax_q or 0))
 
     # -- records ---------------------------------------------------------
@@ -170,9 +170,6 @@ class PathTracer:
                "negative": n, "stable": n == 0, "dp_ds": pt.dp_ds, "dv_ds": pt.dv_ds, "ds": pt.ds,
                "branch": self.branch}
         if self.lmax_q:
-            from fem_shells.run import model_shape_arrays
-            from fem_shells.shapes.spectroscopy import spectrum_of_mesh
-
             pts, cells, disp = model_shape_arrays(self.model)
             q = spectrum_of_mesh(pts, cells, disp, lmax=self.lmax_q)["Q"] if self.comm.rank == 0 else None
             q = self.comm.bcast(q, root=0)
@@ -205,8 +202,6 @@ class PathTracer:
         kill -9 at any moment leaves a readable series of the steps committed)."""
         if not self.xdmf:
             return
-        from fem_shells import io
-
         u = self.model.displacement()
         u.name = "displacement"
         io.append_series_step(self.out / f"{self.name}.xdmf", self.model.mesh, u, len(self.points) - 1, self.comm)
@@ -221,8 +216,6 @@ class PathTracer:
         self.comm.barrier()
         meta = {"step": step, "ranks": self.comm.size, "points": self.points, "critical_points": self.critical,
                 "branch": self.branch, "switched": self.switched, "last": self.cont.last.as_dict()}
-        from fem_shells import io
-
         io.write_json_atomic(self.out / f"{self.name}-checkpoint.json", meta, self.comm)
         self.comm.barrier()
         for extra in self.out.glob(f"{self.name}-checkpoint-{self.comm.rank}-*.npz"):
@@ -244,8 +237,6 @@ class PathTracer:
         self.branch, self.switched = meta["branch"], meta["switched"]
         self._write_csv(self.points, "w")    # drop rows written after the checkpoint
         if self.xdmf:   # killed between the checkpoint and its XDMF step: write that step now
-            from fem_shells import io
-
             have = self.comm.bcast(io.series_steps(self.out / f"{self.name}.xdmf") if self.comm.rank == 0 else None)
             if have == len(self.points) - 1:
                 self._write_xdmf()
@@ -254,7 +245,18 @@ class PathTracer:
                                   f"{len(self.points)} points; rerun without --resume")
         return pt
 
-    def _emit(self, pt):
+    def begin(self):
+        """Start NAME.csv afresh (its header only), before the first :meth:`emit` of a trace
+        that is not a resumed one (:meth:`run` does this itself)."""
+        self._write_csv([], "w")
+
+    def emit(self, pt: PathPoint, branch: int | None = None) -> dict:
+        """Record the converged point ``pt``: its row of NAME.csv, the checkpoint, its step of
+        NAME.xdmf, then ``progress(record)``.  ``branch``: the branch (a cycle's leg, 0
+        loading, 1 unloading) the point is on, kept for it and the points after.  Returns the
+        record (also appended to ``points``)."""
+        if branch is not None:
+            self.branch = branch
         rec = self._record(pt)
         self.points.append(rec)
         self._write_csv([rec], "a")
@@ -319,9 +321,9 @@ class PathTracer:
                 for old in self.out.glob(f"{self.name}-checkpoint*"):
                     old.unlink()
             self.comm.barrier()
-            self._write_csv([], "w")
+            self.begin()
             pt = self.cont.start(direction)
-            self._emit(pt)
+            self.emit(pt)
         reason = None
         try:
             while self.cont.step_index < s["max_steps"]:
@@ -337,9 +339,9 @@ class PathTracer:
                                       entry["l"])
                     self._flush()
                     if entry["type"] == "bifurcation" and s["switch"] and not self.switched:
-                        self._emit(pt)           # the point past the bifurcation is kept too
+                        self.emit(pt)           # the point past the bifurcation is kept too
                         pt = self._switch(entry, state, critical_direction(modes, self.projector))
-                self._emit(pt)
+                self.emit(pt)
                 reason = self._stop_reason(prev, pt)
                 if reason:
                     break

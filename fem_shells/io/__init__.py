@@ -5,15 +5,21 @@ place, so a crash never leaves a half-written file. Only rank 0 writes.
 """
 from __future__ import annotations
 
+import fnmatch
 import json
 import logging
 import math
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
 
 from mpi4py import MPI
+from rich.logging import RichHandler
+
+# dolfinx (and compat, which imports it) only in the functions that write fields: results.json,
+# logging and the output-folder policy load without it (io sits below every FEM layer).
 
 
 def on_rank0(comm: MPI.Comm, action, *args):
@@ -151,8 +157,6 @@ def append_series_step(path: str | Path, mesh, function, index: int, comm: MPI.C
 
 def _series_h5(path: Path) -> str | None:
     """The .h5 file name that the series ``path`` names (None: no series)."""
-    import re
-
     if not path.exists():
         return None
     found = re.search(r"([^\s>]+\.h5):", path.read_text())
@@ -237,9 +241,6 @@ def prepare_output_folder(folder: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -
     fem-shells did not write, or one with other files besides) is refused with
     :class:`OutputFolderError` before anything is written.
     """
-    import fnmatch
-    import shutil
-
     folder = Path(folder)
 
     def prepare():
@@ -269,8 +270,6 @@ def write_fields(path: str | Path, mesh, functions, comm: MPI.Comm = MPI.COMM_WO
     meshio reads it back) and, where dolfinx has ADIOS2, VTX in ``path`` with suffix ``.bp``
     (a folder; keeps the P2 fields exact instead of XDMF's geometry-degree copy). Returns the
     paths written. Both atomically: written under temporary names and renamed."""
-    import shutil
-
     from fem_shells import compat
 
     path = Path(path)
@@ -288,6 +287,15 @@ def write_fields(path: str | Path, mesh, functions, comm: MPI.Comm = MPI.COMM_WO
         comm.barrier()
         written.append(bp)
     return written
+
+
+def write_shape(out: Path, model) -> list[Path]:
+    """``out/shape.xdmf`` (+ ``shape.bp`` with ADIOS2): the reference mesh and the P2 field
+    "displacement" of ``model`` (a ShellModel; warp by it in ParaView) -- a run's final
+    state, or the last converged one of a failed run."""
+    u = model.displacement()
+    u.name = "displacement"
+    return write_fields(Path(out) / "shape.xdmf", model.mesh, [u], model.comm)
 
 
 def quiet_jit_logging() -> None:
@@ -315,8 +323,6 @@ def setup_logging(log_file: str | Path | None, comm: MPI.Comm = MPI.COMM_WORLD) 
     if comm.rank != 0:
         logger.addHandler(logging.NullHandler())
         return logger
-    from rich.logging import RichHandler
-
     logger.setLevel(logging.INFO)
     logger.addHandler(RichHandler(show_path=False, show_time=False))
     if log_file is not None:

@@ -1,6 +1,8 @@
 """Pictures: pyvista renders of shapes and modes (off screen), matplotlib curves.
 
-pyvista is imported lazily so that the rest of the package runs without it.
+pyvista is imported lazily so that the rest of the package runs without it (and its import
+costs seconds); matplotlib inside each plot, after selecting the Agg backend.  The plots take
+the data they draw and import no analysis (tests/test_architecture.py).
 """
 from __future__ import annotations
 
@@ -257,20 +259,19 @@ def plot_loop(points, numbered, filename: str | Path, pressure_scale: float, jum
     return _save_figure(fig, filename, dpi=100)
 
 
-def plot_landau(picture: dict, points, filename: str | Path, jumps=(), title: str = "") -> Path:
+def plot_landau(picture: dict, points, filename: str | Path, curves=None, jumps=(), title: str = "") -> Path:
     """Four panels of a loop's Landau picture (:func:`fem_shells.analyses.landau.landau_picture`):
     the amplitudes A_l of the solid's l-modes against p/p_c and against the elastic energy
     (loading solid, unloading dashed, no line across a jump); the dominant mode's traced p(A)
     on the loading branch up to its first jump with the fitted cubic and quartic expansions
-    (fitted points filled, predicted folds starred, branch maximum circled); the
+    (``curves``: :func:`fem_shells.analyses.landau.expansion_curves`; fitted points filled,
+    predicted folds starred, branch maximum circled); the
     symmetry-breaking amplitude S of the modes outside the solid's set, and the dominant A_l,
     along the loop (onset of mode coupling marked)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from fem_shells.analyses.landau import landau_pressure
 
     A, p = np.array(picture["amplitudes"]), np.array(picture["pressure"])
     leg = np.array([pt.get("leg", 0) for pt in points])
@@ -294,14 +295,13 @@ def plot_landau(picture: dict, points, filename: str | Path, jumps=(), title: st
     load, fitted = picture["loading"], picture["fitted"]
     axf.plot(A[load, d], p[load], "o", mfc="none", color="0.4", ms=5, label="traced, loading branch")
     axf.plot(A[fitted, d], p[fitted], "o", color="0.4", ms=5, label="fitted")
-    hi = max([A[load, d].max()] + [picture[n]["fold"]["amplitude"] for n in ("cubic", "quartic")
-                                   if picture[n] and picture[n]["fold"]])
-    grid = np.linspace(A[load, d].min(), 1.05 * hi, 200)
     for k, name in enumerate(("cubic", "quartic")):
         fit = picture[name]
-        if fit is None:
+        if fit is None or name not in (curves or {}):
             continue
-        axf.plot(grid, landau_pressure(fit, grid), color=f"C{k + 1}", label=f"{name} expansion (rms {fit['rms']:.1e})")
+        curve = curves[name]
+        axf.plot(curve["amplitude"], curve["pressure"], color=f"C{k + 1}",
+                 label=f"{name} expansion (rms {fit['rms']:.1e})")
         if fit["fold"]:
             axf.plot(fit["fold"]["amplitude"], fit["fold"]["pressure"], "*", ms=13, color=f"C{k + 1}")
     bm = picture["branch_maximum"]

@@ -477,3 +477,43 @@ class ShellModel:
         Wu, Vu, umap = self.u_space
         zero = dolfinx.fem.Function(Vu)
         return [dolfinx.fem.dirichletbc(zero, [umap.astype(np.int32), np.arange(len(umap), dtype=np.int32)], Wu)]
+
+
+def model_shape_arrays(model):
+    """Reference nodes (n, 3), cells (gmsh/dolfinx order, global node numbers) and the nodal
+    displacement (n, 3) of ``model``, gathered on rank 0 ((None, None, None) elsewhere): the
+    shape as the dolfinx-free ``shapes`` package reads it (spectra, self-intersection)."""
+    mesh, comm = model.mesh, model.comm
+    u = model.displacement()
+    nloc = mesh.geometry.index_map().size_local
+    x = mesh.geometry.x[:nloc]
+    gnodes = mesh.geometry.index_map().local_to_global(np.arange(len(mesh.geometry.x), dtype=np.int32))
+    ncells = mesh.topology.index_map(2).size_local
+    dofmap = compat.geometry_dofmap(mesh)
+    cells = gnodes[dofmap[:ncells]]
+    # displacement at geometry nodes: P2 on a P2 mesh shares the node set; evaluate by interpolation
+    disp = _values_at_geometry_nodes(u, mesh)[:nloc]
+    start = mesh.geometry.index_map().local_range[0]
+    parts = comm.gather((start, x, disp, cells), root=0)
+    if comm.rank != 0:
+        return None, None, None
+    n = sum(len(p[1]) for p in parts)
+    X, D = np.zeros((n, 3)), np.zeros((n, 3))
+    for s, xx, dd, _ in parts:
+        X[s:s + len(xx)], D[s:s + len(dd)] = xx, dd
+    return X, np.vstack([p[3] for p in parts]), D
+
+
+def _values_at_geometry_nodes(u, mesh):
+    """u evaluated at every (local) geometry node, by interpolating into a space with those nodes."""
+    degree = compat.geometry_degree(mesh)
+    V = compat.lagrange_space(mesh, degree, 3)
+    w = dolfinx.fem.Function(V)
+    w.interpolate(u)
+    # map geometry nodes to dofs of V cell by cell (both use the same local node layout)
+    gdofs = compat.geometry_dofmap(mesh)
+    vdofs = compat.cell_dofs(V)
+    values = np.zeros((len(mesh.geometry.x), 3))
+    arr = w.x.array.reshape(-1, 3)
+    values[gdofs.ravel()] = arr[vdofs.ravel()]
+    return values

@@ -86,6 +86,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.optimize import brentq
 
 __all__ = [
     "foppl_von_karman",
@@ -331,8 +332,6 @@ def uniform_bifurcation_pressure(l: int, young: float, poisson: float, bending: 
     :func:`buckling_pressure_l`, which lies below p*_l), then Brent's method to
     1e-14 relative.  Returns inf when det H keeps its sign there.
     """
-    from scipy.optimize import brentq
-
     if l < 2:
         raise ValueError("uniform_bifurcation_pressure: l ≥ 2 (l = 0 is the uniform fold, l = 1 the "
                          "translation and a membrane mode)")

@@ -386,7 +386,7 @@ def spectrum_of_mesh(points, cells, displacement=None, estimator: str = "surface
 
 def _read_shape(path: Path, index: int):
     """(points, cells, displacement or None) of state ``index`` of an XDMF/VTU file."""
-    import meshio
+    import meshio   # here, not at the top: 0.3 s to import, and only reading a file needs it
 
     cells = None
     point_data = {}

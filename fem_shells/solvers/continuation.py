@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from petsc4py import PETSc
+from slepc4py import SLEPc
 
 from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
@@ -801,8 +802,6 @@ class ArcLengthContinuation:
         """The ``count`` eigenvectors of J nearest 0 at ``state`` (SLEPc shift-and-invert, MUMPS):
         the critical modes of a bifurcation.  Returns (eigenvalues, list of Vecs); the problem is
         left at the last point."""
-        from slepc4py import SLEPc
-
         snap = self._snapshot()
         state.copy(compat.petsc_vec(self.p.state))
         self._ghosts()

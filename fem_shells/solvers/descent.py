@@ -48,6 +48,7 @@ import logging
 import math
 
 import numpy as np
+from slepc4py import SLEPc
 
 from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
@@ -187,8 +188,6 @@ def _most_unstable(comm, J, weight, count, g=None):
     stiffness in the arc metric).  With ``g`` (fixed volume) each candidate is projected
     M-orthogonally onto g⊥, v − (g·v / g·M⁺g) M⁺g, and the most negative one that keeps at
     least half its M-norm is taken (the breathing mode, removed by the constraint, is not)."""
-    from slepc4py import SLEPc
-
     M = J.duplicate()
     M.zeroEntries()
     M.setDiagonal(weight)

@@ -1,0 +1,148 @@
+"""Imports inside the package point one way, down the layers (docs/architecture.md).
+
+Each module of ``fem_shells`` belongs to a layer; a layer imports only the layers listed
+for it in ``MAY_IMPORT`` (and itself), every import counted: at module top and inside
+functions alike. From the bottom up:
+
+    compat, shapes                      (compat: the two dolfinx stacks; shapes: numpy/scipy only)
+    physics, solvers, mesh, io          (each on compat alone; physics knows no solver,
+                                         solvers know no shell, io knows no analysis)
+    scene                               (on physics' dolfinx-free parameters and layouts)
+    analyses                            (physics, solvers, shapes, io)
+    pipeline: run, options, failure     (everything below)
+    sweep, demo                         (the pipeline and below)
+    cli                                 (scene, shapes, pipeline, sweep)
+
+``MAY_IMPORT`` is itself acyclic, so a circle between layers shows as an arrow going up;
+a circle between two modules of one layer fails too.  The tests read the source with
+``ast`` and import nothing of the package, except the last, which checks that the CLI's
+``check`` and ``schema`` stay free of dolfinx (its import costs seconds).
+"""
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "fem_shells"
+
+LAYER_OF = {   # module name (or package prefix) -> layer; the longest prefix wins
+    "fem_shells": "root",
+    "fem_shells.compat": "compat", "fem_shells.compat_dolfinx05": "compat", "fem_shells.compat_dolfinx011": "compat",
+    "fem_shells.shapes": "shapes",
+    "fem_shells.physics": "physics",
+    "fem_shells.solvers": "solvers",
+    "fem_shells.mesh": "mesh",
+    "fem_shells.io": "io",
+    "fem_shells.scene": "scene",
+    "fem_shells.analyses": "analyses",
+    "fem_shells.run": "pipeline", "fem_shells.options": "pipeline", "fem_shells.failure": "pipeline",
+    "fem_shells.sweep": "sweep",
+    "fem_shells.demo": "demo",
+    "fem_shells.cli": "cli",
+}
+
+MAY_IMPORT = {
+    "root": set(),
+    "compat": set(),
+    "shapes": set(),
+    "physics": {"compat"},
+    "solvers": {"compat"},
+    "mesh": {"compat"},
+    "io": {"compat"},
+    "scene": {"physics"},
+    "analyses": {"compat", "physics", "solvers", "shapes", "io"},
+    "pipeline": {"compat", "physics", "solvers", "shapes", "mesh", "io", "scene", "analyses"},
+    "sweep": {"compat", "physics", "solvers", "shapes", "mesh", "io", "scene", "analyses", "pipeline"},
+    "demo": {"compat", "physics", "solvers", "shapes", "mesh", "io", "scene", "analyses", "pipeline"},
+    "cli": {"scene", "shapes", "pipeline", "sweep"},
+}
+
+
+def _modules() -> dict:
+    """Module name -> source path of every module of the package."""
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+        out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return out
+
+
+def _imports(path: Path, modules: dict) -> set:
+    """The package's modules that ``path`` imports anywhere in its source (``from A import B``
+    counts as A.B when that is a module)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in modules else node.module
+                     for a in node.names]
+        else:
+            continue
+        found |= {n for n in names if n in modules}
+    return found
+
+
+def _layer(module: str) -> str:
+    prefix = max((p for p in LAYER_OF if module == p or module.startswith(p + ".")), key=len)
+    return LAYER_OF[prefix]
+
+
+def _graph() -> dict:
+    modules = _modules()
+    return {m: _imports(path, modules) - {m} for m, path in modules.items()}
+
+
+def test_every_module_has_a_layer():
+    assert {m: _layer(m) for m in _graph()}   # _layer raises for a module of no layer
+    assert set(MAY_IMPORT) == set(LAYER_OF.values())
+
+
+def test_the_layer_order_is_acyclic():
+    order, seen = [], set()
+
+    def visit(layer, stack):
+        assert layer not in stack, f"MAY_IMPORT has a circle: {' -> '.join(stack + [layer])}"
+        if layer in seen:
+            return
+        for below in MAY_IMPORT[layer]:
+            visit(below, stack + [layer])
+        seen.add(layer)
+        order.append(layer)
+
+    for layer in MAY_IMPORT:
+        visit(layer, [])
+
+
+def test_imports_point_down_the_layers():
+    upward = [f"{m} ({_layer(m)}) imports {t} ({_layer(t)})" for m, targets in _graph().items() for t in sorted(targets)
+              if _layer(t) != _layer(m) and _layer(t) not in MAY_IMPORT[_layer(m)]]
+    assert not upward, "imports against the layers:\n" + "\n".join(upward)
+
+
+def test_no_circle_between_modules():
+    graph, circles, state = _graph(), [], {}
+
+    def visit(m, stack):
+        state[m] = "open"
+        for t in sorted(graph[m]):
+            if state.get(t) == "open":
+                circles.append(" -> ".join(stack[stack.index(t):] + [t]))
+            elif t not in state:
+                visit(t, stack + [t])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    assert not circles, "import circles:\n" + "\n".join(circles)
+
+
+def test_check_and_schema_load_no_dolfinx():
+    """``fem-shells check`` and ``schema`` import the CLI and the scene only: no dolfinx, PETSc or MPI."""
+    code = ("import sys\nfrom fem_shells.cli import main\nmain(['schema'])\n"
+            "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('dolfinx', 'petsc4py', 'mpi4py', 'ufl'))\n"
+            "print('HEAVY', heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PACKAGE.parent,
+                         check=True).stdout
+    assert out.splitlines()[-1] == "HEAVY []"
