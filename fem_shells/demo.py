@@ -69,6 +69,19 @@ def numbered_states(points, jumps, count: int = 8) -> list:
     return sorted(keep)[:max(count, len(keep))]
 
 
+def defected_model(scene, comm: MPI.Comm = MPI.COMM_WORLD, progress=None):
+    """The shell of a defected ``scene`` as ``fem-shells run`` has it before its analyses: the
+    mesh and model (:func:`fem_shells.run.build_model`), the rest metric ramped in at p = 0
+    with the scene's [defects] ramp and seed and its [solver] tolerances (the run's
+    rest_metric stage); ``progress(record)`` per ramp step.  Returns (model, the ramp's result)."""
+    model = build_model(scene, comm)
+    d, solver = scene["defects"], scene["solver"]
+    ramp = ramp_rest_metric(model, scene.disclinations(), d["ramp_steps"], d["branch"], d["seed_amplitude"],
+                            progress=progress, rtol=solver["rtol"], atol=solver["atol"],
+                            max_it=solver["max_iterations"])
+    return model, ramp
+
+
 def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False, states: int | None = None,
                   comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
     """Run the defected ``scene_path`` through its loop; compare the final shape with ``solid``.
@@ -90,17 +103,14 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
     columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn())
     with Progress(*columns, disable=comm.rank != 0, transient=True) as bar:
         task = bar.add_task("mesh and rest metric ω", total=None)
-        model = build_model(scene, comm)
-        disclinations = scene.disclinations()
-        d = scene["defects"]
 
         def ramp_progress(record):
             if record.get("converged"):
                 bar.update(task, total=1.0, completed=record["parameter"],
                            description=f"rest metric ramp, t = {record['parameter']:.3g}")
 
-        ramp = ramp_rest_metric(model, disclinations, d["ramp_steps"], d["branch"], d["seed_amplitude"],
-                                progress=ramp_progress)
+        model, ramp = defected_model(scene, comm, progress=ramp_progress)
+    disclinations = scene.disclinations()
     cells = comm.allreduce(model.mesh.topology.index_map(2).size_local)
     say(f"mesh {cells} cells; rest metric ramped in {len(ramp.steps)} steps "
         f"({ramp.newton_iterations} Newton iterations), {time.perf_counter() - t0:.0f} s")

@@ -20,8 +20,8 @@ from fem_shells import compat, io
 from fem_shells.analyses import buckling  # by module: tests replace buckling.linear_buckling
 from fem_shells.analyses.defects import ramp_rest_metric, site_radial_excess
 from fem_shells.analyses.metric import measured_deficits, rest_conformal_factor
-from fem_shells.analyses.cycle import run_cycle
-from fem_shells.analyses.path import PathTracer, cycle_settings
+from fem_shells.analyses.loop import CycleTracer
+from fem_shells.analyses.path import PathTracer
 from fem_shells.analyses.surface import SelfIntersectionError, SurfaceGuard
 from fem_shells.failure import SolverFailure, StageGuard, failure_report
 from fem_shells.io.plots import jump_arrow, plot_path
@@ -368,75 +368,32 @@ def _path(scene: Scene, model, out: Path, petsc_options, results, log, resume: b
 
 
 def _cycle(scene: Scene, model, out: Path, petsc_options, results, log) -> dict:
-    """[analysis.cycle]: load to p_max and unload to 0 under pressure control, or deflate to v_min and
-    reinflate to the start's volume under volume control ([load] control), jumping where the branch
-    loses stability (analyses/cycle.py); cycle.csv, cycle.xdmf, cycle_jumps.xdmf, cycle.png."""
+    """[analysis.cycle] (:class:`~fem_shells.analyses.loop.CycleTracer`) from the current equilibrium
+    (p = 0 without [analysis.equilibrium]); cycle.csv, cycle.xdmf, cycle_jumps.xdmf, cycle.png."""
     if not scene.asks("equilibrium"):
         solve_equilibrium(model, pressure=0.0, steps=1, petsc_options=petsc_options)
-    c, pc = scene["analysis.cycle"], scene.derived()["p_c_classical"]
-    control = scene["load"]["control"]
-    v_start = model.volume() / model.reference_volume
-    settings = cycle_settings(c, pc)
+    pc = scene.derived()["p_c_classical"]
     lmax_q = scene["analysis.spectroscopy"]["lmax"] if scene.asks("spectroscopy") else None
-    tracer = PathTracer(model, settings, out, control=control, pressure_scale=pc, petsc_options=petsc_options,
-                        lmax_q=lmax_q, xdmf=scene["output"]["xdmf"], log=log, name="cycle")
-    tracer.begin()
-    jump_states = []
-    guard, crossed = SurfaceGuard(model), []
-
-    def emit(pt, leg):
-        tracer.emit(pt, branch=leg)
-        guard.check(step=len(tracer.points) - 1, load=pt.pressure)
-
-    def admissible(volume_ratio):
-        """A jump's landing must not pass through itself (no contact): V > 0 and no crossing."""
-        found = guard.crossing() if volume_ratio > 0 else (0, None)
-        if found is not None:
-            crossed.append((volume_ratio, found))
-        return found is None
-
-    def on_jump(entry, before):
-        crossed.clear()   # refused landings of a jump that then found a good one
-        jump_states.append((tracer.problem.displacement_of(before), model.displacement()))
-        log.info("cycle: jump (%s) from p = %.6g = %.4f p_c, V/V0 = %.5f to p = %.6g, V/V0 = %.5f; potential "
-                 "%.6g -> %.6g", entry["type"], entry["pressure"], entry["pressure"] / pc, entry["volume_ratio_before"],
-                 entry["pressure_after"], entry["volume_ratio_after"], entry["potential_before"],
-                 entry["potential_after"])
-
+    cycle = CycleTracer(model, scene, out, petsc_options=petsc_options, lmax_q=lmax_q, xdmf=scene["output"]["xdmf"],
+                        log=log)
     try:
-        res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
-                        on_critical=tracer.jump_directions, on_jump=on_jump, max_steps=c["max_steps"],
-                        locate_tol=settings["locate_tol"], admissible=admissible, log=log, v_min=c["v_min"],
-                        v_max=v_start, legs=2 if c["unload"] else 1)
-    except SolverError as err:
-        if crossed:   # every landing the jump found went through the surface
-            guard.restore()
-            err = SelfIntersectionError(
-                f"the jump at p = {err.load or float('nan'):.6g} runs the surface through itself (landings at V/V0 = "
-                f"{', '.join(f'{v:.4g}' for v, _ in crossed)}, none without crossing); the model has no contact, "
-                f"so the cycle stops; the last traced state without intersection is kept (p = {guard.good[1]:.6g})",
-                step=len(tracer.points), load=err.load)
-        raise SolverFailure(str(err), failure_report("cycle", err, points=len(tracer.points))) from err
+        res = cycle.run()
+    except (SolverError, SelfIntersectionError) as err:
+        raise SolverFailure(str(err), failure_report("cycle", err, points=len(cycle.points))) from err
     finally:
-        if model.comm.rank == 0 and tracer.points:
-            plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc)
-    for j in res["jumps"]:
-        j["pressure_ratio"] = j["pressure"] / pc
-    for key in ("upper_jump_pressure", "lower_jump_pressure", "hysteresis"):
-        res[key + "_ratio"] = res[key] / pc if res[key] is not None else None
-    for j in res["jumps"]:
-        j["pressure_after_ratio"] = j["pressure_after"] / pc
-    if model.comm.rank == 0 and tracer.points:
-        plot_path(tracer.points, [], out / "cycle.png", pressure_scale=pc,
+        if model.comm.rank == 0 and cycle.points:
+            plot_path(cycle.points, [], out / "cycle.png", pressure_scale=pc)
+    if model.comm.rank == 0 and cycle.points:
+        plot_path(cycle.points, [], out / "cycle.png", pressure_scale=pc,
                   jumps=[jump_arrow(j) for j in res["jumps"]])
-    if scene["output"]["xdmf"] and jump_states:
+    if scene["output"]["xdmf"] and cycle.jump_states:
         funcs = []
-        for i, (before, after) in enumerate(jump_states):
+        for i, (before, after) in enumerate(cycle.jump_states):
             before.name, after.name = f"jump{i}_before", f"jump{i}_after"
             funcs += [before, after]
         io.write_fields(out / "cycle_jumps.xdmf", model.mesh, funcs, model.comm)
-    res["points"] = tracer.points
-    tracer.destroy()
+    res["points"] = cycle.points
+    cycle.destroy()
     return res
 
 

@@ -1,4 +1,12 @@
-"""A shell's loading–unloading loop (or deflation path), with every state kept to look at.
+"""A shell's loading–unloading cycle as ``fem-shells run`` and the demos trace it, and the
+demos' loop, with every state kept to look at.
+
+:class:`CycleTracer` is the one assembler of ``[analysis.cycle]`` on a shell: the
+continuation of :class:`fem_shells.analyses.path.PathTracer` driven by
+:func:`fem_shells.analyses.cycle.run_cycle` with every key of the section (``unload``
+included), the self-intersection guard on every converged state and every jump's landing,
+cycle.csv written as it goes.  ``fem-shells run`` (fem_shells.run) adds its plots and XDMF
+files; :func:`trace_loop` keeps the states.
 
 :func:`trace_loop` runs the scene's ``[analysis.cycle]`` (pressure control: load to p_max,
 unload to 0, jumping where the branch loses stability; :func:`fem_shells.analyses.cycle.run_cycle`)
@@ -15,9 +23,90 @@ from dataclasses import dataclass, field
 
 from fem_shells.analyses.cycle import run_cycle
 from fem_shells.analyses.path import PathTracer, cycle_settings
+from fem_shells.analyses.surface import SelfIntersectionError, SurfaceGuard
 from fem_shells.physics.shell import model_shape_arrays
 from fem_shells.shapes.spectroscopy import mesh_alm, mesh_noise_floor, spectrum
 from fem_shells.solvers.errors import SolverError
+
+
+class CycleTracer:
+    """``[analysis.cycle]`` of ``model`` (at its equilibrium) as ``scene`` asks: load to p_max and
+    unload to 0 under pressure control, or deflate to v_min and reinflate to the start's volume
+    under volume control ([load] control), jumping where the branch loses stability;
+    ``unload = false``: the loading (deflation) leg only.
+
+    cycle.csv (+ cycle.xdmf with ``xdmf``, Q_l columns with ``lmax_q``) goes to ``out``;
+    ``on_point(record)`` after every converged point, ``on_jump(entry, state_before)`` after
+    every accepted jump.  Every converged state is checked for self-intersection
+    (:class:`SurfaceGuard`), and a jump's landing must enclose V > 0 without crossing itself.
+    ``points``: the records so far (kept when :meth:`run` raises); ``jump_states``: per jump
+    the displacement before and after (P2 Functions)."""
+
+    def __init__(self, model, scene, out, petsc_options=None, lmax_q=None, xdmf=False, log=None,
+                 on_point=None, on_jump=None):
+        self.model, self.log, self.on_jump = model, log, on_jump
+        self.cycle, self.pc = scene["analysis.cycle"], scene.derived()["p_c_classical"]
+        self.settings = cycle_settings(self.cycle, self.pc)
+        self.tracer = PathTracer(model, self.settings, out, control=scene["load"]["control"],
+                                 pressure_scale=self.pc, petsc_options=petsc_options, lmax_q=lmax_q, xdmf=xdmf,
+                                 log=log, progress=on_point, name="cycle")
+        self.points = self.tracer.points
+        self.jump_states: list = []
+
+    def run(self) -> dict:
+        """run_cycle's summary, each jump and the jump pressures also as ratios to p_c
+        ("pressure_ratio", "pressure_after_ratio", "upper_jump_pressure_ratio", ...).
+        Raises SolverError, or SelfIntersectionError (a state, or every landing of a jump,
+        runs the surface through itself: the model is put back at the last state without)."""
+        model, tracer, pc, c, log = self.model, self.tracer, self.pc, self.cycle, self.log
+        v_start = model.volume() / model.reference_volume
+        tracer.begin()
+        guard, crossed = SurfaceGuard(model), []
+
+        def emit(pt, leg):
+            tracer.emit(pt, branch=leg)
+            guard.check(step=len(tracer.points) - 1, load=pt.pressure)
+
+        def admissible(volume_ratio):
+            """A jump's landing must not pass through itself (no contact): V > 0 and no crossing."""
+            found = guard.crossing() if volume_ratio > 0 else (0, None)
+            if found is not None:
+                crossed.append((volume_ratio, found))
+            return found is None
+
+        def jumped(entry, before):
+            crossed.clear()   # refused landings of a jump that then found a good one
+            entry["pressure_ratio"] = entry["pressure"] / pc
+            entry["pressure_after_ratio"] = entry["pressure_after"] / pc
+            self.jump_states.append((tracer.problem.displacement_of(before), model.displacement()))
+            if log:
+                log.info("cycle: jump (%s) from p = %.6g = %.4f p_c, V/V0 = %.5f to p = %.6g, V/V0 = %.5f; "
+                         "potential %.6g -> %.6g", entry["type"], entry["pressure"], entry["pressure_ratio"],
+                         entry["volume_ratio_before"], entry["pressure_after"], entry["volume_ratio_after"],
+                         entry["potential_before"], entry["potential_after"])
+            if self.on_jump:
+                self.on_jump(entry, before)
+
+        try:
+            res = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"], emit=emit,
+                            on_critical=tracer.jump_directions, on_jump=jumped, max_steps=c["max_steps"],
+                            locate_tol=self.settings["locate_tol"], admissible=admissible, log=log,
+                            v_min=c["v_min"], v_max=v_start, legs=2 if c["unload"] else 1)
+        except SolverError as err:
+            if not crossed:
+                raise
+            guard.restore()   # every landing the jump found went through the surface
+            raise SelfIntersectionError(
+                f"the jump at p = {err.load or float('nan'):.6g} runs the surface through itself (landings at V/V0 = "
+                f"{', '.join(f'{v:.4g}' for v, _ in crossed)}, none without crossing); the model has no contact, "
+                f"so the cycle stops; the last traced state without intersection is kept (p = {guard.good[1]:.6g})",
+                step=len(tracer.points), load=err.load) from err
+        for key in ("upper_jump_pressure", "lower_jump_pressure", "hysteresis"):
+            res[key + "_ratio"] = res[key] / pc if res[key] is not None else None
+        return res
+
+    def destroy(self):
+        self.tracer.destroy()
 
 
 @dataclass
@@ -76,37 +165,23 @@ def trace_loop(model, scene, out, petsc_options=None, on_point=None, lmax: int =
             on_point(rec)
 
     if scene.asks("cycle"):
-        c = scene["analysis.cycle"]
-        settings = cycle_settings(c, pc)
-        v_start = model.volume() / model.reference_volume
-        tracer = PathTracer(model, settings, out, control=scene["load"]["control"], pressure_scale=pc,
-                            petsc_options=petsc_options, xdmf=False, log=log, name="cycle")
-        tracer.begin()
-        leg_now = [0]
-        tracer.progress = lambda rec: keep(rec, leg_now[0])
-
-        def emit(pt, leg):
-            leg_now[0] = leg
-            tracer.emit(pt, branch=leg)
-
-        def on_jump(entry, before):
+        def indices(entry, before):
             entry["index_before"] = len(loop.points) - 1     # the last point traced before the jump
             entry["index_after"] = len(loop.points)          # the landing state, emitted next
-            entry["pressure_ratio"] = entry["pressure"] / pc
             loop.jumps.append(entry)
 
+        cycle = CycleTracer(model, scene, out, petsc_options=petsc_options, log=log,
+                            on_point=lambda rec: keep(rec, rec["branch"]), on_jump=indices)
         try:
-            loop.summary = run_cycle(tracer.cont, p_max=c["p_max"] or 1.5 * pc, amplitude=c["amplitude"],
-                                     emit=emit, on_critical=tracer.jump_directions, on_jump=on_jump,
-                                     max_steps=c["max_steps"], locate_tol=settings["locate_tol"],
-                                     admissible=lambda v: v > 0, log=log, v_min=c["v_min"], v_max=v_start)
-        except SolverError as err:     # the points and jumps so far are kept; the caller says where it stopped
+            loop.summary = cycle.run()
+        except (SolverError, SelfIntersectionError) as err:   # the points and jumps so far are kept
             if not loop.points:
                 raise
+            what = "solver failure" if isinstance(err, SolverError) else "self-intersection"
             loop.summary = {"control": scene["load"]["control"], "jumps": loop.jumps,
-                            "failure": f"solver failure (points so far kept): {err}"}
+                            "failure": f"{what} (points so far kept): {err}"}
         finally:
-            tracer.destroy()
+            cycle.destroy()
         return loop
 
     if not scene.asks("path"):
