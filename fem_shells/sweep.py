@@ -49,9 +49,10 @@ from mpi4py import MPI
 from rich.console import Console
 
 from fem_shells import io
+from fem_shells.failure import SolverFailure
 from fem_shells.io.plots import phase_diagram
 from fem_shells.options import check_petsc_options, petsc_options_dict
-from fem_shells.run import SolverFailure, run_scene
+from fem_shells.run import run_scene
 from fem_shells.scene import Scene, SceneError, load_scene, to_toml
 from fem_shells.shapes import classify
 from fem_shells.shapes.spectroscopy import shape_spectrum_from_file

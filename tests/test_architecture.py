@@ -9,7 +9,8 @@ functions alike. From the bottom up:
                                          solvers know no shell, io knows no analysis)
     scene                               (on physics' dolfinx-free parameters and layouts)
     analyses                            (physics, solvers, shapes, io)
-    pipeline: run, options, failure     (everything below)
+    pipeline: run, stages, options,     (everything below)
+              failure
     sweep, demo                         (the pipeline and below)
     cli                                 (scene, shapes, pipeline, sweep)
 
@@ -35,7 +36,8 @@ LAYER_OF = {   # module name (or package prefix) -> layer; the longest prefix wi
     "fem_shells.io": "io",
     "fem_shells.scene": "scene",
     "fem_shells.analyses": "analyses",
-    "fem_shells.run": "pipeline", "fem_shells.options": "pipeline", "fem_shells.failure": "pipeline",
+    "fem_shells.run": "pipeline", "fem_shells.stages": "pipeline", "fem_shells.options": "pipeline",
+    "fem_shells.failure": "pipeline",
     "fem_shells.sweep": "sweep",
     "fem_shells.demo": "demo",
     "fem_shells.cli": "cli",

@@ -131,7 +131,7 @@ def test_recorded_branch_needs_every_site_and_a_missed_branch_is_warned(tmp_path
     import logging
 
     from fem_shells import io
-    from fem_shells.run import _branch, _check_branch
+    from fem_shells.stages import _branch, _check_branch
 
     d = layout_disclinations("octahedral")
     eps, R = 0.01, 1.0

@@ -25,6 +25,7 @@ def _scene(tmp_path, text):
 def test_membrane_run_builds_no_bending_no_eigensolver(tmp_path, monkeypatch):
     import fem_shells.run as pipeline
     import fem_shells.solvers.buckling as eigen
+    import fem_shells.stages as stages
 
     def forbidden(*args, **kwargs):
         raise AssertionError("called although the scene did not ask for it")
@@ -41,7 +42,7 @@ def test_membrane_run_builds_no_bending_no_eigensolver(tmp_path, monkeypatch):
 
     monkeypatch.setattr(pipeline, "build_model", recording_build_model)
     monkeypatch.setattr(eigen, "SLEPc", NoSLEPc())
-    monkeypatch.setattr(pipeline, "_spectroscopy", forbidden)
+    monkeypatch.setattr(stages, "_spectroscopy", forbidden)
     out = tmp_path / "out"
     assert main(["run", str(_scene(tmp_path, MEMBRANE)), "-o", str(out)]) == 0
     model = built[0]
@@ -277,3 +278,38 @@ def test_buckling_onset_name_is_checked(tmp_path, capsys):
     text = "[shell]\nyoung = 100.0\nfvk = 100.0\n[analysis.buckling]\nonset = \"nonlinear\"\n"
     assert main(["check", str(_scene(tmp_path, text))]) == 2
     assert "analysis.buckling.onset" in capsys.readouterr().err
+
+
+def test_buckling_after_a_path_is_about_the_equilibrium(tmp_path):
+    """A scene with an equilibrium, a path and buckling: the path moves the shell on, the
+    buckling stage linearises about the equilibrium (docs/architecture.md), not about the
+    path's end, and the stages after it see the path's end again (its spectrum is the one the
+    path recorded at its last point)."""
+    text = """
+[shell]
+young = 1000.0
+fvk = 1000.0
+[mesh]
+size = 0.5
+[output]
+xdmf = false
+[analysis.equilibrium]
+pressure_ratio = 0.2
+steps = 1
+[analysis.path]
+ds = 0.1
+ds_max = 0.1
+max_steps = 3
+[analysis.buckling]
+modes = 1
+[analysis.spectroscopy]
+lmax = 6
+"""
+    out = tmp_path / "out"
+    assert main(["run", str(_scene(tmp_path, text)), "-o", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["computed"][-4:] == ["equilibrium", "path", "buckling", "spectroscopy"]
+    p_eq, end = results["equilibrium"]["pressure"], results["path"]["points"][-1]
+    assert end["pressure"] > 1.2 * p_eq                      # the path went on
+    assert results["buckling"]["base_pressure"] == pytest.approx(p_eq, rel=1e-12)
+    assert results["spectroscopy"]["Q"] == pytest.approx([end[f"Q{l}"] for l in range(7)], rel=1e-9, abs=1e-15)

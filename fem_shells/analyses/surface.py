@@ -33,7 +33,7 @@ class SurfaceGuard:
         self._keep()
 
     def _keep(self):
-        self.good = (self.model.state.x.array.copy(), float(self.model.pressure.value))
+        self.good = self.model.snapshot()
 
     def crossing(self):
         """(number of crossing triangle pairs, a point near the first) of the current state, or None."""
@@ -50,9 +50,7 @@ class SurfaceGuard:
 
     def restore(self):
         """Put the model back at the last state without intersection."""
-        self.model.state.x.array[:] = self.good[0]
-        self.model.state.x.scatter_forward()
-        self.model.pressure.value = self.good[1]
+        self.model.restore(self.good)
 
     def check(self, step=None, load=None):
         found = self.crossing()

@@ -410,6 +410,17 @@ class ShellModel:
         self.state.x.array[umap] = g.x.array
         self.state.x.scatter_forward()
 
+    def snapshot(self) -> tuple:
+        """A copy of the state (this rank's array, ghosts included) and of the pressure, for
+        :meth:`restore`: a run's equilibrium kept while a path moves on, a guard's last good state."""
+        return self.state.x.array.copy(), float(self.pressure.value)
+
+    def restore(self, snapshot: tuple) -> None:
+        """Put back a :meth:`snapshot` (state and pressure)."""
+        self.state.x.array[:] = snapshot[0]
+        self.state.x.scatter_forward()
+        self.pressure.value = snapshot[1]
+
     # -- PETSc assembly ---------------------------------------------------
     def _assemble_form_vector(self, key, b, bcs):
         """Vector of compiled form ``key`` with the pinned rows set to 0 (homogeneous BCs)."""
