@@ -23,6 +23,17 @@ from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from fem_shells import io
+from fem_shells.analyses.defects import branch_indicator, ramp_rest_metric
+from fem_shells.analyses.equilibrium import energy_densities
+from fem_shells.analyses.landau import ONSET_RATIO, expansion_curves, landau_picture
+from fem_shells.analyses.loop import trace_loop
+from fem_shells.io.plots import jump_arrow, plot_landau, plot_loop, render_states
+from fem_shells.run import build_model
+from fem_shells.scene import load_scene
+from fem_shells.shapes.platonic import solid_spectrum
 
 #: the ideal solid's Q_l below this is a zero of its symmetry (round-off: 1e-16; the fingerprint l
 #: is the first above; the tetrahedron's smallest non-zero even one is Q_4 = 8e-4)
@@ -38,8 +49,6 @@ def argv_overrides(argv) -> list[str]:
 def fingerprint_l(solid: str, lmax: int = 12) -> int:
     """The lowest even l > 0 at which ``solid``'s Q_l does not vanish (6 for the icosahedral
     solids, 4 for the octahedral and tetrahedral ones; W_l of odd l vanishes identically)."""
-    from fem_shells.shapes.platonic import solid_spectrum
-
     q = solid_spectrum(solid, "surface", lmax=lmax)["Q"]
     return min(l for l in range(2, lmax + 1, 2) if q[l] > SOLID_Q_ZERO)
 
@@ -60,24 +69,25 @@ def numbered_states(points, jumps, count: int = 8) -> list:
     return sorted(keep)[:max(count, len(keep))]
 
 
+def defected_model(scene, comm: MPI.Comm = MPI.COMM_WORLD, progress=None):
+    """The shell of a defected ``scene`` as ``fem-shells run`` has it before its analyses: the
+    mesh and model (:func:`fem_shells.run.build_model`), the rest metric ramped in at p = 0
+    with the scene's [defects] ramp and seed and its [solver] tolerances (the run's
+    rest_metric stage); ``progress(record)`` per ramp step.  Returns (model, the ramp's result)."""
+    model = build_model(scene, comm)
+    d, solver = scene["defects"], scene["solver"]
+    ramp = ramp_rest_metric(model, scene.disclinations(), d["ramp_steps"], d["branch"], d["seed_amplitude"],
+                            progress=progress, rtol=solver["rtol"], atol=solver["atol"],
+                            max_it=solver["max_iterations"])
+    return model, ramp
+
+
 def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False, states: int | None = None,
                   comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
     """Run the defected ``scene_path`` through its loop; compare the final shape with ``solid``.
 
     Returns the summary dict (also written to ``out/summary.json``); its "failure" is None, or
     why the loop ended early (a solver failure: the pictures show the points so far)."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from fem_shells import io
-    from fem_shells.analyses.defects import branch_indicator, ramp_rest_metric
-    from fem_shells.analyses.equilibrium import energy_densities
-    from fem_shells.analyses.landau import landau_picture
-    from fem_shells.analyses.loop import trace_loop
-    from fem_shells.io.plots import jump_arrow, plot_landau, plot_loop, render_states
-    from fem_shells.run import build_model
-    from fem_shells.scene import load_scene
-    from fem_shells.shapes.platonic import solid_spectrum
-
     out = Path(out)
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
@@ -93,17 +103,14 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
     columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn())
     with Progress(*columns, disable=comm.rank != 0, transient=True) as bar:
         task = bar.add_task("mesh and rest metric ω", total=None)
-        model = build_model(scene, comm)
-        disclinations = scene.disclinations()
-        d = scene["defects"]
 
         def ramp_progress(record):
             if record.get("converged"):
                 bar.update(task, total=1.0, completed=record["parameter"],
                            description=f"rest metric ramp, t = {record['parameter']:.3g}")
 
-        ramp = ramp_rest_metric(model, disclinations, d["ramp_steps"], d["branch"], d["seed_amplitude"],
-                                progress=ramp_progress)
+        model, ramp = defected_model(scene, comm, progress=ramp_progress)
+    disclinations = scene.disclinations()
     cells = comm.allreduce(model.mesh.topology.index_map(2).size_local)
     say(f"mesh {cells} cells; rest metric ramped in {len(ramp.steps)} steps "
         f"({ramp.newton_iterations} Newton iterations), {time.perf_counter() - t0:.0f} s")
@@ -152,7 +159,8 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
         plot_loop(loop.points, numbered, out / "loop.png", pc,
                   jumps=[jump_arrow(j) for j in loop.jumps],
                   title=f"{solid} shell, γ = {derived['fvk']:.4g}, R/a = {derived['lattice_ratio']:.3g}")
-        plot_landau(landau, loop.points, out / "landau.png", jumps=loop.jumps, title=f"{solid} shell: the Landau picture")
+        plot_landau(landau, loop.points, out / "landau.png", curves=expansion_curves(landau), jumps=loop.jumps,
+                    title=f"{solid} shell: the Landau picture")
     if comm.size == 1:
         panels = []
         for n, i in enumerate(numbered, 1):
@@ -188,8 +196,6 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
 def _say_landau(say, landau: dict) -> None:
     """Print the Landau picture's verdicts: the symmetry the cubic invariant selects, the
     fitted expansion's predicted snap, the modes outside the solid's set at each jump."""
-    from fem_shells.analyses.landau import ONSET_RATIO
-
     d, w = landau["dominant_l"], landau["W_dominant"]
     say(f"Landau: dominant mode l = {d}; W_{d} at the branch maximum {_fmt(w['branch_maximum'])}, "
         f"extrema of W_{d} over all l = {d} shapes {w['extrema'][0]:+.4f} / {w['extrema'][1]:+.4f}")
