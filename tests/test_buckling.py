@@ -1,4 +1,5 @@
 """Linear buckling of the stress-free sphere against the mode-by-mode theory (fem_shells.physics.theory)."""
+import functools
 import json
 import math
 from pathlib import Path
@@ -54,14 +55,21 @@ def _levels(result):
     return {l: (p, m, f) for p, l, m, f in result.multiplets()}
 
 
+@functools.lru_cache(maxsize=None)
+def sphere_levels(gamma, radius, nlevels):
+    """The theory's lowest ``nlevels`` levels and the FEM's eigen-solve for as many modes, on
+    the test mesh of ``gamma``: solved once per module for the tests that read them (call it
+    with positional arguments: the cache keys on them)."""
+    par = ShellParameters.from_gamma(gamma, radius=radius)
+    expected = theory.buckling_levels(par.young, par.poisson, par.bending, radius, nlevels=nlevels)
+    return expected, run(gamma, TEST_MESH[gamma], sum(m for _, _, m in expected), radius=radius)
+
+
 @pytest.mark.parametrize("gamma", [1e3, 1e4])
 def test_levels_match_theory(gamma):
     """Lowest four l-levels: p_l within 1% of the formula, multiplicity 2l+1, spread < 1%,
     no l = 0 or 1 among them."""
-    par = ShellParameters.from_gamma(gamma)
-    expected = theory.buckling_levels(par.young, par.poisson, par.bending, 1.0, nlevels=4)
-    nmodes = sum(m for _, _, m in expected)
-    par, model, res = run(gamma, TEST_MESH[gamma], nmodes)
+    expected, (par, model, res) = sphere_levels(gamma, 1.0, 4)
     assert all(m["l"] >= 2 for m in res.levels)
     got = _levels(res)
     for p_th, l, mult in expected:
@@ -79,9 +87,9 @@ def test_minimum_at_gamma_1e4(radius):
     """The lowest level: within 1% of the formula's minimum, which is p_c (1 + O(1/sqrt γ)):
     the exact linearisation lies 3.2% below 4 sqrt(κY)/R² at γ = 10^4 (docs/theory.md)."""
     gamma = 1e4
-    par = ShellParameters.from_gamma(gamma, radius=radius)
-    p_th, l, mult = theory.buckling_levels(par.young, par.poisson, par.bending, radius, nlevels=1)[0]
-    par, model, res = run(gamma, TEST_MESH[gamma], mult, radius=radius)
+    # R = 1: the lowest of the four levels test_levels_match_theory solved for
+    expected, (par, model, res) = sphere_levels(gamma, radius, 4 if radius == 1.0 else 1)
+    p_th = expected[0][0]
     p0 = res.levels[0]["pressure"]
     assert res.levels[0]["l"] in (9, 10)
     assert abs(p0 / p_th - 1) < 0.01

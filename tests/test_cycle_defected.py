@@ -40,7 +40,7 @@ control = "volume"
 xdmf = false
 [analysis.cycle]
 p_step = {p_step}
-v_min = 0.7
+v_min = 0.8          # below the snap (V/V0 = 0.836): the buckled branch, then back
 """
 
 
