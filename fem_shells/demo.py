@@ -3,7 +3,11 @@
 :func:`platonic_demo` does what ``fem-shells run`` does with a defected scene (mesh, rest
 metric ω, metric ramp, then ``[analysis.cycle]`` or ``[analysis.path]``) but keeps every
 converged state (:func:`fem_shells.analyses.loop.trace_loop`) to render the shell at numbered
-states afterwards; it prints a short summary and writes into ``out``:
+states afterwards. It is five public steps, which the literate demos/icosahedron.py runs one
+notebook cell each: :func:`demo_scene` (load, print γ, h/R, R/a, p_c), :func:`demo_model` (mesh
+and ω), :func:`demo_ramp` (the metric ramped in at p = 0), :func:`demo_loop` (trace_loop with a
+progress bar), :func:`demo_report` (jumps, fingerprint, Landau picture, pictures). It prints a
+short summary and writes into ``out``:
 
 * ``loop.png``: P–V loop with numbered states and jumps, Q_l and |W_l| along the loop;
 * ``landau.png``: the Landau picture (:mod:`fem_shells.analyses.landau`): the solid's mode
@@ -69,25 +73,40 @@ def numbered_states(points, jumps, count: int = 8) -> list:
     return sorted(keep)[:max(count, len(keep))]
 
 
+def ramp_scene_metric(model, scene, progress=None):
+    """Ramp the rest metric of ``model`` (built by :func:`fem_shells.run.build_model`, ω the full
+    conformal factor) in at p = 0 with the scene's [defects] ramp and seed and its [solver]
+    tolerances (the run's rest_metric stage); ``progress(record)`` per ramp step.  Returns the
+    ramp's :class:`ParameterPathResult`."""
+    d, solver = scene["defects"], scene["solver"]
+    return ramp_rest_metric(model, scene.disclinations(), d["ramp_steps"], d["branch"], d["seed_amplitude"],
+                            progress=progress, rtol=solver["rtol"], atol=solver["atol"],
+                            max_it=solver["max_iterations"])
+
+
 def defected_model(scene, comm: MPI.Comm = MPI.COMM_WORLD, progress=None):
     """The shell of a defected ``scene`` as ``fem-shells run`` has it before its analyses: the
     mesh and model (:func:`fem_shells.run.build_model`), the rest metric ramped in at p = 0
-    with the scene's [defects] ramp and seed and its [solver] tolerances (the run's
-    rest_metric stage); ``progress(record)`` per ramp step.  Returns (model, the ramp's result)."""
+    (:func:`ramp_scene_metric`); ``progress(record)`` per ramp step.  Returns (model, the ramp's
+    result)."""
     model = build_model(scene, comm)
-    d, solver = scene["defects"], scene["solver"]
-    ramp = ramp_rest_metric(model, scene.disclinations(), d["ramp_steps"], d["branch"], d["seed_amplitude"],
-                            progress=progress, rtol=solver["rtol"], atol=solver["atol"],
-                            max_it=solver["max_iterations"])
-    return model, ramp
+    return model, ramp_scene_metric(model, scene, progress)
 
 
-def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False, states: int | None = None,
-                  comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
-    """Run the defected ``scene_path`` through its loop; compare the final shape with ``solid``.
+# ---------------------------------------------------------------------------
+# the steps of a Platonic demo: scene, model (mesh and ω), ramp, loop, report.
+# platonic_demo runs them in order; demos/icosahedron.py runs them one cell each.
+# ---------------------------------------------------------------------------
+_COLUMNS = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn())
 
-    Returns the summary dict (also written to ``out/summary.json``); its "failure" is None, or
-    why the loop ended early (a solver failure: the pictures show the points so far)."""
+
+def _say(comm):
+    return print if comm.rank == 0 else (lambda *a, **k: None)
+
+
+def demo_scene(scene_path, solid: str, out, overrides=(), comm: MPI.Comm = MPI.COMM_WORLD):
+    """Step 1: load ``scene_path`` with ``overrides``, make ``out`` and its log; print γ, h/R, R/a
+    and p_c.  Returns (scene, log)."""
     out = Path(out)
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
@@ -95,28 +114,47 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
     log = io.setup_logging(out / "log.txt" if comm.rank == 0 else None, comm)
     scene = load_scene(scene_path, overrides)
     derived = scene.derived()
-    pc = derived["p_c_classical"]
-    say = print if comm.rank == 0 else (lambda *a, **k: None)
-    say(f"{solid} shell: γ = {derived['fvk']:.4g}, h/R = {derived['aspect_ratio']:.3g}, "
-        f"R/a = {derived['lattice_ratio']:.3g}, p_c = 4√(κY)/R² = {pc:.4g}")
+    _say(comm)(f"{solid} shell: γ = {derived['fvk']:.4g}, h/R = {derived['aspect_ratio']:.3g}, "
+               f"R/a = {derived['lattice_ratio']:.3g}, p_c = 4√(κY)/R² = {derived['p_c_classical']:.4g}")
+    return scene, log
+
+
+def demo_model(scene, comm: MPI.Comm = MPI.COMM_WORLD):
+    """Step 2: the mesh (refined at the cores, the defects mesh nodes) and the ShellModel with
+    the rest metric's ω (:func:`fem_shells.run.build_model`), behind a spinner."""
+    with Progress(*_COLUMNS, disable=comm.rank != 0, transient=True) as bar:
+        bar.add_task("mesh and rest metric ω", total=None)
+        return build_model(scene, comm)
+
+
+def demo_ramp(model, scene, comm: MPI.Comm = MPI.COMM_WORLD):
+    """Step 3: ramp the rest metric in at p = 0 (:func:`ramp_scene_metric`) with a progress bar;
+    print the mesh's cells and the ramp's steps.  Returns the ramp's result."""
     t0 = time.perf_counter()
-    columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn())
-    with Progress(*columns, disable=comm.rank != 0, transient=True) as bar:
-        task = bar.add_task("mesh and rest metric ω", total=None)
+    with Progress(*_COLUMNS, disable=comm.rank != 0, transient=True) as bar:
+        task = bar.add_task("rest metric ramp", total=1.0)
 
         def ramp_progress(record):
             if record.get("converged"):
-                bar.update(task, total=1.0, completed=record["parameter"],
+                bar.update(task, completed=record["parameter"],
                            description=f"rest metric ramp, t = {record['parameter']:.3g}")
 
-        model, ramp = defected_model(scene, comm, progress=ramp_progress)
-    disclinations = scene.disclinations()
+        ramp = ramp_scene_metric(model, scene, ramp_progress)
     cells = comm.allreduce(model.mesh.topology.index_map(2).size_local)
-    say(f"mesh {cells} cells; rest metric ramped in {len(ramp.steps)} steps "
-        f"({ramp.newton_iterations} Newton iterations), {time.perf_counter() - t0:.0f} s")
+    _say(comm)(f"mesh {cells} cells; rest metric ramped in {len(ramp.steps)} steps "
+               f"({ramp.newton_iterations} Newton iterations), {time.perf_counter() - t0:.0f} s")
+    return ramp
 
+
+def demo_loop(model, scene, solid: str, out, log=None, comm: MPI.Comm = MPI.COMM_WORLD):
+    """Step 4: the scene's loop (``[analysis.cycle]`` or ``[analysis.path]``) by the run's own
+    :func:`fem_shells.analyses.loop.trace_loop`, with a progress bar showing the leg, p/p_c, V/V0
+    and the solid's fingerprint W_l; print the points and the time, and why the loop stopped
+    early if it did (``loop.summary["failure"]``).  Returns the :class:`Loop`."""
+    say = _say(comm)
+    lw = fingerprint_l(solid)
     t1 = time.perf_counter()
-    with Progress(*columns, disable=comm.rank != 0, transient=True) as bar:
+    with Progress(*_COLUMNS, disable=comm.rank != 0, transient=True) as bar:
         task = bar.add_task("loop", total=None)
 
         def on_point(rec):
@@ -124,13 +162,27 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
             bar.update(task, advance=1, description=f"{leg}: p/p_c = {rec['pressure_ratio']:+.3f}, "
                        f"V/V0 = {rec['volume_ratio']:.4f}, W_{lw} = {_fmt(rec['W'][lw])}")
 
-        lw = fingerprint_l(solid)
-        loop = trace_loop(model, scene, out, on_point=on_point, log=log)
+        loop = trace_loop(model, scene, Path(out), on_point=on_point, log=log)
     say(f"loop: {len(loop.points)} points in {time.perf_counter() - t1:.0f} s")
-    failure = loop.summary.get("failure")
-    if failure:
-        say(f"the loop stopped early: {failure}")
+    if loop.summary.get("failure"):
+        say(f"the loop stopped early: {loop.summary['failure']}")
+    return loop
 
+
+def demo_report(model, scene, solid: str, loop, out, small: bool = False, states: int | None = None,
+                wall_seconds: dict | None = None, comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+    """Step 5: read the loop: the jumps in units of p_c, the final W_l beside the ideal
+    ``solid``'s (:func:`fem_shells.shapes.platonic.solid_spectrum`) and the fingerprint, the
+    Landau picture; write loop.png, landau.png, states.png (serial) and summary.json into
+    ``out`` and print the summary.  Returns the summary dict."""
+    out = Path(out)
+    say = _say(comm)
+    derived = scene.derived()
+    pc = derived["p_c_classical"]
+    lw = fingerprint_l(solid)
+    disclinations = scene.disclinations()
+    cells = comm.allreduce(model.mesh.topology.index_map(2).size_local)
+    failure = loop.summary.get("failure")
     ideal = solid_spectrum(solid, "surface", lmax=12)
     final = loop.points[-1]
     landau = landau_picture(loop.points, loop.jumps, [l for l, q in enumerate(ideal["Q"]) if q > SOLID_Q_ZERO],
@@ -153,7 +205,7 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
                "fingerprint": {"l": lw, "W": final["W"][lw], "ideal": ideal["W"][lw],
                                "ratio": (final["W"][lw] / ideal["W"][lw]) if final["W"][lw] is not None else None},
                "landau": {k: v for k, v in landau.items() if k != "amplitudes"},
-               "wall_seconds": {"setup_and_ramp": t1 - t0, "loop": time.perf_counter() - t1}, "failure": failure}
+               "wall_seconds": dict(wall_seconds or {}), "failure": failure}
 
     if comm.rank == 0:
         plot_loop(loop.points, numbered, out / "loop.png", pc,
@@ -191,6 +243,24 @@ def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False
     say(f"wrote {out / 'loop.png'}, {out / 'landau.png'}" + (f", {out / 'states.png'}" if comm.size == 1 else "")
         + f" and {out / 'summary.json'}")
     return summary
+
+
+def platonic_demo(scene_path, solid: str, out, overrides=(), small: bool = False, states: int | None = None,
+                  comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+    """Run the defected ``scene_path`` through its loop; compare the final shape with ``solid``:
+    :func:`demo_scene`, :func:`demo_model`, :func:`demo_ramp`, :func:`demo_loop`,
+    :func:`demo_report` in order.
+
+    Returns the summary dict (also written to ``out/summary.json``); its "failure" is None, or
+    why the loop ended early (a solver failure: the pictures show the points so far)."""
+    scene, log = demo_scene(scene_path, solid, out, overrides, comm)
+    t0 = time.perf_counter()
+    model = demo_model(scene, comm)
+    demo_ramp(model, scene, comm)
+    t1 = time.perf_counter()
+    loop = demo_loop(model, scene, solid, out, log, comm)
+    return demo_report(model, scene, solid, loop, out, small, states,
+                       {"setup_and_ramp": t1 - t0, "loop": time.perf_counter() - t1}, comm)
 
 
 def _say_landau(say, landau: dict) -> None:
