@@ -20,6 +20,44 @@ def _run_demo(name, tmp_path):
     return proc.stdout
 
 
+#: the sections of the literate icosahedral demo, in order (its "## k. …" markdown headings)
+NOTEBOOK_SECTIONS = ("The scene", "The rest metric", "The forms' energy", "The continuation", "Reading the result")
+
+
+def _icosahedron_notebook():
+    """demos/icosahedron.py converted to a notebook by jupytext (percent format -> ipynb -> back)."""
+    import jupytext
+
+    text = jupytext.writes(jupytext.read(ROOT / "demos" / "icosahedron.py"), fmt="ipynb")
+    return jupytext.reads(text, fmt="ipynb")
+
+
+def _run_notebook(tmp_path):
+    """Run the icosahedral notebook's code cells in order in a fresh interpreter as Jupyter
+    would (no __file__, in demos/), small; return what it printed."""
+    code = "\n\n".join(c.source for c in _icosahedron_notebook().cells if c.cell_type == "code")
+    script = tmp_path / "icosahedron_notebook.py"
+    script.write_text(code)
+    run = "import sys; exec(compile(open(sys.argv[1]).read(), sys.argv[1], 'exec'), {'__name__': '__main__'})"
+    env = dict(os.environ, FEM_SHELLS_DEMO_SMALL="1", FEM_SHELLS_DEMO_OUT=str(tmp_path))
+    proc = subprocess.run([sys.executable, "-c", run, str(script)], capture_output=True, text=True, env=env,
+                          cwd=ROOT / "demos", timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout
+
+
+def test_icosahedron_demo_is_a_notebook():
+    """jupytext makes demos/icosahedron.py a notebook whose markdown sections come in the order
+    scene, rest metric, energy, continuation, result, each followed by its code."""
+    cells = _icosahedron_notebook().cells
+    assert cells[0].cell_type == "markdown" and cells[0].source.startswith("# The icosahedral shell")
+    headings = [(i, c.source.splitlines()[0]) for i, c in enumerate(cells)
+                if c.cell_type == "markdown" and c.source.startswith("## ")]
+    assert [h for _, h in headings] == [f"## {k}. {name}" for k, name in enumerate(NOTEBOOK_SECTIONS, 1)]
+    for i, _ in headings:
+        assert cells[i + 1].cell_type == "code" and cells[i + 1].source.strip()
+
+
 def test_buckling_modes_demo(tmp_path):
     """The demo's levels agree with the mode-by-mode theory to 1% even on its small mesh."""
     out = _run_demo("buckling_modes.py", tmp_path)
@@ -64,8 +102,17 @@ SYMMETRY_BREAKING_TOLERANCE = 0.10
 def test_platonic_demo_fingerprint(solid, tmp_path):
     """The small defected shell ends in its solid: the sign and size of its lowest non-zero W_l
     are the ideal solid's (computed from geometry). W_l is a number only where Q_l exceeds ten
-    times the undeformed mesh's own Q_l (spectroscopy's noise floor), so the shell is faceted."""
-    out = _run_demo(f"{solid}.py", tmp_path)
+    times the undeformed mesh's own Q_l (spectroscopy's noise floor), so the shell is faceted.
+    The icosahedral demo runs as its notebook (jupytext's conversion, code cells in order), whose
+    steps also print the rest metric's deficits (π/3 each) and the energies at p = 0."""
+    if solid == "icosahedron":
+        out = _run_notebook(tmp_path)
+        deficits = [float(s) for s in re.search(r"angle deficits / \(π/3\): (.*)", out).group(1).split()]
+        assert len(deficits) == 12 and max(abs(s - 1) for s in deficits) < 0.02
+        us, ub = (float(v) for v in re.search(r"stretching U_s = (\S+), bending U_b = (\S+)", out).groups())
+        assert us > 0 and ub > 0
+    else:
+        out = _run_demo(f"{solid}.py", tmp_path)
     m = re.search(r"fingerprint: W_(\d+) = (\S+), (\w+) (\S+)", out)
     assert m, out[-2000:]
     l, w, name, ideal = int(m.group(1)), float(m.group(2)), m.group(3), float(m.group(4))
