@@ -1,3 +1,13 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+# ---
+
+# %% [markdown]
 # # The tetrahedral shell: deflated to V/V0 = 0.8
 #
 # Four disclinations of charge +3 (deficit π: three-fold sites) at the
@@ -25,8 +35,12 @@
 # `FEM_SHELLS_DEMO_SMALL=1`): coarse, four deflation steps only, the
 # size the test suite runs. Output in `results/demos/tetrahedron/` or
 # `$FEM_SHELLS_DEMO_OUT`.
+#
+# The file is in jupytext's percent format: it runs as a script and opens as a notebook
+# (`jupytext --to notebook`, run from `demos/`); demos/icosahedron.py goes through the same
+# steps one section each.
 
-# +
+# %%
 import os
 import sys
 import time
@@ -34,15 +48,18 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-ROOT = Path(__file__).resolve().parents[1]
+try:
+    ROOT = Path(__file__).resolve().parents[1]
+except NameError:           # a notebook (no __file__), which Jupyter runs in its folder, demos/
+    ROOT = Path.cwd().resolve().parent
 sys.path.insert(0, str(ROOT))
 
 from fem_shells.demo import argv_overrides, platonic_demo  # noqa: E402
 
 small = "--small" in sys.argv or os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
 out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "tetrahedron"))
-# -
 
+# %% [markdown]
 # ## The scene
 # `scenes/tetrahedron.toml`: the tetrahedral layout (core a = 0.15 R),
 # outward branch, γ = 188, volume control, `[analysis.path]` until
@@ -51,11 +68,13 @@ out = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "t
 # its volume; this shell, rounded by bending, about 0.89 V0 on the coarse
 # mesh). The small run coarsens mesh and cores and takes four steps.
 
+# %%
 SMALL = ["mesh.size=0.5", "defects.core=0.3", "mesh.core_size=0.2", "defects.ramp_steps=3",
          "analysis.path.max_steps=4", "analysis.path.ds=0.05", "analysis.path.ds_max=0.05"]
 overrides = SMALL if small else []
 overrides += argv_overrides(sys.argv)   # KEY=VALUE arguments, e.g. mesh.size=0.2
 
+# %% [markdown]
 # ## The run
 # `platonic_demo` does what `fem-shells run` does with this scene, keeping
 # every converged state in memory: mesh refined at the cores (the defects
@@ -65,16 +84,20 @@ overrides += argv_overrides(sys.argv)   # KEY=VALUE arguments, e.g. mesh.size=0.
 # stability (MUMPS inertia) the critical point is located and the shell
 # jumps to the stable state of lower enthalpy at that pressure.
 
+# %%
 t0 = time.perf_counter()
 demo = platonic_demo(ROOT / "scenes" / "tetrahedron.toml", "tetrahedron", out, overrides=overrides,
                      small=small)
 wall = time.perf_counter() - t0
 
+# %% [markdown]
 # ## What it shows
 # The final W_4 beside the tetrahedron's +0.1593 (equal in size, opposite in
 # sign: the shell is a sphere with four cones, not the flat-faced solid), and
 # Q_3 the largest Q_l.
 
+# %%
 if MPI.COMM_WORLD.rank == 0:
     print(f"wall time {wall:.0f} s")
-sys.exit(3 if demo["failure"] else 0)      # 3: the loop stopped early (a solver failure, said above)
+if demo["failure"]:
+    sys.exit(3)      # 3: the loop stopped early (a solver failure, said above)
