@@ -135,7 +135,7 @@ model = demo_model(scene)
 disclinations = scene.disclinations()
 omega = model.omega.x.array
 w_min, w_max = comm.allreduce(omega.min(), op=MPI.MIN), comm.allreduce(omega.max(), op=MPI.MAX)
-say(f"rest metric: {len(disclinations)} cone points, ω from {w_min:+.3f} (the cores) to {w_max:+.3f}")
+say(f"rest metric: {len(disclinations)} cone points, ω from {w_min:+.3f} to {w_max:+.3f} (its maxima at the cores)")
 deficits = measured_deficits(model.omega, disclinations, scene["defects"]["core"], scene["shell"]["radius"])
 read = [s for s in deficits if s is not None]
 say("angle deficits / (π/3): " + " ".join("n/a" if s is None else f"{s / (math.pi / 3):.3f}" for s in deficits))
