@@ -19,7 +19,7 @@ STACK    ?= debian
 # every suite run lists its 25 slowest tests, so that a new slow one is seen the day it arrives
 PYTEST_REPORT := --durations=25
 
-.PHONY: setup demo test test-all benchmarks clean setup-current test-current test-all-current
+.PHONY: setup demo test test-fast test-all benchmarks clean setup-current test-current test-fast-current test-all-current
 
 ifeq ($(STACK),current)
 setup: setup-current
@@ -53,6 +53,12 @@ $(STAMP): .apt-done pyproject.toml constraints.txt requirements.txt
 # prints the jumps (volume, pressure before and after, in p_c) and where the P-V plot and the renders are
 demo: setup
 	$(VPY) demos/icosahedron.py --demo
+
+# the inner loop of development: the tests marked fast (unit tests, no CLI solve, no shell continuation)
+FAST := -m "fast and not slow and not mpi"
+
+test-fast: setup
+	$(VPY) -m pytest -q $(FAST) $(PYTEST_REPORT)
 
 test-all: setup
 	$(VPY) -m pytest -q -m "slow or not slow"
@@ -105,6 +111,9 @@ $(STAMP_CUR): pyproject.toml constraints-current.txt requirements-current.txt
 
 test-current: setup-current
 	$(VPY_CUR) -m pytest -q $(PYTEST_REPORT)
+
+test-fast-current: setup-current
+	$(VPY_CUR) -m pytest -q $(FAST) $(PYTEST_REPORT)
 
 test-all-current: setup-current
 	$(VPY_CUR) -m pytest -q -m "slow or not slow"

@@ -23,6 +23,10 @@ import ast
 import subprocess
 import sys
 from pathlib import Path
+import pytest
+
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
 
 PACKAGE = Path(__file__).resolve().parents[1] / "fem_shells"
 

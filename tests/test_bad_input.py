@@ -12,6 +12,9 @@ from hypothesis import strategies as st
 from fem_shells.cli import main
 from fem_shells.scene import SCHEMA
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
 
 

@@ -9,6 +9,9 @@ from scipy.spatial.transform import Rotation
 from fem_shells.shapes import classify, platonic
 from fem_shells.shapes.spectroscopy import alm_surface, spectrum_of_mesh
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 SPHERE, TRIANGLES = platonic.icosphere(4)  # 5120 flat triangles, edge ≈ 0.06 R
 
 

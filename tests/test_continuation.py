@@ -17,6 +17,9 @@ from arch_problem import FOLD_P, ArchProblem, exact_pressure  # noqa: E402
 from fem_shells import compat  # noqa: E402
 from fem_shells.solvers.continuation import ArcLengthContinuation  # noqa: E402
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 W_FOLDS = (1.0 - 1.0 / math.sqrt(3.0), 1.0 + 1.0 / math.sqrt(3.0))
 
 

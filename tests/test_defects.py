@@ -15,6 +15,9 @@ from scipy.special import eval_legendre
 from fem_shells.physics import defects as d
 from fem_shells.shapes import platonic
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 
 def _pair_angles(x):
     x = np.asarray(x, float)

@@ -25,6 +25,9 @@ from petsc4py import PETSc
 from fem_shells.solvers.descent import descend
 from fem_shells.solvers.errors import SolverError
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 SQ2 = math.sqrt(2.0)
 
 

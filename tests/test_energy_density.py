@@ -11,6 +11,9 @@ from fem_shells.physics import theory
 from fem_shells.physics.shell import ShellModel, ShellParameters
 from fem_shells.solvers.newton import solve_equilibrium
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 
 def test_densities_of_the_uniform_compressed_sphere():
     """Integrated over the cells they are the energies (an identity); on the uniform state φ = λX

@@ -17,6 +17,9 @@ import icosadeltahedron as ico  # noqa: E402
 from fem_shells.shapes import platonic as pl  # noqa: E402
 from fem_shells.shapes import spectroscopy as sp  # noqa: E402
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 PS = (1, 2, 3, 4, 5, 8)
 
 

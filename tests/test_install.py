@@ -8,6 +8,9 @@ from pathlib import Path
 
 import pytest
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 

@@ -6,6 +6,9 @@ import pytest
 
 from fem_shells.shapes.intersection import p1_triangles, self_intersections
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 
 def test_two_triangles():
     """A vertical triangle through a horizontal one crosses it; moved aside, or sharing a

@@ -20,6 +20,9 @@ from fem_shells.analyses.landau import (amplitudes, cubic_invariant, fit_landau,
 from fem_shells.shapes.platonic import solid_spectrum
 from fem_shells.shapes.spectroscopy import alm_radial, sph_harm_cs, wl_value
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 
 @pytest.mark.parametrize("l, minimum, maximum", [(4, "cube", "octahedron"), (6, "icosahedron", "dodecahedron")])
 def test_wl_extrema_are_the_platonic_solids(l, minimum, maximum):

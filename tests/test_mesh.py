@@ -13,6 +13,9 @@ from mpi4py import MPI
 from fem_shells import compat
 from fem_shells.mesh import sphere_mesh, sphere_arrays, SphereMeshSpec
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 
 def _area_volume(mesh):
     x = ufl.SpatialCoordinate(mesh)

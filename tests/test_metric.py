@@ -20,6 +20,9 @@ from fem_shells.mesh import sphere_arrays, sphere_mesh, SphereMeshSpec
 from fem_shells.physics import metric as pm
 from fem_shells.physics.defects import layout_disclinations
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 
 def _integral(form):
     import dolfinx.fem

@@ -9,6 +9,9 @@ import pytest
 from fem_shells.cli import main
 from fem_shells.scene import SceneError, load_scene, schema_markdown, to_toml
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 

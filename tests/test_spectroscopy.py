@@ -10,6 +10,9 @@ from scipy.spatial.transform import Rotation
 from fem_shells.shapes import platonic as pl
 from fem_shells.shapes import spectroscopy as sp
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 RNG_SEED = 20240607
 
 

@@ -16,6 +16,9 @@ from fem_shells.physics import theory
 
 import sympy as sp  # a hard test dependency (python3-sympy, Makefile APT_PKGS): never skipped
 
+#: the inner loop of development (make test-fast): unit tests, seconds each
+pytestmark = pytest.mark.fast
+
 
 @functools.lru_cache(maxsize=None)
 def _second_variation(l):
