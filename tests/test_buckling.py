@@ -56,20 +56,19 @@ def _levels(result):
 
 
 @functools.lru_cache(maxsize=None)
-def sphere_levels(gamma, radius, nlevels):
-    """The theory's lowest ``nlevels`` levels and the FEM's eigen-solve for as many modes, on
-    the test mesh of ``gamma``: solved once per module for the tests that read them (call it
-    with positional arguments: the cache keys on them)."""
-    par = ShellParameters.from_gamma(gamma, radius=radius)
-    expected = theory.buckling_levels(par.young, par.poisson, par.bending, radius, nlevels=nlevels)
-    return expected, run(gamma, TEST_MESH[gamma], sum(m for _, _, m in expected), radius=radius)
+def sphere_levels(gamma):
+    """The theory's lowest four levels of the R = 1 sphere and the FEM's eigen-solve for as many
+    modes on the test mesh of ``gamma``: solved once per module, for the tests that read them."""
+    par = ShellParameters.from_gamma(gamma)
+    expected = theory.buckling_levels(par.young, par.poisson, par.bending, 1.0, nlevels=4)
+    return expected, run(gamma, TEST_MESH[gamma], sum(m for _, _, m in expected))
 
 
 @pytest.mark.parametrize("gamma", [1e3, 1e4])
 def test_levels_match_theory(gamma):
     """Lowest four l-levels: p_l within 1% of the formula, multiplicity 2l+1, spread < 1%,
     no l = 0 or 1 among them."""
-    expected, (par, model, res) = sphere_levels(gamma, 1.0, 4)
+    expected, (par, model, res) = sphere_levels(gamma)
     assert all(m["l"] >= 2 for m in res.levels)
     got = _levels(res)
     for p_th, l, mult in expected:
@@ -82,18 +81,29 @@ def test_levels_match_theory(gamma):
         assert frac > 0.95
 
 
-@pytest.mark.parametrize("radius", [1.0, 0.62])
-def test_minimum_at_gamma_1e4(radius):
+def test_minimum_at_gamma_1e4():
     """The lowest level: within 1% of the formula's minimum, which is p_c (1 + O(1/sqrt γ)):
-    the exact linearisation lies 3.2% below 4 sqrt(κY)/R² at γ = 10^4 (docs/theory.md)."""
+    the exact linearisation lies 3.2% below 4 sqrt(κY)/R² at γ = 10^4 (docs/theory.md).
+    (R = 1: the lowest of the four levels test_levels_match_theory solved for; any other R
+    gives the same levels times 1/R, test_levels_scale_with_radius.)"""
     gamma = 1e4
-    # R = 1: the lowest of the four levels test_levels_match_theory solved for
-    expected, (par, model, res) = sphere_levels(gamma, radius, 4 if radius == 1.0 else 1)
+    expected, (par, model, res) = sphere_levels(gamma)
     p_th = expected[0][0]
     p0 = res.levels[0]["pressure"]
     assert res.levels[0]["l"] in (9, 10)
     assert abs(p0 / p_th - 1) < 0.01
     assert abs(p0 / par.critical_pressure - 1) < 4.5 / math.sqrt(gamma)
+
+
+def test_levels_scale_with_radius():
+    """At fixed γ and Y the problem has one length, R: on the R = 1 mesh scaled by R (meshes of
+    size h R are, to 1e-15 R, tests/test_mesh.py), κ = Y R²/γ and every level is p_l(1)/R
+    (p_c = 4Y/(R√γ)), the same l, to the eigen-solve's accuracy (1e-8 allowed; measured 1e-11)."""
+    unit = run(1e3, 0.3, 11)[2]
+    scaled = run(1e3, 0.3, 11, radius=0.62)[2]
+    assert [m["l"] for m in scaled.levels] == [m["l"] for m in unit.levels]
+    assert [0.62 * m["pressure"] for m in scaled.levels] == pytest.approx([m["pressure"] for m in unit.levels],
+                                                                         rel=1e-8)
 
 
 #: eigenvalue error order of [P2]³ × HHJ1 on P2 geometry (docs/theory.md, "Convergence order of
