@@ -10,7 +10,7 @@ pressure control the Schur complement U''(w) = 3w² − 6w + 2 is the stability
 modulus: stable for w < 1 − 1/√3 and w > 1 + 1/√3, one negative eigenvalue between.
 """
 import math
-from types import SimpleNamespace
+from dataclasses import dataclass
 
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -26,6 +26,12 @@ FOLD_W = 1.0 - 1.0 / math.sqrt(3.0)
 FOLD_P = exact_pressure(FOLD_W)
 
 
+@dataclass
+class Load:
+    """The load parameter of a toy problem (protocols.LoadParameter)."""
+    value: float
+
+
 class TwoDofProblem:
     """The plumbing of a two-dof PETSc problem object for the continuation: the state
     (w, second dof), the pressure, and the load's "volume" V = 1 − w (dR/dp = (−1, 0))."""
@@ -34,21 +40,19 @@ class TwoDofProblem:
 
     def __init__(self, comm=MPI.COMM_SELF):
         self.comm = comm
-        vec = PETSc.Vec().createSeq(2, comm=comm)
-        vec.set(0.0)
-        # the two ways a stack's compat.petsc_vec reaches a Function's Vec (dolfinx 0.5 / 0.11)
-        self.state = SimpleNamespace(vector=vec, x=SimpleNamespace(petsc_vec=vec))
-        self.pressure = SimpleNamespace(value=0.0)
+        self.state_vector = PETSc.Vec().createSeq(2, comm=comm)
+        self.state_vector.set(0.0)
+        self.pressure = Load(0.0)
 
     def update_ghosts(self):
         pass
 
     def values(self):
-        a, b = self.state.vector.getArray(readonly=True)
+        a, b = self.state_vector.getArray(readonly=True)
         return float(a), float(b)
 
     def assemble_dvolume(self, b=None):
-        b = b or self.state.vector.duplicate()
+        b = b or self.state_vector.duplicate()
         b.setArray([-1.0, 0.0])   # d R / dp ("volume" V = -w)
         return b
 
@@ -60,7 +64,7 @@ class ArchProblem(TwoDofProblem):
     saddle_negatives = 1
 
     def assemble_residual(self, b=None):
-        b = b or self.state.vector.duplicate()
+        b = b or self.state_vector.duplicate()
         w, s = self.values()
         q, dq = (w * w - 2 * w) / SQ2, (2 * w - 2) / SQ2
         b.setArray([s * dq - self.pressure.value, q - s])
@@ -76,7 +80,7 @@ class ArchProblem(TwoDofProblem):
         return A
 
     def arc_weight(self):
-        v = self.state.vector.duplicate()
+        v = self.state_vector.duplicate()
         v.setArray([1.0, 0.0])
         return v
 

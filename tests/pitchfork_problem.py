@@ -15,7 +15,7 @@ BIFURCATION_P = 1.0
 
 class PitchforkProblem(TwoDofProblem):
     def assemble_residual(self, b=None):
-        b = b or self.state.vector.duplicate()
+        b = b or self.state_vector.duplicate()
         w, v = self.values()
         b.setArray([w - 1.5 * w * w * v * v - self.pressure.value, (1 - w**3) * v + v**3])
         return b

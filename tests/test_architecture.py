@@ -140,6 +140,28 @@ def test_no_circle_between_modules():
     assert not circles, "import circles:\n" + "\n".join(circles)
 
 
+def test_solvers_know_no_dolfinx_and_no_shell():
+    """The solvers work on PETSc objects through the protocols (fem_shells/solvers/protocols.py):
+    no module of fem_shells.solvers imports dolfinx, ufl or the physics, and of compat they use
+    only its PETSc feature test (SNESNEWTONAL) and the PETSc version, never a dolfinx call."""
+    allowed = {"HAS_SNES_NEWTONAL", "petsc_version"}
+    found = []
+    for path in sorted((PACKAGE / "solvers").glob("*.py")):
+        tree = ast.parse(path.read_text(), str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            else:
+                names = []
+            found += [f"{path.name} imports {n}" for n in names
+                      if n.split(".")[0] in ("dolfinx", "ufl", "basix") or n.startswith("fem_shells.physics")]
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "compat" \
+                    and node.attr not in allowed:
+                found.append(f"{path.name} uses compat.{node.attr}")
+    assert not found, "\n".join(found)
+
 def test_check_and_schema_load_no_dolfinx():
     """``fem-shells check`` and ``schema`` import the CLI and the scene only: no dolfinx, PETSc or MPI."""
     code = ("import sys\nfrom fem_shells.cli import main\nmain(['schema'])\n"
@@ -148,3 +170,4 @@ def test_check_and_schema_load_no_dolfinx():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PACKAGE.parent,
                          check=True).stdout
     assert out.splitlines()[-1] == "HEAVY []"
+

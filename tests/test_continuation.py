@@ -29,7 +29,7 @@ def trace(augmented="auto", steps=30, ds=0.1, corrector="bordered"):
     for _ in range(steps):
         prev = pts[-1][0]
         pt = cont.step()
-        w = float(compat.petsc_vec(prob.state).getArray()[0])
+        w = float(prob.state_vector.getArray()[0])
         if cont.fold_indicator(prev) * cont.fold_indicator(pt) < 0:
             cp, state, tangent, tp = cont.locate("fold", tol=1e-10)
             folds.append((float(state.getArray()[0]), cp.pressure, prev.negative_pressure,
@@ -112,7 +112,7 @@ def test_arch_cutback_and_snes_options():
     cont.start()
     pt = cont.step()
     assert pt.ds < 0.2 and pt.newton_iterations == 1
-    w = float(compat.petsc_vec(prob.state).getArray()[0])
+    w = float(prob.state_vector.getArray()[0])
     assert abs(pt.pressure - exact_pressure(w)) < 1e-3
     cont.destroy()
 
@@ -144,7 +144,7 @@ def test_arch_cycle_jumps_at_both_folds():
     for j in (up, down):
         assert j["type"] == "fold" and j["negative_after"] == 0
         assert j["potential_after"] < j["potential_before"]
-    assert prob.pressure.value <= -1.0 and float(compat.petsc_vec(prob.state).getArray()[0]) < 0
+    assert prob.pressure.value <= -1.0 and float(prob.state_vector.getArray()[0]) < 0
     cont.destroy()
 
 
@@ -161,7 +161,7 @@ def test_arch_cycle_with_one_leg_stops_loaded_past_its_jump():
     jump, = res["jumps"]
     assert abs(jump["pressure"] - FOLD_P) < 1e-10 and res["lower_jump_pressure"] is None
     assert set(legs) == {0}
-    w = float(compat.petsc_vec(prob.state).getArray()[0])
+    w = float(prob.state_vector.getArray()[0])
     assert prob.pressure.value >= 0.5 and w > 2 and abs(exact_pressure(w) - prob.pressure.value) < 1e-8
     with pytest.raises(ValueError, match="legs must be 1"):
         run_cycle(cont, p_max=0.5, legs=3)
@@ -247,7 +247,7 @@ def test_the_tangent_factor_gives_the_stability_count(options, separate):
     points = [(cont.start(), 0.0)]
     for _ in range(30):
         pt = cont.step()
-        points.append((pt, float(compat.petsc_vec(prob.state).getArray()[0])))
+        points.append((pt, float(prob.state_vector.getArray()[0])))
     assert (cont._inertia_ldlt is not None) == separate
     assert max(w for _, w in points) > 2.5
     for pt, w in points:

@@ -12,7 +12,6 @@ from petsc4py import PETSc
 sys.path.insert(0, str(Path(__file__).parent))
 from arch_problem import ArchProblem, exact_pressure  # noqa: E402
 
-from fem_shells import compat  # noqa: E402
 from fem_shells.solvers.continuation import ArcLengthContinuation  # noqa: E402
 
 W_FOLDS = (1.0 - 1.0 / math.sqrt(3.0), 1.0 + 1.0 / math.sqrt(3.0))
@@ -48,7 +47,7 @@ def trace(options, max_steps=200):
     pts = [(cont.start(), 0.0)]
     while pts[-1][1] < 2.0 and len(pts) <= max_steps:
         pt = cont.step()
-        w = float(compat.petsc_vec(prob.state).getArray()[0])
+        w = float(prob.state_vector.getArray()[0])
         assert pt.negative_pressure == fresh_negatives(cont.J) - cont.saddle
         pts.append((pt, w))
     cont.destroy()

@@ -16,14 +16,18 @@ At fixed volume V = y = 1/2 the pressure is the multiplier: the constrained mini
 x = ±1 with p = y − y³ = 3/8 (from R_y = y³ − y + p = 0); x = 0 is a constrained saddle.
 """
 import math
-from types import SimpleNamespace
+import sys
+from pathlib import Path
 
 import pytest
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fem_shells.solvers.descent import descend
-from fem_shells.solvers.errors import SolverError
+sys.path.insert(0, str(Path(__file__).parent))
+from arch_problem import Load  # noqa: E402
+
+from fem_shells.solvers.descent import descend  # noqa: E402
+from fem_shells.solvers.errors import SolverError  # noqa: E402
 
 SQ2 = math.sqrt(2.0)
 
@@ -35,20 +39,23 @@ class TwoWells:
         self.comm = MPI.COMM_SELF
         vec = PETSc.Vec().createSeq(3, comm=self.comm)
         vec.setArray([x, y, (x * x - 1) / SQ2])
-        self.state = SimpleNamespace(vector=vec, x=SimpleNamespace(petsc_vec=vec, scatter_forward=lambda: None))
-        self.pressure = SimpleNamespace(value=0.0)
+        self.state_vector = vec
+        self.pressure = Load(0.0)
+
+    def update_ghosts(self):
+        pass
 
     def values(self):
-        return [float(v) for v in self.state.vector.getArray(readonly=True)]
+        return [float(v) for v in self.state_vector.getArray(readonly=True)]
 
     def assemble_residual(self, b=None):
-        b = b or self.state.vector.duplicate()
+        b = b or self.state_vector.duplicate()
         x, y, s = self.values()
         b.setArray([s * SQ2 * x, y**3 - y + self.pressure.value, (x * x - 1) / SQ2 - s])
         return b
 
     def assemble_dvolume(self, b=None):
-        b = b or self.state.vector.duplicate()
+        b = b or self.state_vector.duplicate()
         b.setArray([0.0, 1.0, 0.0])
         return b
 
@@ -64,7 +71,7 @@ class TwoWells:
         return A
 
     def weight(self):
-        w = self.state.vector.duplicate()
+        w = self.state_vector.duplicate()
         w.setArray([1.0, 1.0, 0.0])
         return w
 

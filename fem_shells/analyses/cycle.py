@@ -29,7 +29,6 @@ through callbacks, so tests pose it on a problem with an exact answer.
 """
 from __future__ import annotations
 
-from fem_shells import compat
 from fem_shells.solvers.descent import descend
 from fem_shells.solvers.errors import SolverError
 
@@ -116,10 +115,10 @@ def _jump(cont, prob, cp, state, directions, amplitude, entry, admissible, log):
     the critical state is taken."""
     control = cont.control
     p = cp.pressure
-    x = compat.petsc_vec(prob.state)
+    x = prob.state_vector
     prob.pressure.value = p
     state.copy(x)
-    cont._ghosts()
+    prob.update_ghosts()
     pi_before = _potential(prob, p, control)
     volume = cp.volume if control == "volume" else None
     tried = []
@@ -129,10 +128,10 @@ def _jump(cont, prob, cp, state, directions, amplitude, entry, admissible, log):
             state.copy(x)
             prob.pressure.value = p
             x.axpy(sign * amplitude / cont.norm(d, 0.0), d)
-            cont._ghosts()
+            prob.update_ghosts()
             try:
                 stats = descend(prob, cont.weight, saddle=cont.saddle, atol=cont.snes.getTolerances()[1],
-                                ghosts=cont._ghosts, amplitude=amplitude, log=log, volume=volume,
+                                amplitude=amplitude, log=log, volume=volume,
                                 pressure_scale=cont.ps)
             except SolverError as err:
                 tried.append(str(err))

@@ -60,11 +60,14 @@ CSV_COLUMNS = ["step", "arclength", "pressure", "pressure_ratio", "volume_ratio"
 
 
 class ShellPathProblem:
-    """A ShellModel seen by the continuation solver (see the module docstring)."""
+    """A ShellModel seen by the continuation solver: a
+    :class:`~fem_shells.solvers.protocols.ContinuationProblem` with the arc weight and the
+    saddle count of the module docstring."""
 
     def __init__(self, model):
         self.model = model
-        self.state, self.pressure, self.comm = model.state, model.pressure, model.comm
+        self.pressure, self.comm = model.pressure, model.comm
+        self.update_ghosts = model.update_ghosts
         self.reference_volume = model.reference_volume
         self.assemble_residual = model.assemble_residual
         self.assemble_jacobian = model.assemble_jacobian
@@ -81,14 +84,15 @@ class ShellPathProblem:
         self._nodes = n_u // 3
         self.radius = model.params.radius
 
+    @property
+    def state_vector(self):
+        return self.model.state_vector
+
     def arc_weight(self):
-        v = compat.petsc_vec(self.state).duplicate()
+        v = self.state_vector.duplicate()
         v.set(0.0)
         v.getArray()[self.u_owned] = 1.0 / (self._nodes * self.radius**2)
         return v
-
-    def update_ghosts(self):
-        self.state.x.scatter_forward()
 
     def displacement_of(self, vec):
         """The displacement part of a state-layout Vec as a collapsed P2 Function."""

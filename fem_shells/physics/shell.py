@@ -265,7 +265,8 @@ class ShellModel:
     compiled       dict of dolfinx.fem.Form: "residual", "jacobian", "volume",
                    "dvolume", "lagrangian", plus one per energy key
 
-    Methods: volume(), energies() -> dict of floats (with "total" = stretching
+    Methods: state_vector (PETSc Vec of ``state``) and update_ghosts() for the solvers
+    (:mod:`fem_shells.solvers.protocols`), volume(), energies() -> dict of floats (with "total" = stretching
     + bending), displacement() -> collapsed P2 vector Function (a copy),
     set_displacement(f), u_bcs() (BCs fixing every displacement dof),
     assemble_residual(b=None), assemble_jacobian(A=None), assemble_dvolume(b=None)
@@ -392,6 +393,16 @@ class ShellModel:
         return out
 
     # -- state access -----------------------------------------------------
+    @property
+    def state_vector(self):
+        """The PETSc Vec of ``state`` (owned and ghost entries), for the solvers
+        (:mod:`fem_shells.solvers.protocols`); call :meth:`update_ghosts` after writing it."""
+        return compat.petsc_vec(self.state)
+
+    def update_ghosts(self) -> None:
+        """Push the owned values of ``state`` to the other ranks' ghosts."""
+        self.state.x.scatter_forward()
+
     def displacement(self) -> dolfinx.fem.Function:
         if self.has_bending:
             return self.state.sub(0).collapse()

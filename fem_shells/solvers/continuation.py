@@ -1,14 +1,9 @@
 """Pseudo-arclength continuation of R(w, p) = 0 whose corrector is a PETSc SNES.
 
-The solver knows nothing of shells.  It needs a problem object like
-:mod:`fem_shells.solvers.newton`'s:
-
-    compat.petsc_vec(state) (PETSc Vec of the unknowns w), pressure (object with .value: p),
-    assemble_residual(b), assemble_jacobian(A), assemble_dvolume(b) (= dR/dp),
-    volume(), energies() (dict of floats), reference_volume, comm,
-
-and optionally ``update_ghosts()`` (default ``state.x.scatter_forward()``),
-``arc_weight()`` (PETSc Vec of per-dof weights of the arc norm, default all
+The solver knows nothing of shells.  It needs a
+:class:`~fem_shells.solvers.protocols.ContinuationProblem` (Newton's problem: the state
+as a PETSc Vec, the pressure, residual/tangent/dV assembly, volume, energies), and
+optionally ``arc_weight()`` (PETSc Vec of per-dof weights of the arc norm, default all
 ones) and ``saddle_negatives`` (the number of negative eigenvalues the tangent
 has by construction at every stable state, e.g. the size of the negative
 definite σ block of a mixed method; default 0).
@@ -179,7 +174,7 @@ class ArcLengthContinuation:
         self.steps_refused = 0                   # steps taken back by step()'s guards
         self.augmented = augmented
         self.saddle = int(getattr(problem, "saddle_negatives", 0))
-        x = compat.petsc_vec(problem.state)
+        x = problem.state_vector
         self.layout = _Layout(x, self.comm)
         self.J = problem.assemble_jacobian()
         self.R = problem.assemble_residual()
@@ -249,21 +244,15 @@ class ArcLengthContinuation:
         self.snes = snes
 
     def _set_point(self, X):
-        p = self.layout.split(X, compat.petsc_vec(self.p.state))
-        self._ghosts()
+        p = self.layout.split(X, self.p.state_vector)
+        self.p.update_ghosts()
         self.p.pressure.value = p
         return p
-
-    def _ghosts(self):
-        if hasattr(self.p, "update_ghosts"):
-            self.p.update_ghosts()
-        else:
-            self.p.state.x.scatter_forward()
 
     def _snes_function(self, snes, X, F):
         p = self._set_point(X)
         self.p.assemble_residual(self.R)
-        self._u1.waxpy(-1.0, self.w0, compat.petsc_vec(self.p.state))
+        self._u1.waxpy(-1.0, self.w0, self.p.state_vector)
         arc = self.cw.dot(self._u1) + self.cp * (p - self.p0) - self.ds_target
         self.layout.join(self.R, arc, F)
 
@@ -451,15 +440,15 @@ class ArcLengthContinuation:
 
     def _newtonal_setup(self):
         """PETSc's SNESNEWTONAL on w for one continuation step from (w0, p0) (see _correct_newtonal)."""
-        x = compat.petsc_vec(self.p.state)
+        x = self.p.state_vector
         snes = PETSc.SNES().create(self.comm)
         snes.setType("newtonal")
         snes.setOptionsPrefix(self._prefix + "al_")
         self._alR, self._alX = x.duplicate(), x.duplicate()
 
         def set_state(X):
-            X.copy(compat.petsc_vec(self.p.state))
-            self._ghosts()
+            X.copy(self.p.state_vector)
+            self.p.update_ghosts()
             self.p.pressure.value = self.p0 + self._al_sign * self.ps * snes.getNewtonALLoadParameter()
 
         def residual(snes_, X, F):
@@ -527,22 +516,22 @@ class ArcLengthContinuation:
             raise SolverError(f"SNESNEWTONAL step failed (SNES reason {reason}) after {its} iterations",
                               step=self.step_index, load=self.p0)
         p = self.p0 + self._al_sign * self.ps * self._al.getNewtonALLoadParameter()
-        self._alX.copy(compat.petsc_vec(self.p.state))
-        self._ghosts()
+        self._alX.copy(self.p.state_vector)
+        self.p.update_ghosts()
         self.p.pressure.value = p
         self._u1.waxpy(-1.0, self.w0, self._alX)
         return its, self.norm(self._u1, p - self.p0)
 
     def _restore_last(self):
-        self.w0.copy(compat.petsc_vec(self.p.state))
-        self._ghosts()
+        self.w0.copy(self.p.state_vector)
+        self.p.update_ghosts()
         self.p.pressure.value = self.p0
 
     # -- the path ------------------------------------------------------------
     def start(self, direction=+1.0, its=0, by="pressure") -> PathPoint:
         """The current state (an equilibrium) as the first point; the initial tangent is the
         one with sign(dp/ds) = ``direction`` (``by="volume"``: sign(dV/ds) = ``direction``)."""
-        compat.petsc_vec(self.p.state).copy(self.w0)
+        self.p.state_vector.copy(self.w0)
         self.p0 = float(self.p.pressure.value)
         self._u1.set(0.0)
         self._tangent(self._u1, self.ps)
@@ -615,7 +604,7 @@ class ArcLengthContinuation:
     def _accept(self, ds, its):
         """Make the corrected state the new point: secant-oriented tangent, stability."""
         self._keep_previous()
-        x = compat.petsc_vec(self.p.state)
+        x = self.p.state_vector
         p = float(self.p.pressure.value)
         # secant direction (X - X_k)/|X - X_k| orients the new tangent
         sec_w = x.copy()
@@ -724,7 +713,7 @@ class ArcLengthContinuation:
         if sigma != current:     # leave the state at the reported point
             _, pt = self._at(sigma)
             evaluations += 1
-        state, tangent, tp = compat.petsc_vec(self.p.state).copy(), self.tw.copy(), self.tp
+        state, tangent, tp = self.p.state_vector.copy(), self.tw.copy(), self.tp
         pt.extra.update(bracket=b - a, evaluations=evaluations)
         self._restore_snapshot(snap)
         return pt, state, tangent, tp
@@ -773,7 +762,7 @@ class ArcLengthContinuation:
             evaluations += 1
             if pt is None:
                 break
-            new = {"w": compat.petsc_vec(self.p.state).copy(), "tw": self.tw.copy(), "p": pt.pressure,
+            new = {"w": self.p.state_vector.copy(), "tw": self.tw.copy(), "p": pt.pressure,
                    "tp": self.tp, "sigma": m, "point": pt}
             before = pt.negative(self.control) == n_a
             old = lo if before else hi
@@ -803,8 +792,8 @@ class ArcLengthContinuation:
         the critical modes of a bifurcation.  Returns (eigenvalues, list of Vecs); the problem is
         left at the last point."""
         snap = self._snapshot()
-        state.copy(compat.petsc_vec(self.p.state))
-        self._ghosts()
+        state.copy(self.p.state_vector)
+        self.p.update_ghosts()
         self.p.assemble_jacobian(self.J)
         eps = SLEPc.EPS().create(self.comm)
         eps.setOperators(self.J)

@@ -1,7 +1,7 @@
 """Energy-decreasing solve at fixed pressure or fixed volume: pseudo-transient continuation
 (ΨTC) with inertia control, and pushes off saddles.
 
-For a problem like :mod:`fem_shells.solvers.newton`'s, from a perturbed state,
+For a :class:`~fem_shells.solvers.protocols.DescentProblem`, from a perturbed state,
 
     (J + M/τ) δ = −R,   w ← w + δ,   τ ← τ clip(‖R_old‖/‖R_new‖, 2, 4)  (switched evolution relaxation),
 
@@ -50,12 +50,11 @@ import math
 import numpy as np
 from slepc4py import SLEPc
 
-from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.linear import LinearSolver
 
 
-def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_it=400, ghosts=None,
+def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_it=400,
             amplitude=0.02, max_rounds=6, log=None, volume=None, volume_tol=1e-10,
             pressure_scale=None) -> dict:
     """Pseudo-transient descent of ``problem`` to a stable equilibrium at its current pressure,
@@ -68,8 +67,7 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
     saddles), "negative" (0)}; raises SolverError (state left where it stopped) when
     ``max_it`` steps or ``max_rounds`` pushes do not reach one.  ``pressure_scale`` (force/length²,
     at fixed volume): caps the volume-correcting part of each pressure step (module docstring)."""
-    x = compat.petsc_vec(problem.state)
-    ghosts = ghosts or (lambda: problem.state.x.scatter_forward())
+    x = problem.state_vector
     J = problem.assemble_jacobian()
     R = problem.assemble_residual()
     d, w_old, Md = R.duplicate(), x.copy(), R.duplicate()
@@ -105,7 +103,7 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
                 Md.pointwiseMult(weight, v)
                 x.axpy(amplitude / math.sqrt(max(Md.dot(v), 1e-300)), v)
                 v.destroy()
-                ghosts()
+                problem.update_ghosts()
                 problem.assemble_residual(R)
                 r, c = R.norm(), volume_error()
                 if log:
@@ -143,7 +141,7 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
             x.copy(w_old)
             x.axpy(-scale, d)
             problem.pressure.value = p_old + scale * dp
-            ghosts()
+            problem.update_ghosts()
             problem.assemble_residual(R)
             r_new = R.norm()
             if not math.isfinite(r_new) or r_new > 10 * r:
@@ -152,7 +150,7 @@ def descend(problem, weight, saddle=0, tau=1e-2, max_step=0.05, atol=1e-12, max_
                               stats["iterations"], tau, r, r_new, step, scale * dp)
                 w_old.copy(x)
                 problem.pressure.value = p_old
-                ghosts()
+                problem.update_ghosts()
                 problem.assemble_residual(R)
                 tau /= 4.0
                 continue

@@ -1,12 +1,9 @@
 """Newton's method with load stepping on PETSc (KSP preonly + LU/MUMPS).
 
-The solver knows nothing of shells: it needs an object ("problem") with
-
-    state (dolfinx Function), pressure (dolfinx Constant: the load parameter),
-    assemble_residual(b), assemble_jacobian(A), assemble_dvolume(b)
-    (PETSc objects, constrained rows zeroed), volume() (the constraint
-    functional) and energies() (dict of floats), reference_volume, comm, and
-    optionally residual_blocks() (rows and reference norms of the convergence test).
+The solver knows nothing of shells: it needs a
+:class:`~fem_shells.solvers.protocols.NewtonProblem` (the state as a PETSc Vec, the
+pressure, residual/tangent/dV assembly, the volume, the energies), and optionally
+``residual_blocks()`` (rows and reference norms of the convergence test).
 
 Pressure control: R(w; p) = 0 at the prescribed p, stepped from the current
 value.  Volume control: p is a global unknown (Lagrange multiplier of
@@ -21,7 +18,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from mpi4py import MPI
 
-from fem_shells import compat
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.linear import LinearSolver
 
@@ -81,7 +77,7 @@ class NewtonSolver:
         self.lin.destroy()
 
     def _x(self):
-        return compat.petsc_vec(self.p.state)
+        return self.p.state_vector
 
     def _blocks(self):
         if hasattr(self.p, "residual_blocks"):
@@ -106,7 +102,7 @@ class NewtonSolver:
 
     def solve(self, pressure=None, target_volume=None, log=None):
         """Solve at fixed ``pressure`` (pressure control) or with V = ``target_volume``
-        (the pressure Constant is then the unknown multiplier, starting from its value).
+        (the pressure is then the unknown multiplier, starting from its value).
         Returns (iterations, history); raises SolverError on failure (the state and
         pressure are then restored to their values on entry)."""
         prob = self.p
@@ -167,7 +163,7 @@ class NewtonSolver:
                 for _ in range(self.max_halvings + 1):
                     self.w0.copy(x)
                     x.axpy(-alpha, self.dw)
-                    prob.state.x.scatter_forward()
+                    prob.update_ghosts()
                     if vol_ctrl:
                         prob.pressure.value = p0 + alpha * dp
                     norms_new, g_new = self._residual_norms(target_volume, blocks)
@@ -190,7 +186,7 @@ class NewtonSolver:
             history.append({"error": str(e)})
             reason = str(e)
         w_entry.copy(x)
-        prob.state.x.scatter_forward()
+        prob.update_ghosts()
         prob.pressure.value = p_entry
         w_entry.destroy()
         raise SolverError(f"Newton did not converge ({reason})", history=history)
@@ -212,7 +208,7 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
     in a row).  ``petsc_options`` (dict) and ``options_prefix`` configure the KSP
     (default preonly + LU MUMPS).  ``progress(record)`` is called per Newton iteration
     and per converged step.  On failure raises :class:`SolverError` (step, load,
-    history) with model.state / model.pressure left at the last converged step.
+    history) with the model's state and pressure left at the last converged step.
     """
     if (pressure is None) == (volume_ratio is None):
         raise ValueError("give exactly one of pressure= or volume_ratio=")
@@ -294,7 +290,7 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
     newton = NewtonSolver(problem, petsc_options, options_prefix, rtol=rtol, atol=atol, stol=stol,
                           max_it=max_it)
     pressure = float(problem.pressure.value)
-    saved = compat.petsc_vec(problem.state).copy()
+    saved = problem.state_vector.copy()
     records, total_it, cuts_total = [], 0, 0
     t, dt, cut, step = 0.0, 1.0 / steps, 0, 0
     try:
@@ -302,7 +298,7 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
             dt = min(dt, 1.0 - t)
             t_new = t + dt
             set_parameter(t_new)
-            compat.petsc_vec(problem.state).copy(saved)
+            problem.state_vector.copy(saved)
             if before_step:
                 before_step(t_new)
 
@@ -313,8 +309,8 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
                 its, _ = newton.solve(pressure=pressure, log=log)
             except SolverError as e:
                 set_parameter(t)
-                saved.copy(compat.petsc_vec(problem.state))
-                problem.state.x.scatter_forward()
+                saved.copy(problem.state_vector)
+                problem.update_ghosts()
                 cut += 1
                 cuts_total += 1
                 if cut > max_cutbacks:
