@@ -1,4 +1,5 @@
-"""Pseudo-arclength continuation of R(w, p) = 0 whose corrector is a PETSc SNES.
+"""Pseudo-arclength continuation of R(w, p) = 0 whose corrector is a PETSc SNES: the
+predictor–corrector steps, their step control and the count guard.
 
 The solver knows nothing of shells.  It needs a
 :class:`~fem_shells.solvers.protocols.ContinuationProblem` (Newton's problem: the state
@@ -17,22 +18,10 @@ with a_i = ``arc_weight`` (for the shell 1/(N_u R²) on displacement dofs and
 ``pressure_scale`` (p_c for the shell).  The corrector solves the extended
 system F(w, p) = [R(w, p); ⟨t_k, X − X_k⟩ − Δs] = 0 (t_k the unit tangent at the
 last point X_k) with a SNES (options prefix ``prefix``, so ``-<prefix>snes_*``
-options work).  Its Jacobian is a bordered shell matrix [[J, dV], [c_wᵀ, c_p]]
-and its preconditioner (KSP preonly, so Newton's step is exact) eliminates the
-border with one factorisation of J (MUMPS LDLᵀ of the symmetric tangent by
-default, LU with ``petsc_options={"pc_type": "lu"}``; two solves J z1 = r_w,
-J z2 = dV); where J is singular (MUMPS reports a null pivot, or the Schur
-scalar c_p − c_w·z2 vanishes relative to its terms) it factors the assembled
-augmented matrix instead.
-
-Stability at a converged point: the inertia of J from a MUMPS LDLᵀ
-(INFOG(12) negative pivots): the very factor that solved for the tangent at
-that point, so a point costs one factorisation more than its corrector (with
-LU, a separate LDLᵀ of the same J: two more).
-Pressure control: n_p = neg(J) − saddle_negatives.  Volume control (Π restricted
-to dV·δw = 0): by Haynsworth, inertia([[J, g], [gᵀ, 0]]) = inertia(J) +
-inertia(−gᵀJ⁻¹g), and the bordered matrix has inertia(J|g⊥) + (1, 1), so
-n_V = n_p − [gᵀ J⁻¹ g < 0].
+options work).  Its Jacobian is the bordered matrix [[J, dV], [c_wᵀ, c_p]], solved
+exactly by bordering a factorisation of J, whose LDLᵀ also gives the stability count
+(:mod:`fem_shells.solvers.bordered`).  Folds and bifurcations between two points, their
+modes and branch switching: :mod:`fem_shells.solvers.critical_points`.
 """
 from __future__ import annotations
 
@@ -41,9 +30,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from petsc4py import PETSc
-from slepc4py import SLEPc
 
 from fem_shells import compat
+from fem_shells.solvers.bordered import BorderedAlgebra, BorderedJacobian, BorderingPC, Layout
+from fem_shells.solvers.critical_points import CriticalPoints
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.linear import LinearSolver
 
@@ -78,62 +68,7 @@ class PathPoint:
         return d
 
 
-class _Layout:
-    """The extended vector X = (w, p): each rank's owned w dofs, then p on the last rank."""
-
-    def __init__(self, w_template: PETSc.Vec, comm):
-        self.comm = comm
-        self.n = w_template.getLocalSize()
-        self.last = comm.rank == comm.size - 1
-        self.X = PETSc.Vec().createMPI((self.n + (1 if self.last else 0), PETSc.DECIDE), comm=comm)
-
-    def split(self, X, w: PETSc.Vec) -> float:
-        """Copy the w part of X into ``w``; return p (on every rank)."""
-        a = X.getArray(readonly=True)
-        w.getArray()[:] = a[:self.n]
-        p = float(a[self.n]) if self.last else 0.0
-        return self.comm.bcast(p, root=self.comm.size - 1)
-
-    def join(self, w: PETSc.Vec, p: float, X) -> None:
-        a = X.getArray()
-        a[:self.n] = w.getArray(readonly=True)
-        if self.last:
-            a[self.n] = p
-
-
-class _BorderedJacobian:
-    """MatPython context: y = [J xw + dV xp; c_w·xw + c_p xp]."""
-
-    def __init__(self, cont):
-        self.c = cont
-
-    def mult(self, mat, x, y):
-        c = self.c
-        xp = c.layout.split(x, c._u1)
-        c.J.mult(c._u1, c._u2)
-        c._u2.axpy(xp, c.dV)
-        row = c.cw.dot(c._u1) + c.cp * xp
-        c.layout.join(c._u2, row, y)
-
-
-class _BorderingPC:
-    """PCPython context: exact inverse of the bordered Jacobian.
-
-    Bordering with the factorisation of J (two solves); the assembled augmented
-    matrix factored by LU where J is singular or the Schur scalar is degenerate.
-    """
-
-    def __init__(self, cont):
-        self.c = cont
-
-    def setUp(self, pc):
-        pass
-
-    def apply(self, pc, x, y):
-        self.c._solve_bordered(x, y)
-
-
-class ArcLengthContinuation:
+class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
     """Pseudo-arclength continuation of ``problem`` (see the module docstring).
 
     ArcLengthContinuation(problem, pressure_scale, ds=0.05, ds_min=1e-6, ds_max=0.5,
@@ -175,7 +110,7 @@ class ArcLengthContinuation:
         self.augmented = augmented
         self.saddle = int(getattr(problem, "saddle_negatives", 0))
         x = problem.state_vector
-        self.layout = _Layout(x, self.comm)
+        self.layout = Layout(x, self.comm)
         self.J = problem.assemble_jacobian()
         self.R = problem.assemble_residual()
         self.dV = problem.assemble_dvolume()
@@ -213,7 +148,7 @@ class ArcLengthContinuation:
         self.Fvec = X.duplicate()
         N = X.getSize()
         n = X.getLocalSize()
-        self.Jmat = PETSc.Mat().createPython(((n, N), (n, N)), _BorderedJacobian(self), comm=self.comm)
+        self.Jmat = PETSc.Mat().createPython(((n, N), (n, N)), BorderedJacobian(self), comm=self.comm)
         self.Jmat.setUp()
         snes = PETSc.SNES().create(self.comm)
         snes.setOptionsPrefix(prefix)
@@ -227,7 +162,7 @@ class ArcLengthContinuation:
         ksp.setType("preonly")
         pc = ksp.getPC()
         pc.setType("python")
-        pc.setPythonContext(_BorderingPC(self))
+        pc.setPythonContext(BorderingPC(self))
         db = PETSc.Options()
         self._opt_names = []
         # the cutback is the globalisation; the predictor's residual is tiny, so PETSc's default
@@ -240,7 +175,7 @@ class ArcLengthContinuation:
         snes.setFromOptions()
         ksp.setType("preonly")          # the PC is the exact inverse: never iterate on it
         pc.setType("python")
-        pc.setPythonContext(_BorderingPC(self))
+        pc.setPythonContext(BorderingPC(self))
         self.snes = snes
 
     def _set_point(self, X):
@@ -263,92 +198,7 @@ class ArcLengthContinuation:
         self._J_fresh = True
         self._aug_fresh = False
 
-    # -- bordered solves ---------------------------------------------------
-    def _factor(self):
-        if self._J_fresh:
-            self.lin.set_operator(self.J)
-            self._J_fresh = False
-
-    def _null_pivots(self) -> int:
-        pc = self.lin.ksp.getPC()
-        try:
-            F = pc.getFactorMatrix()
-            return int(F.getMumpsInfog(28))
-        except PETSc.Error:
-            return 0
-
-    def _solve_bordered(self, x, y):
-        """y = [[J, dV], [c_wᵀ, c_p]]⁻¹ x."""
-        rp = self.layout.split(x, self._u1)
-        if self.augmented != "always":
-            try:
-                self._factor()
-                self.lin.solve(self._u1, self._z1)
-                nulls = self._null_pivots()
-                self.lin.solve(self.dV, self._z2)
-                cz2 = self.cw.dot(self._z2)
-                schur = self.cp - cz2
-                degenerate = abs(schur) <= 1e-10 * (abs(self.cp) + abs(cz2))
-                if self.augmented == "never" or not (nulls or degenerate):
-                    dp = (rp - self.cw.dot(self._z1)) / schur
-                    self._z1.axpy(-dp, self._z2)
-                    self.layout.join(self._z1, dp, y)
-                    return
-            except SolverError:
-                if self.augmented == "never":
-                    raise
-        self._solve_augmented(x, y)
-
-    def _assemble_augmented(self):
-        """The (N+1)² AIJ matrix [[J, dV], [c_wᵀ, c_p]] in the layout of X (J's rows copied)."""
-        comm = self.comm
-        N = self.J.getSize()[0]
-        r0, r1 = self.J.getOwnershipRange()
-        last = self.layout.last
-        nloc = r1 - r0 + (1 if last else 0)
-        c0, c1 = r0, r1 + (1 if last else 0)       # owned columns of X
-        rows = [self.J.getRow(i) for i in range(r0, r1)]
-        d_nnz, o_nnz = [], []
-        for cols, _ in rows:
-            inside = int(np.count_nonzero((cols >= c0) & (cols < c1)))
-            d_nnz.append(inside + (1 if last else 0))
-            o_nnz.append(len(cols) - inside + (0 if last else 1))
-        if last:
-            d_nnz.append(nloc)
-            o_nnz.append(N + 1 - nloc)
-        A = PETSc.Mat().createAIJ(((nloc, N + 1), (nloc, N + 1)), nnz=(d_nnz, o_nnz), comm=comm)
-        dv = self.dV.getArray(readonly=True)
-        for k, (cols, vals) in enumerate(rows):
-            i = r0 + k
-            A.setValues([i], cols, vals)
-            A.setValue(i, N, dv[k])
-        cw = np.concatenate(comm.allgather(self.cw.getArray(readonly=True).copy()))
-        if last:
-            A.setValues([N], np.arange(N, dtype=PETSc.IntType), cw)
-            A.setValue(N, N, self.cp)
-        A.assemble()
-        return A
-
-    def _solve_augmented(self, x, y):
-        if not self._aug_fresh:
-            if self._aug is not None:
-                self._aug.destroy()
-            self._aug = self._assemble_augmented()
-            if self._aug_lin is None:
-                self._aug_lin = LinearSolver(self.comm, self._aug, {"ksp_type": "preonly", "pc_type": "lu",
-                                                                     "pc_factor_mat_solver_type": "mumps"})
-            else:
-                self._aug_lin.set_operator(self._aug)
-            self._aug_fresh = True
-        self._aug_lin.solve(x, y)
-        self.used_augmented += 1
-
-    # -- tangent, inertia --------------------------------------------------
-    def _set_border(self, tw, tp):
-        """Arc row from a unit direction (t_w, t_p): c_w = a t_w, c_p = t_p / p_s²."""
-        self.cw.pointwiseMult(self.weight, tw)
-        self.cp = tp / self.ps**2
-
+    # -- tangent, stability ----------------------------------------------
     def norm(self, w, p) -> float:
         return math.sqrt(max(self._inner(w, 0.0, w, 0.0), 0.0) + (p / self.ps) ** 2)
 
@@ -374,32 +224,6 @@ class ArcLengthContinuation:
         # from the tangent: J t_w = -t_p dV
         for o in (rhs, out):
             o.destroy()
-
-    def _inertia(self, assemble=True):
-        """(neg, zero, pos) of J by MUMPS LDLᵀ at the current state.
-
-        The LDLᵀ solver is kept from point to point: J's sparsity pattern never changes,
-        so PETSc refactors numerically and MUMPS's symbolic analysis (ordering; up to a
-        quarter of a first LDLᵀ of the shell tangent, docs/benchmarks.md) is done once.
-        ``assemble=False``: J is already the tangent at this state (just assembled and
-        factored by ``_tangent``), so neither is redone."""
-        if assemble:
-            self.p.assemble_jacobian(self.J)
-            self._J_fresh = True
-        return self._ldlt_inertia()
-
-    def _ldlt_inertia(self):
-        """Inertia of J as it is: read from the bordering's LDLᵀ (refactored only if J changed
-        since), or, when the bordering factors by LU, from a kept LDLᵀ of its own."""
-        if self.augmented != "always":
-            self._factor()
-            inertia = self.lin.inertia()
-            if inertia is not None:
-                return inertia
-        if self._inertia_ldlt is None:
-            self._inertia_ldlt = LinearSolver(self.comm, self.J, {"pc_type": "cholesky"})
-        self._inertia_ldlt.set_operator(self.J)
-        return self._inertia_ldlt.inertia()
 
     def _stability(self):
         """Negative counts (pressure control, volume control) at the current state."""
@@ -545,23 +369,16 @@ class ArcLengthContinuation:
     def step(self) -> PathPoint:
         """One predictor–corrector step with adaptive ds (cutback on failure).
 
-        A step whose negative count (under the control) changes by more than one is taken
-        back and halved, down to ``count_guard_ds``: a single loss of stability changes it
-        by one, so a larger change is a jump onto another branch, or a multiplet crossing
-        that only an exactly symmetric problem makes simultaneous (then the step is taken
-        once it is that short).  So is a step whose secant leaves the tangent at either end
-        by more than acos(``min_secant_cos``) = 26° (a corrector that converged on a nearby
-        branch: on the paper's icosahedral shell a step of 0.004 kept the count change to one
-        but went from V/V0 = 0.83309 to 0.83354 while dV/ds < 0 at both ends).  Measured on
-        the coarse icosahedral shell of
-        tests/test_cycle_defected.py: a step of 0.067 passed the fold in V of the icosahedral
-        branch (V/V0 = 0.8363, p = 0.782 p_c; count 0 → 1 in steps of 0.005) and converged on
-        a state of count 7 at V/V0 = 0.8306, another branch.  And so is a step across which
-        the control's level turns back (dp/ds, under volume control dV/ds, changes sign)
-        while the count does not change: a fold of the control changes the count by one, so
-        the step has passed a fold and the unstable stretch beyond it (the octahedral shell's
-        reinflation passed its buckled branch's fold at V/V0 = 0.7840 in a step of 0.02 and
-        went on deflating, stable, on the branch's far side)."""
+        The step is taken back and halved, down to ``count_guard_ds``, when its negative count
+        (under the control) changes by more than one: a single loss of stability changes it by
+        one, so a larger change is a jump onto another branch, or a multiplet crossing that only
+        an exactly symmetric problem makes simultaneous (then the step is taken once it is that
+        short).  So it is when its secant leaves the tangent at either end by more than
+        acos(``min_secant_cos``) = 26° (the corrector converged on a nearby branch), and when
+        the control's level turns back across it (dp/ds, under volume control dV/ds, changes
+        sign) while the count does not change: a fold of the control changes the count by one,
+        so the step has passed a fold and the unstable stretch beyond it.  The runs that showed
+        each case: docs/theory.md, "The path"."""
         snap = self._snapshot()
         index, before = self.step_index, self.last
         while True:
@@ -647,197 +464,6 @@ class ArcLengthContinuation:
                                                                                  "arclength", "ds"))
         self._restore_last()
         self.p.assemble_dvolume(self.dV)
-
-    def _at(self, sigma, base=None):
-        """Corrected point at arc σ from the previous point: the state is left there; returns
-        (fold indicator, PathPoint).  The predictor starts from ``base`` (a converged point
-        between, a dict w, tw, p, tp, sigma: its state, unit tangent and arc from the previous
-        point; default the previous point itself) along its tangent, by σ − base["sigma"], and
-        the new tangent is oriented by base's."""
-        prev = self._prev
-        base = base or {"w": prev["w"], "tw": prev["tw"], "p": prev["p"], "tp": prev["tp"], "sigma": 0.0}
-        base["w"].copy(self.w0)
-        base["tw"].copy(self.tw)
-        self.p0, self.tp = base["p"], base["tp"]
-        its = self._correct(sigma - base["sigma"])
-        self._tangent(base["tw"], base["tp"])
-        self.arclength = prev["arclength"] + sigma
-        pt = self._point(its)
-        return self.fold_indicator(pt), pt
-
-    def locate(self, kind: str, tol=1e-7, max_evaluations=60):
-        """Locate the critical point between the previous and the last point.
-
-        kind "fold": the zero of the fold indicator (dp/ds, or dV/ds under volume
-        control) by the Illinois (regula falsi) method; "bifurcation": the change of the
-        negative count by bisection (:meth:`_locate_bifurcation`).  ``tol``:
-        bracket width in arc length.  Returns (PathPoint at the critical point, its state
-        copy, tangent copy, t_p); the continuation is left at the last point as before.
-        ``extra``: "bracket" (its final width) and "evaluations" (points corrected)."""
-        if kind == "bifurcation":
-            return self._locate_bifurcation(tol, max_evaluations)
-        snap = self._snapshot()
-        last = self.last
-        a, b = 0.0, last.ds
-        ga, gb = self.fold_indicator(self._prev["point"]), self.fold_indicator(last)
-        best = (b, last)
-        current = None
-        side = 0
-        evaluations = 0
-        for _ in range(max_evaluations):
-            if b - a <= tol:
-                break
-            m = (a * gb - b * ga) / (gb - ga)
-            if not a < m < b:
-                m = 0.5 * (a + b)
-            m, pt = self._at_or_near(a, b, m)
-            evaluations += 1
-            current = m
-            if pt is None:
-                break
-            best = (m, pt)
-            gm = self.fold_indicator(pt)
-            if abs(gm) <= 1e-12:
-                break
-            if (gm > 0) == (ga > 0):
-                a, ga = m, gm
-                if side == -1:
-                    gb *= 0.5
-                side = -1
-            else:
-                b, gb = m, gm
-                if side == +1:
-                    ga *= 0.5
-                side = +1
-        sigma, pt = best
-        if sigma != current:     # leave the state at the reported point
-            _, pt = self._at(sigma)
-            evaluations += 1
-        state, tangent, tp = self.p.state_vector.copy(), self.tw.copy(), self.tp
-        pt.extra.update(bracket=b - a, evaluations=evaluations)
-        self._restore_snapshot(snap)
-        return pt, state, tangent, tp
-
-    def _at_or_near(self, a, b, m, bases=None):
-        """The corrected point at arc m in (a, b), or, where Newton fails there (at a
-        bifurcation the extended Jacobian is singular too and Newton's basin shrinks to
-        nothing close to it), at 0.35 or 0.65 of the bracket: (arc, PathPoint), or (None, None)
-        if all three fail.  ``bases``: the bracket ends as :meth:`_at` bases (the nearer one
-        predicts); default: predict from the previous point."""
-        for m in (m, a + 0.35 * (b - a), a + 0.65 * (b - a)):
-            base = bases and min(bases, key=lambda e: abs(e["sigma"] - m))
-            try:
-                return m, self._at(m, base)[1]
-            except SolverError:
-                pass
-        return None, None
-
-    def _locate_bifurcation(self, tol, max_evaluations):
-        """The bifurcation between the previous point (negative count n_a) and the last, by
-        bisection on the count (a point with count n_a is before it) to a bracket of ``tol``.
-        Each corrector predicts from the nearer bracket end, so its predictor error shrinks
-        with the bracket.  (Measured on the coarse icosahedral shell of
-        tests/test_cycle_defected.py, on a bracket that a step had stretched across two
-        branches before step() refused such steps: predicted from the previous point, Newton
-        failed in 20 iterations at every point tried within 0.02 arc of the crossing, and the
-        bisection stopped at a bracket of 0.022, a third of the step; from the nearer end all
-        10 points converged, in 1–6 iterations.)
-        (A secant on the lowest eigenvalues of J nearest 0 was tried: in the mixed system the
-        crossing one is not reliably among them, so its sign disagreed with the count.)  The
-        reported point is the bracket's far end, past the crossing; its
-        ``extra["interpolated"]`` is the linear interpolation of the crossing between the
-        bracket's ends by the eigenvalue of J crossing 0 (error O(bracket²))."""
-        snap = self._snapshot()
-        prev, last = self._prev["point"], self.last
-        n_a = prev.negative(self.control)
-        lo = {"w": self._prev["w"].copy(), "tw": self._prev["tw"].copy(), "p": self._prev["p"],
-              "tp": self._prev["tp"], "sigma": 0.0, "point": prev}
-        hi = {"w": snap["w"].copy(), "tw": snap["tw"].copy(), "p": snap["p"], "tp": snap["tp"],
-              "sigma": last.ds, "point": last}
-        evaluations = 0
-        for _ in range(max_evaluations):
-            if hi["sigma"] - lo["sigma"] <= tol:
-                break
-            m, pt = self._at_or_near(lo["sigma"], hi["sigma"], 0.5 * (lo["sigma"] + hi["sigma"]), bases=(lo, hi))
-            evaluations += 1
-            if pt is None:
-                break
-            new = {"w": self.p.state_vector.copy(), "tw": self.tw.copy(), "p": pt.pressure,
-                   "tp": self.tp, "sigma": m, "point": pt}
-            before = pt.negative(self.control) == n_a
-            old = lo if before else hi
-            old["w"].destroy()
-            old["tw"].destroy()
-            lo, hi = (new, hi) if before else (lo, new)
-        pa, pt = lo["point"], hi["point"]
-        # the bracket ends are regular points; the eigenvalue of J crossing 0 is linear in
-        # the arc there: interpolate its zero (error O(bracket²))
-        ga = min(self.critical_modes(lo["w"], 1, vectors=False)[0])
-        kb = max(pt.negative(self.control) - n_a, 1)
-        gb = min(self.critical_modes(hi["w"], kb + 1, vectors=False)[0])
-        if ga > 0 > gb:
-            t = ga / (ga - gb)
-            pt.extra["interpolated"] = {"arclength": pa.arclength + t * (pt.arclength - pa.arclength),
-                                        "pressure": pa.pressure + t * (pt.pressure - pa.pressure),
-                                        "volume_ratio": pa.volume_ratio + t * (pt.volume_ratio - pa.volume_ratio),
-                                        "eigenvalues": [ga, gb]}
-        pt.extra.update(bracket=hi["sigma"] - lo["sigma"], evaluations=evaluations)
-        lo["w"].destroy()
-        lo["tw"].destroy()
-        self._restore_snapshot(snap)
-        return pt, hi["w"], hi["tw"], hi["tp"]
-
-    def critical_modes(self, state, count, tol=1e-10, vectors=True):
-        """The ``count`` eigenvectors of J nearest 0 at ``state`` (SLEPc shift-and-invert, MUMPS):
-        the critical modes of a bifurcation.  Returns (eigenvalues, list of Vecs); the problem is
-        left at the last point."""
-        snap = self._snapshot()
-        state.copy(self.p.state_vector)
-        self.p.update_ghosts()
-        self.p.assemble_jacobian(self.J)
-        eps = SLEPc.EPS().create(self.comm)
-        eps.setOperators(self.J)
-        eps.setProblemType(SLEPc.EPS.ProblemType.HEP)
-        eps.setDimensions(nev=count)
-        eps.setTarget(0.0)
-        eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
-        eps.setTolerances(tol=tol, max_it=500)
-        st = eps.getST()
-        st.setType("sinvert")
-        st.setShift(0.0)
-        ksp = st.getKSP()
-        ksp.setType("preonly")
-        pc = ksp.getPC()
-        pc.setType("lu")
-        pc.setFactorSolverType("mumps")
-        eps.solve()
-        values, out = [], []
-        for i in range(min(eps.getConverged(), count)):
-            v = self.J.createVecRight()
-            values.append(eps.getEigenpair(i, v).real)
-            if vectors:
-                out.append(v)
-            else:
-                v.destroy()
-        eps.destroy()
-        self._J_fresh = True
-        self._restore_snapshot(snap)
-        return values, out
-
-    def switch_branch(self, state, pressure, direction) -> None:
-        """Restart the path at the critical ``state`` (at ``pressure``) along ``direction``
-        (a Vec in the state layout, e.g. a critical mode): the next step's predictor is
-        X* + ds (d, 0)/|d| and its arc equation ⟨(d, 0), X − X*⟩ = ds."""
-        state.copy(self.w0)
-        self.p0 = float(pressure)
-        direction.copy(self.tw)
-        self.tp = 0.0
-        self.tw.scale(1.0 / self.norm(self.tw, 0.0))
-        self._restore_last()
-
-    def fold_indicator(self, point: PathPoint) -> float:
-        """dp/ds under pressure control, dV/ds under volume control."""
-        return point.dp_ds if self.control == "pressure" else point.dv_ds
 
     def state_arrays(self) -> dict:
         """The continuation variables of the last point (this rank's owned part)."""
