@@ -21,8 +21,8 @@ crossing itself (the model has no self-contact: the stress-free sphere under pre
 no stable buckled state and its descent runs through itself to V < 0, which is refused
 with a SolverError); the leg then continues from it.  A loss of stability found in the step
 that passes the leg's end is not jumped from: the leg ends there.  The leg restarts from a
-landing with a quarter of the step (measured: a full 0.15 step off the icosahedral shell's
-snapped state converged onto the inflated branch at V/V0 = 1.11).
+landing with a quarter of the step (a full step can converge onto another branch:
+docs/theory.md, "The cycle").
 
 ``run_cycle`` knows no shells: it drives an ArcLengthContinuation and reports
 through callbacks, so tests pose it on a problem with an exact answer.

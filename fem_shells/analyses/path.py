@@ -30,10 +30,8 @@ tangent nearest 0 there, i.e. the first of the mesh-split (2l+1) multiplet to
 cross — signed so that its largest harmonic coefficient is positive
 (:func:`critical_direction`), with the short step ``switch_ds``; if the
 corrector lands farther than 3 switch_ds from the bifurcation (it can run off
-to the uniform branch), the other sign, then half the step, is tried.  The zonal
-combination Σ c_i φ_i (c_i the Y_l0 coefficients) was tried first: from it the
-corrector went back to the uniform branch, since it is not an eigen-direction
-of the split multiplet.
+to the uniform branch), the other sign, then half the step, is tried (why this
+mode and not a zonal combination of the multiplet: docs/theory.md, "Branch switching").
 """
 from __future__ import annotations
 

@@ -25,9 +25,8 @@ the rate the cap allows (the part −g·z1/s, which keeps the flow on V = const,
 ratio of two O(τ) numbers and is left alone; near convergence s is not small and the
 cap is inactive, so the final steps stay Newton's).  Without the cap a volume drift at
 small τ throws p by many p_c per step, every step is refused and τ is cut until the
-factorisation meets a null pivot (``tests/test_descent.py``, a toy problem; seen too in
-a fold jump of the cube shell's deflation loop, which stalls for a further reason:
-docs/results.md).  By Haynsworth the condensed A restricted to g⊥ is positive definite
+factorisation meets a null pivot (``tests/test_descent.py``; the cube shell's
+deflation loop: docs/results.md).  By Haynsworth the condensed A restricted to g⊥ is positive definite
 when neg(A) − saddle − [s < 0] = 0 (the volume-control count of the continuation).
 
 A state of exact symmetry can still converge onto a saddle (the unstable components
