@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import scipy.linalg
@@ -403,77 +404,241 @@ def multiplet_edge(values, p0: float, multiplet_tol: float) -> float:
     return values[-1] + multiplet_tol * abs(p0 + values[-1])
 
 
+@dataclass
+class _BaseState:
+    """The base state's path derivative and stability: z = dw0/dp (K z = −V'(w0)), g = dV/dw,
+    gᵀz = dV/dp (length³ per pressure), n_σ moment dofs, and the negative count."""
+
+    z: object
+    dV: PETSc.Vec
+    dV_dp: float
+    n_sigma: int
+    negative: int
+
+
+def _base_state(model, z_ldlt, control) -> _BaseState:
+    """Solve K z = −V'(w0) with ``z_ldlt`` (an LDLᵀ of K) and count the negative eigenvalues of
+    the displacement Hessian from its inertia: K_σσ < 0 holds n_σ of K's negative pivots
+    (Haynsworth); on gᵀx = 0 (``control="volume"``) one fewer when gᵀK⁻¹g < 0, i.e. gᵀz > 0."""
+    z = dolfinx.fem.Function(model.space, name="dstate_dp")
+    rhs = model.assemble_dvolume()
+    rhs.scale(-1.0)
+    inertia = inertia_and_solve(z_ldlt, rhs, compat.petsc_vec(z))
+    rhs.destroy()
+    z.x.scatter_forward()
+    n_sigma = _moment_dofs(model)
+    dV = model.assemble_dvolume()
+    dV_dp = dV.dot(compat.petsc_vec(z))
+    negative = inertia[0] - n_sigma
+    if control == "volume":
+        negative -= int(dV_dp > 0)
+    return _BaseState(z, dV, dV_dp, n_sigma, negative)
+
+
+@dataclass
+class _ShiftPlan:
+    """How the levels are asked (:func:`_shift_plan`): ``mode`` "gap", "lean" or "margin",
+    ``shift`` Δp of the shift-and-invert, ``gap`` (Δσ, n) of the gap shift, ``lean`` (nmodes
+    pairs asked, not nmodes + extra), ``probing`` (the shift placed by :func:`_probe_shift`),
+    ``reuse`` (the first solve, about Δp = 0, solves with the base state's LDLᵀ of K)."""
+
+    mode: str
+    shift: float
+    gap: tuple | None
+    lean: bool
+    probing: bool
+    reuse: bool
+
+
+def _shift_plan(model, p0, nmodes, negative, target, extra_given, floor, control, multiplet_tol) -> _ShiftPlan:
+    """Three ways to ask, cheapest first (asking levels that cut into the next multiplet is
+    what makes Krylov–Schur slow).  "gap": the uniform sphere, whose exact theory puts a shift
+    just above the wanted multiplets (:func:`_gap_shift`); the inertia of that one
+    factorisation proves them complete.  "lean": a shift below the theory's lowest level
+    (:func:`_automatic_shift`); levels below it (a defected or loaded shell) are counted by
+    its inertia and all asked; where none lie there, the nmodes asked, then the inertia at the
+    edge just above the last one (one numeric refactorisation) says whether its multiplet goes
+    on.  "margin": nmodes + extra at once (a given ``target`` or ``extra``, an unstable base, a
+    floor below p0).  A shell no theory places under pressure control is probed first."""
+    shift = _automatic_shift(model, p0, negative) if target is None else float(target)
+    lean = not extra_given and negative == 0 and shift > 0 and floor == p0
+    gap = _gap_shift(model, p0, nmodes, multiplet_tol) if lean and target is None and control == "pressure" \
+        else None
+    mode = "gap" if gap else "lean" if lean else "margin"
+    probing = mode == "lean" and target is None and control == "pressure" and not _is_uniform_sphere(model)
+    reuse = mode == "margin" and shift == 0.0 and control == "pressure"
+    return _ShiftPlan(mode, shift, gap, lean, probing, reuse)
+
+
+def _probe_shift(z_ldlt, B, nmodes, p0, shift, multiplet_tol):
+    """(Δp shift, probe record): block Krylov on K⁻¹B with the base state's LDLᵀ of K
+    (:func:`block_krylov_levels`, multi-RHS solves, about one factorisation's worth) estimates
+    the lowest nmodes levels, and the shift goes 1.5 multiplet_tol above the last estimate, as
+    the gap shift goes above the theory's; the shift's inertia then proves what is found (a
+    poor or failed estimate costs time, not correctness: the automatic ``shift`` stays).
+    Frees the factorisation."""
+    probe = {"automatic_shift": shift}
+    try:
+        estimates, solved = block_krylov_levels(z_ldlt.ksp.getPC().getFactorMatrix(), B, nmodes)
+    except (PETSc.Error, np.linalg.LinAlgError) as err:
+        estimates, solved = np.array([]), 0
+        probe["failed"] = f"{type(err).__name__}: {err}"
+    z_ldlt.ksp.reset()
+    probe.update(estimates=[float(v) for v in estimates[:nmodes]], right_hand_sides=int(solved))
+    if len(estimates) >= nmodes:
+        shift = _just_above(p0 + float(estimates[nmodes - 1]), multiplet_tol) - p0
+    probe["shift"] = shift
+    return shift, probe
+
+
+class _LevelCount:
+    """Levels Δp in (0, σ) from the inertia of A − σB: by Sylvester, with a stable base, its
+    negative pivots beyond the moments' (n_σ), the border's and the base state's own."""
+
+    def __init__(self, n_sigma: int, border: int, negative: int, cap: int):
+        self.n_sigma, self.border, self.negative, self.cap = n_sigma, border, negative, cap
+        self.counted = None          # what below_first counted in the last solve
+
+    def below(self, inertia) -> int:
+        return inertia[0] - self.n_sigma - self.border - self.negative
+
+    def below_first(self, inertia):
+        """``generalized_eigen``'s ``below_first``: ask every level below the shift (ranked
+        first, so that none is traded for one just above it), unless they are more than
+        ``cap``, when solving about Δp = 0 is cheaper (known before the solve)."""
+        n = self.counted = self.below(inertia)
+        if n > self.cap:
+            raise _TooManyBelow(n)
+        return n if n > 0 else None
+
+
+def _solve_levels(A, B, plan: _ShiftPlan, count: _LevelCount, nmodes, extra, p0, floor, tol, multiplet_tol,
+                  factorised=None):
+    """Solve A x = Δp B x by ``plan`` until the levels found are proven complete: returns
+    (EigenResult, the record of each solve, its nev, the shift).  After a solve about σ > 0 the
+    inertia counts the levels below σ; levels missed below it send the solve about Δp = 0 with
+    the margin, and so do more than ``count.cap`` of them, or their solve not converging within
+    ``BELOW_FIRST_RESTARTS``; a gap shift that does not converge falls back to "lean"; the last
+    level's multiplet going on past the edge (``recount_edge``) asks the margin too.
+    ``factorised``: a KSP holding A's LDLᵀ, for a first solve about Δp = 0."""
+    mode, shift, gap, lean = plan.mode, plan.shift, plan.gap, plan.lean
+    edge = partial(multiplet_edge, p0=p0, multiplet_tol=multiplet_tol)
+    attempts = []
+    while True:
+        s, nev = gap if mode == "gap" else (shift, nmodes if mode == "lean" else nmodes + extra)
+        count.counted = None
+        this_factorised, factorised = factorised, None   # it serves one solve (SLEPc resets it after)
+        try:
+            res = generalized_eigen(A, B, nev, target=s, tol=tol, filter=lambda lam: p0 + lam > floor,
+                                    prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
+                                    count_below=partial(recount_edge, nmodes=nmodes, shift=s, edge=edge)
+                                    if mode in ("gap", "lean") else None,
+                                    below_first=count.below_first if lean and s > 0 else None,
+                                    max_it_below=BELOW_FIRST_RESTARTS, factorised=this_factorised)
+        except _TooManyBelow as many:
+            attempts.append({"mode": mode, "shift": s, "nev": nev, "levels_below_shift": many.count,
+                             "skipped": f"{many.count} levels below the shift, more than {count.cap}"})
+            shift, mode = 0.0, "margin"   # solve about Δp = 0 (the slow, safe shift)
+            continue
+        except SolverError as err:
+            if mode == "lean" and (count.counted or 0) > 0:
+                # the levels counted below the shift did not all converge (a shift far above
+                # them, amid a dense band): solve about Δp = 0 instead of failing
+                attempts.append({"mode": mode, "shift": s, "nev": max(nev, count.counted),
+                                 "levels_below_shift": count.counted, "failed": str(err)})
+                shift, mode = 0.0, "margin"
+                continue
+            if mode != "gap":
+                raise
+            attempts.append({"mode": mode, "shift": s, "nev": nev, "failed": str(err)})
+            mode = "lean"   # the shift above the levels did not converge: the general way
+            continue
+        below = count.below(res.shift_inertia) if s > 0 else 0
+        inside = np.sort(res.values[(res.values > 0) & (res.values < s)])
+        if lean and s > 0 and below > 0:
+            nev = max(nev, below)        # what below_first asked
+        attempt = {"mode": mode, "shift": s, "nev": nev, "iterations": int(res.iterations),
+                   "nconv": int(res.nconv), "levels_below_shift": below, "found_below_shift": len(inside)}
+        if res.edge_inertia is not None:
+            s_edge, inertia_edge = res.edge_inertia
+            attempt["edge"] = s_edge
+            attempt["levels_below_edge"] = count.below(inertia_edge)
+            attempt["found_below_edge"] = int(np.sum((res.values > 0) & (res.values < s_edge)))
+        attempts.append(attempt)
+        if len(inside) < below and not (count.negative > 0 or shift <= 0):
+            shift = 0.0   # levels were missed below the shift: solve about Δp = 0 (the slow, safe shift)
+            mode = "margin"
+        elif attempt.get("found_below_edge", 0) < attempt.get("levels_below_edge", 0):
+            mode = "margin"  # the last level's multiplet goes on past nmodes: ask the margin too
+        else:
+            return res, attempts, nev, shift
+        for v in res.vectors:
+            v.destroy()
+
+
+def _mode_levels(model, res, K, B, lmax, degeneracy_tol):
+    """Each eigenpair's displacement (rigid part removed, unit l2 norm of the owned nodal
+    values), dominant l and its power fraction, Δp and residual; a cluster of pressures within
+    ``degeneracy_tol`` of mixed l is first rotated to pure l (:func:`_rotate_to_pure_l`).
+    Modes of dominant l ≤ 1 (translation, membrane modes at p ~ Y/R) are dropped.  Returns
+    (displacements, l, l_fraction, Δp, residuals) lists; the eigenvectors are destroyed."""
+    proj = HarmonicProjector(model.mesh, lmax)
+    rigid = _RigidRemover(model.mesh, model.u_space[1], model.dx)
+    vectors = list(res.vectors)
+    dps = [float(lam) for lam in res.values]
+    rs = [float(r) for r in res.residuals]
+    displacements = [_displacement(model, v, rigid) for v in vectors]
+    powers = [proj.power(u) for u in displacements]  # (fraction per l, coefficients, norm²)
+    for cluster in _degenerate_clusters(dps, degeneracy_tol):
+        if len({int(np.argmax(powers[i][0])) for i in cluster}) > 1:
+            _rotate_to_pure_l(cluster, vectors, dps, displacements, powers, K, B, proj, model, rigid)
+    modes, ls, fr, kept_dps, kept_rs = [], [], [], [], []
+    for u, (fractions, _, _), dp, r in zip(displacements, powers, dps, rs):
+        l = int(np.argmax(fractions))
+        if l <= 1:
+            continue
+        nrm = math.sqrt(model.comm.allreduce(float(np.sum(u.x.array[:u.function_space.dofmap.index_map.size_local * 3] ** 2))))
+        u.x.array[:] /= nrm if nrm > 0 else 1.0
+        modes.append(u); ls.append(l); fr.append(float(fractions[l])); kept_dps.append(dp); kept_rs.append(r)
+    for v in vectors:
+        v.destroy()
+    return modes, ls, fr, kept_dps, kept_rs
+
+
+def _lowest_multiplets(ps, ls, nmodes, multiplet_tol):
+    """Indices of the ``nmodes`` lowest pressures ``ps``, the last multiplet completed: levels
+    of the same l within ``multiplet_tol`` (relative) of the one before are kept too."""
+    order = np.argsort(ps, kind="stable")
+    keep = min(nmodes, len(order))
+    while keep < len(order) and ls[order[keep]] == ls[order[keep - 1]] and \
+            abs(ps[order[keep]] - ps[order[keep - 1]]) <= multiplet_tol * abs(ps[order[keep - 1]]):
+        keep += 1
+    return order[:keep]
+
+
 def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: int | None = None,
                     multiplet_tol: float = 0.01, tol: float = 1e-10, petsc_options=None,
                     extra: int | None = None, fd_strain: float = 1e-5,
                     degeneracy_tol: float = 1e-3, control: str = "pressure",
                     above_pressure: float | None = None) -> BucklingResult:
-    """The lowest ``nmodes`` critical pressures (above p0) of ``model`` at its current state.
+    """The lowest ``nmodes`` critical pressures p0 + Δp of ``model`` at its current state, an
+    equilibrium at p0 = model.pressure.value (force/length²), each with its mode and l.
 
-    The model's state must be an equilibrium at pressure p0 = model.pressure.value
-    (for a stress-free rest sphere: the rest state, p0 = 0).  ``target`` is the
-    shift of the shift-and-invert, as Δp (0: the smallest |Δp|; None: 0.95 (p_1 - p0), p_1
-    the theory's lowest level, see :func:`_automatic_shift`; if the LDLᵀ inertia of K - σB
-    counts more levels below the shift than were found, the solve is repeated about 0).  Critical
-    pressures above ``above_pressure`` are kept (default p0: Δp > 0; the path onset
-    passes 0, so that a base state beyond a level returns its Δp < 0).  Each mode
-    is classified by its normal displacement (:class:`HarmonicProjector`,
-    l ≤ lmax; default from γ).  Modes with dominant l ≤ 1 are not buckling
-    (translation / membrane modes at p ~ Y/R) and are dropped.
+    The pencil K x = Δp B x, B = −dK/dp along the path (:func:`_dK_dp_central_difference`,
+    ε·max|z| = ``fd_strain``·R), bordered by g = dV/dw under ``control="volume"``
+    (:func:`_bordered_by_volume`).  Levels above ``above_pressure`` are kept (default p0:
+    Δp > 0; the path onset passes 0, so that a base state beyond a level returns its Δp < 0).
+    ``target``: the shift as Δp (None: planned, :func:`_shift_plan`); ``extra``: the margin of
+    pairs asked to complete the last multiplet (default 2·γ^{1/4} + 3, a multiplet near l_c);
+    ``lmax``: of the classification (default from γ); ``degeneracy_tol``: :func:`_mode_levels`;
+    ``multiplet_tol``: the relative width of a multiplet.  A level cut short reports the
+    multiplicity it has, below 2l + 1.  ``result.solve``: the base state's negative count
+    (MUMPS LDLᵀ inertia), dV/dp, the record of each eigen-solve ("gap", "lean", "margin") and
+    the shift probe.
 
-    ``control = "volume"`` restricts the modes to volume-preserving perturbations
-    (gᵀx = 0, g = dV/dw; bordered pencil, with the path derivative g' = V''z of the
-    border, :func:`_bordered_by_volume`), as at a volume-controlled state.
-
-    Checks: the base state's negative count (``result.solve["negative_count"]``: negative
-    eigenvalues of the displacement Hessian, on gᵀx = 0 under volume control) from the
-    MUMPS LDLᵀ inertia of the factorisation that gives z = dw/dp (its σ block holds n_σ
-    negative pivots); too few converged pairs, too few levels above the floor, or a
-    backward error > 1e-8 raise SolverError.
-
-    Accidentally degenerate levels (pressures within ``degeneracy_tol``, e.g.
-    l = 8 and 11 at γ = 10⁴, 1.4e-4 apart) come out of the eigensolver as
-    arbitrary mixtures; such a cluster is rotated to the basis of pure l
-    (eigenvectors of l(l+1) in the harmonic coefficients) and each rotated
-    mode gets its Rayleigh quotient Δp = yᵀKy / yᵀBy.
-
-    dK/dp = [K(w0 + εz, p0 + ε) - K(w0 - εz, p0 - ε)]/(2ε), a central difference
-    of the compiled tangent along the path (error O(ε²); ε·max|z| = fd_strain·R;
-    the exact UFL third derivative takes ffcx 0.5 minutes to compile).
-
-    The last level is completed to its whole multiplet when the eigensolver
-    found it. By default (a stable base, the automatic shift) the LDLᵀ inertia of A - σB,
-    which the shift-and-invert factorises anyway, counts the n levels below the shift σ.
-    When n > 0 (a defected or loaded shell whose levels lie below the uniform sphere's) the
-    solve asks max(nmodes, n) pairs ranked below σ first (``generalized_eigen``'s
-    ``below_first``); when it finds all n they are complete, and if n ≥ nmodes and the
-    nmodes-th level's multiplet ends below σ no other factorisation is needed.
-    Otherwise (n < nmodes, n = 0 included, or that multiplet reaching past σ) it counts
-    again by the inertia of A - s·B (the same
-    factorisation, refactored numerically) the levels below s = Δp_last + multiplet_tol
-    |p_last|: if more lie there than were found, the last multiplet goes on, and
-    the solve is repeated with ``extra`` more eigenpairs (2·γ^{1/4} + 3, the size
-    of a multiplet near l_c); an ``extra`` given asks them at once. A level still
-    cut short reports the multiplicity it has, below 2l + 1. The uniform sphere
-    (:func:`_is_uniform_sphere`, pressure control) is solved about a shift just above
-    the theory's lowest multiplets instead (:func:`_gap_shift`), the same way, so no
-    refactorisation is needed unless the mesh moves the last level's edge past the shift.
-    Any other shell under pressure control with no ``target`` (a defected or non-spherical
-    one, whose levels no theory places) is probed first: block Krylov on K⁻¹B with the z
-    solve's LDLᵀ of K (:func:`block_krylov_levels`, multi-RHS solves) estimates its lowest
-    nmodes levels, and the shift goes 1.5 multiplet_tol above the last estimate, as the gap
-    shift goes above the theory's; the solve there is the one above, with the n its inertia
-    counts below it (a poor estimate costs time, not correctness: the inertia proves what is
-    found); ``result.solve["shift_probe"]`` has the estimates, right-hand sides and shift.
-    More than 4 (nmodes + extra) levels below the shift (known from the inertia before any
-    solve), levels missed below it, or a solve that asks them and does not converge within
-    ``BELOW_FIRST_RESTARTS``, send the solve about Δp = 0 with the margin. A first solve
-    about Δp = 0 under pressure control (``target=0``, or an unstable base) factorises
-    nothing: the z solve's LDLᵀ of K is its shift-and-invert solver.
-    ``result.solve["eigensolves"]`` records each solve: its mode ("gap", "lean",
-    "margin"), shift, nev and the counts.
-
-    Raises ValueError when the state is not an equilibrium (|R| > 1e-6 |V'| p_scale).
+    Raises ValueError when the state is not an equilibrium (|R| > 1e-6 |V'| p_scale),
+    SolverError when too few pairs converge, too few levels lie above the floor, or a backward
+    error exceeds 1e-8.
     """
     t0 = time.perf_counter()
     timings = {}
@@ -482,146 +647,31 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     if nmodes <= 0:
         return BucklingResult([], [], p0)
     _require_equilibrium(model)
-    z = dolfinx.fem.Function(model.space, name="dstate_dp")
-    g = model.params.gamma
+    gamma = model.params.gamma
     extra_given = extra is not None
     if extra is None:
-        extra = 2 * int(round(g ** 0.25)) + 3 if math.isfinite(g) else 4
-
+        extra = 2 * int(round(gamma ** 0.25)) + 3 if math.isfinite(gamma) else 4
     if control not in ("pressure", "volume"):
         raise ValueError(f"control must be 'pressure' or 'volume', got {control!r}")
     t = time.perf_counter()
     K = model.assemble_jacobian()
-    rhs = model.assemble_dvolume()
-    rhs.scale(-1.0)
     with ldlt_factorisation(K, petsc_options, prefix="fem_shells_buckling_path_") as z_ldlt:
-        inertia = inertia_and_solve(z_ldlt, rhs, compat.petsc_vec(z))
-        z.x.scatter_forward()
-        n_sigma = _moment_dofs(model)
-        dV = model.assemble_dvolume()
-        dV_dp = dV.dot(compat.petsc_vec(z))           # gᵀz = dV/dp along the path
-        negative = inertia[0] - n_sigma     # Haynsworth: K_σσ < 0 holds n_σ of K's negative pivots
-        if control == "volume":             # on gᵀx = 0: one fewer when gᵀK⁻¹g < 0, i.e. gᵀz > 0
-            negative -= int(dV_dp > 0)
+        base = _base_state(model, z_ldlt, control)
         floor = p0 if above_pressure is None else float(above_pressure)
-        shift = _automatic_shift(model, p0, negative) if target is None else float(target)
-        border = 1 if control == "volume" else 0
-        # Three ways to ask, cheapest first. "gap": the uniform sphere, whose exact theory puts a
-        # shift just above the wanted multiplets; the inertia of that one factorisation proves
-        # them complete. "lean": a shift below the theory's lowest level; when levels lie below it
-        # (a defected or loaded shell) its inertia counts them and they are all asked, and the
-        # levels found are then proven complete the same way; when none do, the nmodes asked, then
-        # the inertia at the edge just above the last one (a relative multiplet_tol, one numeric
-        # refactorisation) says whether its multiplet goes on. "margin": nmodes + extra at once.
-        # (Asking levels that cut into the next multiplet is what makes Krylov–Schur slow.)
-        lean = not extra_given and negative == 0 and shift > 0 and floor == p0
-        gap = _gap_shift(model, p0, nmodes, multiplet_tol) if lean and target is None and control == "pressure" \
-            else None
-        mode = "gap" if gap else "lean" if lean else "margin"
-        # where no theory places the shift (a defected or non-spherical shell), the z solve's
-        # factorisation estimates the levels first (the "probe"); a first solve about Δp = 0 under
-        # pressure control solves with it; else it is freed before dK/dp and the shift's own
-        probing = mode == "lean" and target is None and control == "pressure" and not _is_uniform_sphere(model)
-        reuse = z_ldlt.ksp if mode == "margin" and shift == 0.0 and control == "pressure" else None
-        if not (probing or reuse):
-            z_ldlt.ksp.reset()
-        B, dg = _dK_dp_central_difference(model, z, fd_strain)
+        plan = _shift_plan(model, p0, nmodes, base.negative, target, extra_given, floor, control, multiplet_tol)
+        if not (plan.probing or plan.reuse):
+            z_ldlt.ksp.reset()       # freed before dK/dp and the shift's own factorisation
+        B, dg = _dK_dp_central_difference(model, base.z, fd_strain)
         timings["assemble"] = time.perf_counter() - t
 
         t = time.perf_counter()
-        if control == "volume":
-            A_, B_ = _bordered_by_volume(K, B, dV, dg)
-        else:
-            A_, B_ = K, B
+        A_, B_ = _bordered_by_volume(K, B, base.dV, dg) if control == "volume" else (K, B)
         probe = None
-        if probing:
-            # block Krylov on K⁻¹B with multi-RHS solves, ~1 factorisation's worth; the shift goes
-            # just above the nmodes-th estimate, as the theory puts it for the uniform sphere, and
-            # its inertia proves what is found (a poor estimate costs time, not correctness)
-            probe = {"automatic_shift": shift}
-            try:
-                estimates, solved = block_krylov_levels(z_ldlt.ksp.getPC().getFactorMatrix(), B, nmodes)
-            except (PETSc.Error, np.linalg.LinAlgError) as err:   # a failed probe costs its time only
-                estimates, solved = np.array([]), 0
-                probe["failed"] = f"{type(err).__name__}: {err}"
-            z_ldlt.ksp.reset()
-            probe.update(estimates=[float(v) for v in estimates[:nmodes]], right_hand_sides=int(solved))
-            if len(estimates) >= nmodes:
-                shift = _just_above(p0 + float(estimates[nmodes - 1]), multiplet_tol) - p0
-            probe["shift"] = shift
-
-        def edge(values):
-            return multiplet_edge(values, p0, multiplet_tol)
-
-        def count_edge(values):
-            return recount_edge(values, nmodes, s, edge)
-
-        def levels_below(inertia):
-            # Sylvester: with a stable base (negative = 0) the negative pivots of A - σB beyond
-            # the moments' (and the border's) count the levels Δp in (0, σ)
-            return inertia[0] - n_sigma - border - negative
-
-        # with levels below the shift, ask them all (ranked below it first, so that none is
-        # traded for one just above it), unless they are so many that solving about 0 is cheaper
-        cap = 4 * (nmodes + extra)
-        counted = {}
-
-        def below_first(inertia):
-            n = counted["below"] = levels_below(inertia)
-            if n > cap:
-                raise _TooManyBelow(n)   # known before the solve: go about 0 without solving here
-            return n if n > 0 else None
-
-        attempts = []
-        while True:
-            s, nev = gap if mode == "gap" else (shift, nmodes if mode == "lean" else nmodes + extra)
-            counted.clear()
-            factorised, reuse = reuse, None   # it serves one solve (SLEPc resets it after)
-            try:
-                res = generalized_eigen(A_, B_, nev, target=s, tol=tol, filter=lambda lam: p0 + lam > floor,
-                                        prefix="fem_shells_buckling_", symmetric=True, same_pattern=True,
-                                        count_below=count_edge if mode in ("gap", "lean") else None,
-                                        below_first=below_first if lean and s > 0 else None,
-                                        max_it_below=BELOW_FIRST_RESTARTS, factorised=factorised)
-            except _TooManyBelow as many:
-                attempts.append({"mode": mode, "shift": s, "nev": nev, "levels_below_shift": many.count,
-                                 "skipped": f"{many.count} levels below the shift, more than {cap}"})
-                shift, mode = 0.0, "margin"   # solve about Δp = 0 (the slow, safe shift)
-                continue
-            except SolverError as err:
-                if mode == "lean" and counted.get("below", 0) > 0:
-                    # the levels counted below the shift did not all converge (a shift far above
-                    # them, amid a dense band): solve about Δp = 0 instead of failing
-                    attempts.append({"mode": mode, "shift": s, "nev": max(nev, counted["below"]),
-                                     "levels_below_shift": counted["below"], "failed": str(err)})
-                    shift, mode = 0.0, "margin"
-                    continue
-                if mode != "gap":
-                    raise
-                attempts.append({"mode": mode, "shift": s, "nev": nev, "failed": str(err)})
-                mode = "lean"   # the shift above the levels did not converge: the general way
-                continue
-            below = levels_below(res.shift_inertia) if s > 0 else 0
-            inside = np.sort(res.values[(res.values > 0) & (res.values < s)])
-            if lean and s > 0 and below > 0:
-                nev = max(nev, below)        # what below_first asked
-            attempt = {"mode": mode, "shift": s, "nev": nev, "iterations": int(res.iterations),
-                       "nconv": int(res.nconv), "levels_below_shift": below, "found_below_shift": len(inside)}
-            if res.edge_inertia is not None:
-                s_edge, inertia_edge = res.edge_inertia
-                attempt["edge"] = s_edge
-                attempt["levels_below_edge"] = levels_below(inertia_edge)
-                attempt["found_below_edge"] = int(np.sum((res.values > 0) & (res.values < s_edge)))
-            attempts.append(attempt)
-            if len(inside) < below and not (negative > 0 or shift <= 0):
-                shift = 0.0   # levels were missed below the shift: solve about Δp = 0 (the slow, safe shift)
-                mode = "margin"
-            elif attempt.get("found_below_edge", 0) < attempt.get("levels_below_edge", 0):
-                mode = "margin"  # the last level's multiplet goes on past nmodes: ask the margin too
-            else:
-                break
-            for v in res.vectors:
-                v.destroy()
+        if plan.probing:
+            plan.shift, probe = _probe_shift(z_ldlt, B, nmodes, p0, plan.shift, multiplet_tol)
+        count = _LevelCount(base.n_sigma, 1 if control == "volume" else 0, base.negative, 4 * (nmodes + extra))
+        res, attempts, nev, shift = _solve_levels(A_, B_, plan, count, nmodes, extra, p0, floor, tol,
+                                                  multiplet_tol, z_ldlt.ksp if plan.reuse else None)
     if control == "volume":
         res.vectors = [_restrict(v, K) for v in res.vectors]
         A_.destroy(); B_.destroy()
@@ -633,44 +683,18 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
 
     t = time.perf_counter()
     if lmax is None:
-        g = model.params.gamma
-        lmax = int(min(40, 3 * g**0.25 + 8)) if math.isfinite(g) else 20
-    proj = HarmonicProjector(model.mesh, lmax)
-    rigid = _RigidRemover(model.mesh, model.u_space[1], model.dx)
-    vectors = list(res.vectors)
-    dps = [float(lam) for lam in res.values]
-    rs = [float(r) for r in res.residuals]
-    displacements = [_displacement(model, v, rigid) for v in vectors]
-    powers = [proj.power(u) for u in displacements]  # (fraction per l, coefficients, norm²)
-    for cluster in _degenerate_clusters(dps, degeneracy_tol):
-        if len({int(np.argmax(powers[i][0])) for i in cluster}) > 1:
-            _rotate_to_pure_l(cluster, vectors, dps, displacements, powers, K, B, proj, model, rigid)
-    modes, ls, fr, ps, kept_rs = [], [], [], [], []
-    for u, (fractions, _, _), dp, r in zip(displacements, powers, dps, rs):
-        l = int(np.argmax(fractions))
-        f = float(fractions[l])
-        if l <= 1:
-            continue
-        nrm = math.sqrt(model.comm.allreduce(float(np.sum(u.x.array[:u.function_space.dofmap.index_map.size_local * 3] ** 2))))
-        u.x.array[:] /= nrm if nrm > 0 else 1.0
-        modes.append(u); ls.append(l); fr.append(f); ps.append(p0 + dp); kept_rs.append(r)
-    for v in vectors:
-        v.destroy()
-    for o in (K, B, rhs, dV, dg):
+        lmax = int(min(40, 3 * gamma**0.25 + 8)) if math.isfinite(gamma) else 20
+    modes, ls, fr, dps, rs = _mode_levels(model, res, K, B, lmax, degeneracy_tol)
+    for o in (K, B, base.dV, dg):
         o.destroy()
-    order = np.argsort(ps, kind="stable")
-    keep = min(nmodes, len(order))
-    while keep < len(order) and ls[order[keep]] == ls[order[keep - 1]] and \
-            abs(ps[order[keep]] - ps[order[keep - 1]]) <= multiplet_tol * abs(ps[order[keep - 1]]):
-        keep += 1  # complete the last multiplet
-    order = order[:keep]
+    ps = [p0 + dp for dp in dps]
+    order = _lowest_multiplets(ps, ls, nmodes, multiplet_tol)
     ps = [ps[i] for i in order]; ls = [ls[i] for i in order]; fr = [fr[i] for i in order]
-    modes = [modes[i] for i in order]; rs = [kept_rs[i] for i in order]
-    groups = group_multiplets(ps, ls, multiplet_tol)
+    modes = [modes[i] for i in order]; rs = [rs[i] for i in order]
     levels = [None] * len(ps)
-    for gi, g in enumerate(groups):
-        for i in g:
-            levels[i] = {"pressure": ps[i], "l": ls[i], "l_fraction": fr[i], "multiplicity": len(g),
+    for gi, group in enumerate(group_multiplets(ps, ls, multiplet_tol)):
+        for i in group:
+            levels[i] = {"pressure": ps[i], "l": ls[i], "l_fraction": fr[i], "multiplicity": len(group),
                          "group": gi}
     outs = []
     for i, u in enumerate(modes):
@@ -679,8 +703,8 @@ def linear_buckling(model, nmodes: int = 10, target: float | None = None, lmax: 
     timings["classify"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     dofs = model.space.dofmap.index_map.size_global * model.space.dofmap.index_map_bs
-    solve = {"negative_count": int(negative), "negative_count_from": "MUMPS LDLᵀ inertia of the tangent",
-             "dvolume_dpressure": float(dV_dp), "eigensolves": attempts, "shift_probe": probe,
+    solve = {"negative_count": int(base.negative), "negative_count_from": "MUMPS LDLᵀ inertia of the tangent",
+             "dvolume_dpressure": float(base.dV_dp), "eigensolves": attempts, "shift_probe": probe,
              "max_backward_error": float(np.max(res.backward_errors)) if len(res.values) else 0.0}
     return BucklingResult(levels, outs, p0, rs, timings, dofs, modes, solve)
 
