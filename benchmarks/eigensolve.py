@@ -46,7 +46,7 @@ def buckling_pencil(model):
     """(K, B) of the model's equilibrium, as ``linear_buckling`` forms them: the tangent K and
     B = -dK/dp along the path (z = dw/dp by an LDLᵀ solve, the central difference of ε·max|z| = 1e-5 R)."""
     from fem_shells.analyses import buckling as ab
-    from fem_shells.solvers.buckling import ldlt_solve
+    from fem_shells.solvers.eigen import ldlt_solve
 
     K = model.assemble_jacobian()
     rhs = model.assemble_dvolume()
@@ -62,7 +62,7 @@ def main():
     from fem_shells.mesh import sphere_mesh
     from fem_shells.physics import theory
     from fem_shells.physics.shell import ShellModel, ShellParameters
-    from fem_shells.solvers.buckling import generalized_eigen
+    from fem_shells.solvers.eigen import generalized_eigen
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--gamma", type=float, default=1e3)

@@ -51,7 +51,7 @@ def paired(K, solve, repeats, factorised=False):
     last solve (PETSc's MatCholFctrNum count), the last solve's result). ``factorised``: K's
     LDLᵀ is done before the clock starts, as the z solve has done it in ``linear_buckling``,
     and passed as ``solve(ksp)``."""
-    from fem_shells.solvers.buckling import ldlt_factorisation
+    from fem_shells.solvers.eigen import ldlt_factorisation
 
     numeric = PETSc.Log.Event("MatCholFctrNum")
     pairs = []
@@ -77,7 +77,7 @@ def main():
     from fem_shells.mesh import sphere_mesh
     from fem_shells.physics.defects import layout_disclinations
     from fem_shells.physics.shell import ShellModel, ShellParameters
-    from fem_shells.solvers.buckling import block_krylov_levels, generalized_eigen
+    from fem_shells.solvers.eigen import block_krylov_levels, generalized_eigen
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--gamma", type=float, default=1e3)

@@ -12,7 +12,7 @@ from slepc4py import SLEPc
 
 from fem_shells import compat
 from fem_shells.scene import SceneError
-from fem_shells.solvers.buckling import SLEPC_OPTION_PREFIXES
+from fem_shells.solvers.eigen import SLEPC_OPTION_PREFIXES
 from fem_shells.solvers.linear import DEFAULT_LU
 
 

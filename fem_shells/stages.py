@@ -42,7 +42,7 @@ from fem_shells.io.plots import jump_arrow, plot_path
 from fem_shells.physics.shell import model_shape_arrays
 from fem_shells.scene import Scene
 from fem_shells.shapes.spectroscopy import spectrum_of_mesh
-from fem_shells.solvers.buckling import SLEPC_OPTION_PREFIXES, eigen_options
+from fem_shells.solvers.eigen import SLEPC_OPTION_PREFIXES, eigen_options
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.newton import solve_equilibrium
 

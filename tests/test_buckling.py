@@ -15,7 +15,7 @@ from fem_shells.physics import theory
 from fem_shells.analyses.buckling import linear_buckling, tangent_eigenvalues
 from fem_shells.mesh import sphere_mesh
 from fem_shells.physics.shell import ShellModel, ShellParameters
-from fem_shells.solvers.buckling import block_krylov_levels, generalized_eigen, ldlt_factorisation, ldlt_solve
+from fem_shells.solvers.eigen import block_krylov_levels, generalized_eigen, ldlt_factorisation, ldlt_solve
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -24,7 +24,7 @@ def _scene(tmp_path, text):
 
 def test_membrane_run_builds_no_bending_no_eigensolver(tmp_path, monkeypatch):
     import fem_shells.run as pipeline
-    import fem_shells.solvers.buckling as eigen
+    import fem_shells.solvers.eigen as eigen
     import fem_shells.stages as stages
 
     def forbidden(*args, **kwargs):

@@ -38,8 +38,8 @@ import dolfinx.fem.petsc
 from fem_shells import compat
 from fem_shells.analyses.modes import HarmonicProjector, group_multiplets
 from fem_shells.physics import theory
-from fem_shells.solvers.buckling import (block_krylov_levels, generalized_eigen, inertia_and_solve,
-                                         ldlt_factorisation, lowest_tangent_eigenvalues)
+from fem_shells.solvers.eigen import (block_krylov_levels, generalized_eigen, inertia_and_solve,
+                                      ldlt_factorisation, lowest_tangent_eigenvalues)
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.newton import solve_equilibrium
 
