@@ -21,15 +21,14 @@ crossing itself (the model has no self-contact: the stress-free sphere under pre
 no stable buckled state and its descent runs through itself to V < 0, which is refused
 with a SolverError); the leg then continues from it.  A loss of stability found in the step
 that passes the leg's end is not jumped from: the leg ends there.  The leg restarts from a
-landing with a quarter of the step (measured: a full 0.15 step off the icosahedral shell's
-snapped state converged onto the inflated branch at V/V0 = 1.11).
+landing with a quarter of the step (a full step can converge onto another branch:
+docs/theory.md, "The cycle").
 
 ``run_cycle`` knows no shells: it drives an ArcLengthContinuation and reports
 through callbacks, so tests pose it on a problem with an exact answer.
 """
 from __future__ import annotations
 
-from fem_shells import compat
 from fem_shells.solvers.descent import descend
 from fem_shells.solvers.errors import SolverError
 
@@ -116,10 +115,10 @@ def _jump(cont, prob, cp, state, directions, amplitude, entry, admissible, log):
     the critical state is taken."""
     control = cont.control
     p = cp.pressure
-    x = compat.petsc_vec(prob.state)
+    x = prob.state_vector
     prob.pressure.value = p
     state.copy(x)
-    cont._ghosts()
+    prob.update_ghosts()
     pi_before = _potential(prob, p, control)
     volume = cp.volume if control == "volume" else None
     tried = []
@@ -129,10 +128,10 @@ def _jump(cont, prob, cp, state, directions, amplitude, entry, admissible, log):
             state.copy(x)
             prob.pressure.value = p
             x.axpy(sign * amplitude / cont.norm(d, 0.0), d)
-            cont._ghosts()
+            prob.update_ghosts()
             try:
                 stats = descend(prob, cont.weight, saddle=cont.saddle, atol=cont.snes.getTolerances()[1],
-                                ghosts=cont._ghosts, amplitude=amplitude, log=log, volume=volume,
+                                amplitude=amplitude, log=log, volume=volume,
                                 pressure_scale=cont.ps)
             except SolverError as err:
                 tried.append(str(err))
