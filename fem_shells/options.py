@@ -47,8 +47,11 @@ def check_petsc_options(options: dict) -> None:
 
     KSP/PC/MUMPS options are tried on a KSP like the linear solvers' (preonly + LU/MUMPS
     by default), SLEPc's (``eps_*``, ``st_*``, ...) on an EPS like the buckling one; a
-    misspelt name is one that PETSc never queried (SceneError names it).
+    misspelt name is one that PETSc never queried (SceneError names it).  ``snes_*`` options
+    are not tried: they go to the continuation's corrector, a SNES that reads them at its
+    own set-up.
     """
+    options = {k: v for k, v in options.items() if not k.startswith("snes_")}
     slepc = {k: v for k, v in options.items() if k.startswith(SLEPC_OPTION_PREFIXES)}
     ksp = {k: v for k, v in options.items() if k not in slepc}
     _check_options(ksp, DEFAULT_LU, _trial_ksp, "PETSc", "the linear solver (KSP/PC/MUMPS options only)")

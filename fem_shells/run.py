@@ -70,7 +70,7 @@ def run_scene(scene: Scene, output: str | Path, petsc_options=(), comm: MPI.Comm
     path of a killed run in ``output`` from its last checkpoint.
     """
     petsc_options = petsc_options_dict(petsc_options)
-    check_petsc_options({k: v for k, v in petsc_options.items() if not k.startswith("snes_")})
+    check_petsc_options(petsc_options)
     check_stack_support(scene)
     out = Path(output)
     if resume:   # the killed run's folder is kept as it is: the path continues from its checkpoint

@@ -84,6 +84,17 @@ def test_bad_sweep_options_exit_2(tmp_path, capsys, scene, args, field):
     assert not out.exists()
 
 
+def test_a_sweep_takes_the_correctors_snes_options(tmp_path, capsys, scene):
+    """-snes_* options go to the continuation's corrector, as in a run: the sweep's check of the
+    options refuses the misspelt KSP one and names it alone."""
+    out = tmp_path / "out"
+    assert main(["sweep", str(scene), "--vary", "shell.young=1", "-o", str(out), "--",
+                 "-snes_max_it", "5", "-ksp_typo", "preonly"]) == 2
+    err = capsys.readouterr().err
+    assert "ksp_typo" in err and "snes_max_it" not in err
+    assert not out.exists()
+
+
 def test_product_and_stable_ids():
     points = expand(None, [], ["shell.fvk=10,100", "defects.core=0.05,0.1,0.2"])
     assert [(p.values["shell.fvk"], p.values["defects.core"]) for p in points] == \
