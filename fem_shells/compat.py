@@ -81,10 +81,11 @@ patch_ufl_mixed_hessian()
 
 JIT_WAIT = 900
 """Seconds a process waits for a form that another process is compiling into the shared JIT
-cache. ffcx locks a form by creating its ``.c`` file and the others poll for it for dolfinx's
-``timeout`` (10 s by default), then raise TimeoutError: less than the shell's Hessian forms take
-to compile on a busy machine, so two runs, sweep workers, MPI groups or test processes started
-together on a cold cache failed. Set here, at import, for every entry point."""
+cache. ffcx locks a form by creating its ``.c`` file, and the other processes poll for the
+compiled module for dolfinx's ``timeout`` (10 s by default) before raising TimeoutError, less
+than the shell's Hessian forms take to compile on a busy machine: two runs, sweep workers, MPI
+groups or test processes started together on a cold cache need the longer wait, so it is set
+here, at import, for every entry point."""
 wait_for_concurrent_jit(JIT_WAIT)
 
 

@@ -34,10 +34,6 @@ def _timed(timings: dict, key: str):
     timings[key] = time.perf_counter() - start
 
 
-def shell_parameters(scene: Scene):
-    return scene.parameters()
-
-
 def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
     """Mesh and :class:`~fem_shells.physics.shell.ShellModel` for ``scene``."""
     m = scene["mesh"]
@@ -50,7 +46,7 @@ def build_model(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
         d = scene["defects"]
         omega = rest_conformal_factor(mesh, disclinations, d["core"], scene["shell"]["radius"], d["metric"],
                                       d["rest_area_ratio"])
-    return ShellModel(mesh, shell_parameters(scene), omega=omega,
+    return ShellModel(mesh, scene.parameters(), omega=omega,
                       quadrature_degree=m["quadrature_degree"] or None, element_degree=m["degree"])
 
 

@@ -89,9 +89,14 @@ def _imports(path: Path, modules: dict) -> set:
     return found
 
 
+def _prefixes(module: str) -> list:
+    """The keys of LAYER_OF that name ``module`` or a package holding it ("fem_shells" names
+    the package's own __init__ alone: a module no other key names has no layer)."""
+    return [p for p in LAYER_OF if module == p or (p != "fem_shells" and module.startswith(p + "."))]
+
+
 def _layer(module: str) -> str:
-    prefix = max((p for p in LAYER_OF if module == p or module.startswith(p + ".")), key=len)
-    return LAYER_OF[prefix]
+    return LAYER_OF[max(_prefixes(module), key=len)]
 
 
 def _graph() -> dict:
@@ -100,7 +105,9 @@ def _graph() -> dict:
 
 
 def test_every_module_has_a_layer():
-    assert {m: _layer(m) for m in _graph()}   # _layer raises for a module of no layer
+    """A new module of the package is given its layer in LAYER_OF before it is imported."""
+    missing = sorted(m for m in _graph() if not _prefixes(m))
+    assert not missing, f"modules with no layer in LAYER_OF: {missing}"
     assert set(MAY_IMPORT) == set(LAYER_OF.values())
 
 

@@ -98,7 +98,7 @@ def test_minimum_at_gamma_1e4():
 def test_levels_scale_with_radius():
     """At fixed γ and Y the problem has one length, R: on the R = 1 mesh scaled by R (meshes of
     size h R are, to 1e-15 R, tests/test_mesh.py), κ = Y R²/γ and every level is p_l(1)/R
-    (p_c = 4Y/(R√γ)), the same l, to the eigen-solve's accuracy (1e-8 allowed; measured 1e-11)."""
+    (p_c = 4Y/(R√γ)), the same l, to the eigen-solve's accuracy (1e-8: far above round-off)."""
     unit = run(1e3, 0.3, 11)[2]
     scaled = run(1e3, 0.3, 11, radius=0.62)[2]
     assert [m["l"] for m in scaled.levels] == [m["l"] for m in unit.levels]

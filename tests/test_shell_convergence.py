@@ -60,8 +60,8 @@ def test_ellipsoid_energy_rate_degree2_fine():
 
 
 #: amplitude of the l = 2 dead load in units of Y (R = 1): the response is linear to O(f0), so
-#: the nonlinear energy departs from the exact linear one by ~1e-7, far below the smallest
-#: discretisation error asserted (~1e-4 at h = 0.2); at f0 = 1e-3 that departure is 1.2e-3
+#: the nonlinear energy departs from the exact linear one by O(1e-7), far below the smallest
+#: discretisation error asserted (~1e-4 at h = 0.2); a load of 1e-3 would put it above
 L2_LOAD = 1e-7
 
 
