@@ -30,13 +30,14 @@ from mpi4py import MPI
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from fem_shells import io
-from fem_shells.analyses.defects import branch_indicator, ramp_rest_metric
+from fem_shells.analyses.defects import branch_indicator
 from fem_shells.analyses.equilibrium import energy_densities
 from fem_shells.analyses.landau import ONSET_RATIO, expansion_curves, landau_picture
 from fem_shells.analyses.loop import trace_loop
 from fem_shells.io.plots import jump_arrow, plot_landau, plot_loop, render_states
 from fem_shells.run import build_model
 from fem_shells.scene import load_scene
+from fem_shells.stages import ramp_scene_metric
 from fem_shells.shapes.platonic import solid_spectrum
 
 #: the ideal solid's Q_l below this is a zero of its symmetry (round-off: 1e-16; the fingerprint l
@@ -73,21 +74,10 @@ def numbered_states(points, jumps, count: int = 8) -> list:
     return sorted(keep)[:max(count, len(keep))]
 
 
-def ramp_scene_metric(model, scene, progress=None):
-    """Ramp the rest metric of ``model`` (built by :func:`fem_shells.run.build_model`, ω the full
-    conformal factor) in at p = 0 with the scene's [defects] ramp and seed and its [solver]
-    tolerances (the run's rest_metric stage); ``progress(record)`` per ramp step.  Returns the
-    ramp's :class:`ParameterPathResult`."""
-    d, solver = scene["defects"], scene["solver"]
-    return ramp_rest_metric(model, scene.disclinations(), d["ramp_steps"], d["branch"], d["seed_amplitude"],
-                            progress=progress, rtol=solver["rtol"], atol=solver["atol"],
-                            max_it=solver["max_iterations"])
-
-
 def defected_model(scene, comm: MPI.Comm = MPI.COMM_WORLD, progress=None):
     """The shell of a defected ``scene`` as ``fem-shells run`` has it before its analyses: the
     mesh and model (:func:`fem_shells.run.build_model`), the rest metric ramped in at p = 0
-    (:func:`ramp_scene_metric`); ``progress(record)`` per ramp step.  Returns (model, the ramp's
+    (:func:`fem_shells.stages.ramp_scene_metric`); ``progress(record)`` per ramp step.  Returns (model, the ramp's
     result)."""
     model = build_model(scene, comm)
     return model, ramp_scene_metric(model, scene, progress)
@@ -128,7 +118,7 @@ def demo_model(scene, comm: MPI.Comm = MPI.COMM_WORLD):
 
 
 def demo_ramp(model, scene, comm: MPI.Comm = MPI.COMM_WORLD):
-    """Step 3: ramp the rest metric in at p = 0 (:func:`ramp_scene_metric`) with a progress bar;
+    """Step 3: ramp the rest metric in at p = 0 (:func:`fem_shells.stages.ramp_scene_metric`) with a progress bar;
     print the mesh's cells and the ramp's steps.  Returns the ramp's result."""
     t0 = time.perf_counter()
     with Progress(*_COLUMNS, disable=comm.rank != 0, transient=True) as bar:

@@ -136,6 +136,17 @@ def defect_sites(scene: Scene, model, disclinations, results=None, log=None) -> 
             "total_deficit": None if unmeasured else float(sum(measured))}
 
 
+def ramp_scene_metric(model, scene, progress=None, petsc_options=None):
+    """Ramp the rest metric of ``model`` (ω the full conformal factor) in at p = 0 with the
+    scene's [defects] ramp and seed and its [solver] tolerances: the rest_metric stage's ramp,
+    which the demos share; ``progress(record)`` per ramp step.  Returns the ramp's
+    :class:`~fem_shells.solvers.newton.ParameterPathResult`."""
+    d, solver = scene["defects"], scene["solver"]
+    return ramp_rest_metric(model, scene.disclinations(), d["ramp_steps"], d["branch"], d["seed_amplitude"],
+                            petsc_options=petsc_options, progress=progress, rtol=solver["rtol"],
+                            atol=solver["atol"], max_it=solver["max_iterations"])
+
+
 def _rest_metric(run: Run) -> dict:
     """With defects: results.json["defects"] (the sites and their measured deficits, written
     first), then the metric ramp ω → tω at p = 0 (see analyses.defects; its steps in
@@ -144,7 +155,6 @@ def _rest_metric(run: Run) -> dict:
     scene, model, disclinations, log = run.scene, run.model, run.disclinations, run.log
     run.results["defects"] = defect_sites(scene, model, disclinations, run.results, log)
     run.results.flush()
-    d, solver = scene["defects"], scene["solver"]
 
     def progress(record):
         if record.get("cutback"):
@@ -158,9 +168,7 @@ def _rest_metric(run: Run) -> dict:
     with Progress(disable=model.comm.rank != 0, transient=True) as bar:
         task = bar.add_task("rest metric", total=1.0)
         try:
-            res = ramp_rest_metric(model, disclinations, d["ramp_steps"], d["branch"], d["seed_amplitude"],
-                                   petsc_options=run.petsc_options, progress=progress, rtol=solver["rtol"],
-                                   atol=solver["atol"], max_it=solver["max_iterations"])
+            res = ramp_scene_metric(model, run.scene, progress, run.petsc_options)
         except SolverError as err:
             raise SolverFailure(str(err), failure_report("rest_metric", err, parameter=err.load)) from err
     energy = model.energies()
@@ -169,7 +177,7 @@ def _rest_metric(run: Run) -> dict:
     defects = run.results["defects"]
     defects["ramp"] = {"steps": res.steps, "cutbacks": res.cutbacks, "newton_iterations": res.newton_iterations,
                        "energy": energy}
-    defects["branch"] = _branch(model, disclinations, d["branch"])
+    defects["branch"] = _branch(model, disclinations, scene["defects"]["branch"])
     if not scene.asks("equilibrium"):
         _check_branch(run.results, log)
     return defects
