@@ -98,15 +98,23 @@ FINGERPRINT_TOLERANCE = 0.10
 SYMMETRY_BREAKING_TOLERANCE = 0.10
 
 
+@pytest.fixture(scope="module")
+def icosahedron_run(tmp_path_factory):
+    """The small icosahedral demo run once as its notebook: (what it printed, its folder), for
+    the fingerprint test and as the serial run the two-rank test compares with."""
+    folder = tmp_path_factory.mktemp("icosahedron")
+    return _run_notebook(folder), folder
+
+
 @pytest.mark.parametrize("solid", sorted(PLATONIC_DEMOS))
-def test_platonic_demo_fingerprint(solid, tmp_path):
+def test_platonic_demo_fingerprint(solid, tmp_path, request):
     """The small defected shell ends in its solid: the sign and size of its lowest non-zero W_l
     are the ideal solid's (computed from geometry). W_l is a number only where Q_l exceeds ten
     times the undeformed mesh's own Q_l (spectroscopy's noise floor), so the shell is faceted.
     The icosahedral demo runs as its notebook (jupytext's conversion, code cells in order), whose
     steps also print the rest metric's deficits (π/3 each) and the energies at p = 0."""
     if solid == "icosahedron":
-        out = _run_notebook(tmp_path)
+        out, tmp_path = request.getfixturevalue("icosahedron_run")
         deficits = [float(s) for s in re.search(r"angle deficits / \(π/3\): (.*)", out).group(1).split()]
         assert len(deficits) == 12 and max(abs(s - 1) for s in deficits) < 0.02
         us, ub = (float(v) for v in re.search(r"stretching U_s = (\S+), bending U_b = (\S+)", out).groups())
@@ -134,15 +142,14 @@ def test_platonic_demo_fingerprint(solid, tmp_path):
 
 
 @pytest.mark.mpi
-def test_icosahedron_demo_on_two_ranks_matches_serial(tmp_path, monkeypatch):
+def test_icosahedron_demo_on_two_ranks_matches_serial(tmp_path, monkeypatch, icosahedron_run):
     """The small icosahedral loop on 2 ranks: the same points (p/p_c, V/V0, energy to the
     solvers' 1e-9 relative tolerance, the same negative counts), the same fingerprint and the
-    same Landau numbers as serially. (The renders are serial only.)"""
+    same Landau numbers as serially (the notebook's run, the same cells as the script). (The
+    renders are serial only.)"""
     from conftest import mpirun
 
-    serial, ranks = tmp_path / "serial", tmp_path / "ranks"
-    serial.mkdir()
-    _run_demo("icosahedron.py", serial)
+    serial, ranks = icosahedron_run[1], tmp_path / "ranks"
     monkeypatch.setenv("FEM_SHELLS_DEMO_SMALL", "1")
     monkeypatch.setenv("FEM_SHELLS_DEMO_OUT", str(ranks))
     proc = mpirun([ROOT / "demos" / "icosahedron.py"])
