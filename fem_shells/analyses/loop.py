@@ -125,9 +125,7 @@ class Loop:
 
     def restore(self, index: int) -> None:
         """Put the model in the state of point ``index`` (pressure included)."""
-        self.model.state.x.array[:] = self.states[index]
-        self.model.state.x.scatter_forward()
-        self.model.pressure.value = self.points[index]["pressure"]
+        self.model.restore((self.states[index], self.points[index]["pressure"]))
 
 
 class _Spectra:
