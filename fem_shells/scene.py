@@ -318,7 +318,7 @@ class Scene:
             if imp["kind"] in ("dimple", "random") and imp["mesh_size"]:
                 across = self._dimple_angle(imp) * R / imp["mesh_size"]
                 if across < MIN_DIMPLE_ELEMENTS:
-                    out.append(f"imperfection.{i}.mesh_size = {imp['mesh_size']:.4g}: {across:.2g} elements across "
+                    out.append(f"imperfection.{i}.mesh_size = {imp['mesh_size']:.4g}: {across:.3g} elements across "
                                f"the dimple's half-width β0R = {self._dimple_angle(imp) * R:.4g} (fewer than "
                                f"{MIN_DIMPLE_ELEMENTS}); use mesh_size <= "
                                f"{self._dimple_angle(imp) * R / MIN_DIMPLE_ELEMENTS:.3g} or 0")
