@@ -131,9 +131,12 @@ def probe_landscape(model, section: dict, out, petsc_options=None, log=None, pro
         solve_equilibrium(model, pressure=p0, steps=section["load_steps"], petsc_options=petsc_options)
     problem = ProbeProblem(model, section["direction"])
     fs = probe_scale(par)
+    # a corrector not converged in 2·target + 2 iterations is outside Newton's quadratic basin:
+    # cutting the step then is cheaper than iterating on to 20 (near F = 0 it halves the cost)
     cont = ArcLengthContinuation(problem, pressure_scale=fs, ds=section["ds"], ds_min=1e-6 * section["ds"],
                                  ds_max=section["ds_max"], target_iterations=section["target_iterations"],
-                                 control="volume", petsc_options=petsc_options, prefix="fem_shells_probe_")
+                                 control="volume", petsc_options=petsc_options, prefix="fem_shells_probe_",
+                                 max_it=2 * section["target_iterations"] + 2)
     d0, pi0 = problem.volume(), problem.potential()      # d and ΔE are measured from the unprobed state
     rows, out = [], Path(out)
 
@@ -148,14 +151,17 @@ def probe_landscape(model, section: dict, out, petsc_options=None, log=None, pro
             progress(row)
         return row
 
-    stop = "max_steps"
+    stop, maximum = "max_steps", None
     try:
         first = cont.start(+1.0, by="pressure")
         stiffness = -first.dp_ds / (first.dv_ds * problem.reference_volume)   # dF/dd of the first tangent
         record(first)
         while cont.step_index < section["max_steps"]:
+            before = cont.last
             pt = cont.step()
             row = record(pt)
+            if maximum is None and before.dp_ds > 0 >= pt.dp_ds:
+                maximum = _maximum(cont, d0)
             if row["force"] <= 0.0 and max(r["force"] for r in rows) > 0.0:
                 stop = "force_zero"
                 break
@@ -168,7 +174,8 @@ def probe_landscape(model, section: dict, out, petsc_options=None, log=None, pro
                           last_good=rows[-1] if rows else None) from None
     result = {"pressure": p0, "pressure_ratio": section["pressure_ratio"], "probe_point": problem.point.tolist(),
               "force_scale": fs, "stiffness": stiffness, "stop": stop, "points": rows}
-    result.update(_maximum(rows))
+    result.update(maximum or {"force_max": max(r["force"] for r in rows),
+                              "displacement_at_max": max(rows, key=lambda r: r["force"])["displacement"]})
     if stop == "displacement_fold":
         last = rows[-2]
         result["displacement_fold"] = {"displacement": last["displacement"], "force": last["force"],
@@ -187,18 +194,14 @@ def probe_landscape(model, section: dict, out, petsc_options=None, log=None, pro
     return result
 
 
-def _maximum(rows) -> dict:
-    """F_max and its d from the parabola through the largest F and its two neighbours (in the
-    point index: the arclength steps are smooth there)."""
-    i = int(np.argmax([r["force"] for r in rows]))
-    if 0 < i < len(rows) - 1:
-        d = np.array([rows[j]["displacement"] for j in (i - 1, i, i + 1)])
-        f = np.array([rows[j]["force"] for j in (i - 1, i, i + 1)])
-        a, b, c = np.polyfit(d, f, 2)
-        if a < 0:
-            dm = -b / (2 * a)
-            return {"force_max": float(c - b * b / (4 * a)), "displacement_at_max": float(dm)}
-    return {"force_max": rows[i]["force"], "displacement_at_max": rows[i]["displacement"]}
+def _maximum(cont, d0) -> dict:
+    """F_max and its d: the zero of dF/ds between the last two points (F rose, then fell),
+    located by the continuation's fold location on F (Illinois; F is quadratic in the arc
+    there, so F_max is exact to the square of the bracket)."""
+    pt, state, tangent, _ = cont.locate("fold", tol=1e-6, of="pressure")
+    state.destroy()
+    tangent.destroy()
+    return {"force_max": pt.pressure, "displacement_at_max": d0 - pt.volume}
 
 
 def _mountain_pass(model, problem, rows, d0, pi0, petsc_options) -> dict:

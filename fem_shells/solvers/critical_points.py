@@ -37,21 +37,24 @@ class CriticalPoints:
         pt = self._point(its)
         return self.fold_indicator(pt), pt
 
-    def locate(self, kind: str, tol=1e-7, max_evaluations=60):
+    def locate(self, kind: str, tol=1e-7, max_evaluations=60, of=None):
         """Locate the critical point between the previous and the last point.
 
         kind "fold": the zero of the fold indicator (dp/ds, or dV/ds under volume
-        control) by the Illinois (regula falsi) method; "bifurcation": the change of the
+        control; ``of`` = "pressure" or "volume" names the other: the maximum of p along a
+        volume-controlled path is the zero of dp/ds) by the Illinois (regula falsi) method;
+        "bifurcation": the change of the
         negative count by bisection (:meth:`_locate_bifurcation`).  ``tol``:
         bracket width in arc length.  Returns (PathPoint at the critical point, its state
         copy, tangent copy, t_p); the continuation is left at the last point as before.
         ``extra``: "bracket" (its final width) and "evaluations" (points corrected)."""
         if kind == "bifurcation":
             return self._locate_bifurcation(tol, max_evaluations)
+        indicator = {None: self.fold_indicator, "pressure": lambda pt: pt.dp_ds, "volume": lambda pt: pt.dv_ds}[of]
         snap = self._snapshot()
         last = self.last
         a, b = 0.0, last.ds
-        ga, gb = self.fold_indicator(self._prev["point"]), self.fold_indicator(last)
+        ga, gb = indicator(self._prev["point"]), indicator(last)
         best = (b, last)
         current = None
         side = 0
@@ -68,7 +71,7 @@ class CriticalPoints:
             if pt is None:
                 break
             best = (m, pt)
-            gm = self.fold_indicator(pt)
+            gm = indicator(pt)
             if abs(gm) <= 1e-12:
                 break
             if (gm > 0) == (ga > 0):
