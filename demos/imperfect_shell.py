@@ -7,7 +7,8 @@
 # knockdown factor κ_d = p_max/p_c beside the independent axisymmetric reference of the same
 # energy (`physics.axisymmetric.imperfect_knockdown`, no FEM code).
 #
-#     .venv/bin/python demos/imperfect_shell.py        (FEM_SHELLS_DEMO_SMALL=1: one depth, a coarse mesh)
+#     .venv/bin/python demos/imperfect_shell.py
+#         (FEM_SHELLS_DEMO_SMALL=1: γ = 10², a coarse mesh, δ/h = 0 and 0.05)
 #
 # ## 1. The scene
 #
@@ -28,34 +29,47 @@ except NameError:           # a notebook (no __file__), which Jupyter runs in it
 sys.path.insert(0, str(ROOT))
 
 from fem_shells.physics.axisymmetric import imperfect_knockdown  # noqa: E402
+from fem_shells.physics.theory import uniform_bifurcation_levels  # noqa: E402
 from fem_shells.run import run_scene  # noqa: E402
 from fem_shells.scene import load_scene  # noqa: E402
 
 SMALL = os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
 OUT = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "imperfect_shell"))
 SCENE = ROOT / "scenes" / "dimpled_knockdown.toml"
-AMPLITUDES = [1.0] if SMALL else [0.1, 0.2, 0.5, 1.0, 2.0]
+AMPLITUDES = [0.0, 0.05] if SMALL else [0.0, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0]
+GAMMA = 100 if SMALL else 1000
 WIDTH = 1.5
-MESH = 0.4 if SMALL else 0.2
-ZONE = 4 if SMALL else 6          # elements across the dimple's half-width β0
+MESH = 0.6 if SMALL else 0.2
+ZONE = 3 if SMALL else 6          # elements across the dimple's half-width β0
 
 # %% [markdown]
 # ## 2. The knockdown, FEM and reference
 #
 # Each depth is one run of the scene with `--set` overrides; the reference traces the same
-# shell's axisymmetric path and locates its fold to round-off.
+# shell's axisymmetric path and locates its fold to round-off. At δ = 0 the reference is the
+# perfect sphere's exact first bifurcation p* (`theory.uniform_bifurcation_levels`), the limit
+# of every dimple's fold as δ → 0 (Koiter). The FEM's δ = 0 keeps the dimple's refined zone:
+# a mesh graded about one axis is itself a small imperfection, and its fold lies a little
+# below p* (docs/imperfections.md, "The near-perfect limit").
 
 # %%
 rows = []
 for amplitude in AMPLITUDES:
-    beta0 = WIDTH * 1e3 ** -0.25          # λ = γ^(1/4) β0, γ = 10³
-    scene = load_scene(SCENE, [f"imperfection.0.amplitude={amplitude}", f"imperfection.0.width={WIDTH}",
-                               f"mesh.size={MESH}", f"imperfection.0.mesh_size={beta0 / ZONE}"])
+    beta0 = WIDTH * GAMMA ** -0.25          # λ = γ^(1/4) β0
+    scene = load_scene(SCENE, [f"shell.fvk={GAMMA}", f"imperfection.0.amplitude={amplitude}",
+                               f"imperfection.0.width={WIDTH}", f"mesh.size={MESH}",
+                               f"imperfection.0.mesh_size={beta0 / ZONE}"])
     fem = run_scene(scene, OUT / f"amplitude_{amplitude:g}")["knockdown"]
-    ref = imperfect_knockdown(scene.parameters().gamma, amplitude, width=WIDTH)
-    rows.append((amplitude, fem["ratio"], fem["type"], ref["p"]))
+    if amplitude > 0:
+        ref = imperfect_knockdown(GAMMA, amplitude, width=WIDTH)
+        ref_kind, ref_p = ref["kind"], ref["p"]
+    else:
+        par = scene.parameters()
+        (p_star, l_star, _), = uniform_bifurcation_levels(par.young, par.poisson, par.bending, par.radius)
+        ref_kind, ref_p = f"bifurcation (l = {l_star})", p_star / par.critical_pressure
+    rows.append((amplitude, fem["ratio"], fem["type"], ref_p))
     print(f"delta/h = {amplitude:g}: FEM {fem['type']} at {fem['ratio']:.5f} p_c, "
-          f"reference {ref['kind']} at {ref['p']:.5f} p_c ({fem['ratio'] / ref['p'] - 1:+.2e})")
+          f"reference {ref_kind} at {ref_p:.5f} p_c ({fem['ratio'] / ref_p - 1:+.2e})")
 
 # %% [markdown]
 # ## 3. The curve
@@ -74,7 +88,7 @@ ax.plot([r[0] for r in rows], [r[3] for r in rows], "k-", label="axisymmetric re
 ax.plot([r[0] for r in rows], [r[1] for r in rows], "o", label="FEM")
 ax.set_xlabel("dimple depth δ/h")
 ax.set_ylabel("knockdown p_max/p_c")
-ax.set_title(f"λ = {WIDTH:g}, γ = 10³")
+ax.set_title(f"λ = {WIDTH:g}, γ = {GAMMA:g}")
 ax.legend()
 fig.tight_layout()
 OUT.mkdir(parents=True, exist_ok=True)

@@ -8,12 +8,15 @@
 # unbuckled and the buckled shell, with one negative direction. The work ΔE = ∫F dd to get
 # there is the energy barrier; both vanish as the pressure reaches the knockdown.
 #
-#     .venv/bin/python demos/stability_landscape.py    (FEM_SHELLS_DEMO_SMALL=1: one pressure, coarser)
+#     .venv/bin/python demos/stability_landscape.py
+#         (FEM_SHELLS_DEMO_SMALL=1: γ = 10², a coarse mesh, the two pressures nearest the knockdown)
 #
 # ## 1. The scene
 #
 # `scenes/probe_landscape.toml`: γ = 10³, a dimple δ/h = 0.2, λ = 1.5 at the south pole,
 # probed at its centre (`[analysis.probe]`, displacement control, docs/imperfections.md).
+# The dented shell's knockdown p_k, where the landscape must vanish, comes from the
+# axisymmetric reference of the same energy (`physics.axisymmetric.imperfect_knockdown`).
 
 # %%
 import os
@@ -26,14 +29,23 @@ except NameError:           # a notebook (no __file__), which Jupyter runs in it
     ROOT = Path.cwd().resolve().parent
 sys.path.insert(0, str(ROOT))
 
+from fem_shells.physics.axisymmetric import imperfect_knockdown  # noqa: E402
 from fem_shells.run import run_scene  # noqa: E402
 from fem_shells.scene import load_scene  # noqa: E402
 
 SMALL = os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
 OUT = Path(os.environ.get("FEM_SHELLS_DEMO_OUT", ROOT / "results" / "demos" / "stability_landscape"))
-RATIOS = [0.55] if SMALL else [0.3, 0.4, 0.5, 0.55]
-# small: four elements across β0, the probe node's elements ℓ/8 (ℓ = γ^(-1/4) R)
-COARSE = ["mesh.size=0.4", "imperfection.0.mesh_size=0.066", "analysis.probe.mesh_size=0.022"] if SMALL else []
+SCENE = ROOT / "scenes" / "probe_landscape.toml"
+# small: γ = 10² (ℓ = γ^(-1/4) R = 0.32, β0 = 0.47), mesh 0.6, three elements across β0, the
+# probe node's elements ℓ/5: 11 478 dofs
+COARSE = ["shell.fvk=100", "mesh.size=0.6", "imperfection.0.mesh_size=0.16",
+          "analysis.probe.mesh_size=0.06"] if SMALL else []
+scene = load_scene(SCENE, COARSE)
+dimple = scene["imperfection"][0]
+KNOCKDOWN = imperfect_knockdown(scene.parameters().gamma, dimple["amplitude"], width=dimple["width"])["p"]
+NEAR = [round(KNOCKDOWN * (1 - eps), 5) for eps in (0.05, 0.02)]   # 5 % and 2 % below p_k
+RATIOS = NEAR if SMALL else [0.3, 0.4, 0.5, *NEAR]
+print(f"knockdown of the dented shell (axisymmetric reference): p_k = {KNOCKDOWN:.5f} p_c")
 
 # %% [markdown]
 # ## 2. F(d) at each pressure
@@ -43,7 +55,7 @@ COARSE = ["mesh.size=0.4", "imperfection.0.mesh_size=0.066", "analysis.probe.mes
 # %%
 landscapes = []
 for ratio in RATIOS:
-    scene = load_scene(ROOT / "scenes" / "probe_landscape.toml", [f"analysis.probe.pressure_ratio={ratio}", *COARSE])
+    scene = load_scene(SCENE, [f"analysis.probe.pressure_ratio={ratio}", *COARSE])
     probe = run_scene(scene, OUT / f"p_{ratio:g}")["probe"]
     landscapes.append((ratio, probe))
     line = f"p0 = {ratio:g} p_c: F_max = {probe['force_max']:.5g} at d = {probe['displacement_at_max']:.4g}"
@@ -55,7 +67,33 @@ for ratio in RATIOS:
     print(line)
 
 # %% [markdown]
-# ## 3. The landscape
+# ## 3. Near the knockdown: the fold's normal form
+#
+# Just below the fold p_k the energy along the critical mode's amplitude a is a cubic,
+# Π(a) = α(p_k − p)a − βa³/3 (the other directions are stiff): the stable state and the
+# mountain pass are a = ∓a0, a0 = √(α(p_k − p)/β), and the force that holds a is
+# F = Π′(a) up to the constant factor c = da/dd of the probe, largest at a = 0. So
+#
+# * F_max = cα(p_k − p) vanishes linearly, d* = 2a0/c as (p_k − p)^(1/2),
+# * ΔE = Π(a0) − Π(−a0) = (4/3)α(p_k − p)a0 as (p_k − p)^(3/2), and
+# * ΔE/(F_max d*) = 2/3, a number without parameters.
+#
+# The two pressures nearest p_k test all three: F_max and ΔE^(2/3), extrapolated linearly
+# to zero, must vanish at p_k, and the ratio must be 2/3 (corrections O(p_k − p)).
+
+# %%
+(p1, a), (p2, b) = [(r, landscapes[RATIOS.index(r)][1]) for r in NEAR]
+zero_f = p2 + b["force_max"] * (p2 - p1) / (a["force_max"] - b["force_max"])
+e1, e2 = a["barrier"] ** (2 / 3), b["barrier"] ** (2 / 3)
+zero_e = p2 + e2 * (p2 - p1) / (e1 - e2)
+print(f"normal form: F_max vanishes at {zero_f:.5f} p_c and barrier^(2/3) at {zero_e:.5f} p_c; "
+      f"the knockdown is {KNOCKDOWN:.5f} p_c")
+for ratio, probe in ((p1, a), (p2, b)):
+    invariant = probe["barrier"] / (probe["force_max"] * probe["displacement_at_zero"])
+    print(f"normal form at {ratio:g} p_c: barrier/(F_max d*) = {invariant:.5f} (2/3 at the fold)")
+
+# %% [markdown]
+# ## 4. The landscape
 #
 # Left: the force against the probe's displacement; right: F_max and the barrier against the
 # pressure.

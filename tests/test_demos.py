@@ -167,26 +167,40 @@ def test_icosahedron_demo_on_two_ranks_matches_serial(tmp_path, monkeypatch, ico
     assert b["landau"]["branch_maximum"]["amplitude"] == pytest.approx(a["landau"]["branch_maximum"]["amplitude"], rel=1e-6)
 
 
-def test_imperfect_shell_demo_matches_its_reference(tmp_path):
-    """demos/imperfect_shell.py, small (one depth, mesh 0.4, the dimple's zone at β0/4): the FEM's
-    knockdown of the dimpled sphere is a fold within 1 % of the axisymmetric reference (measured
-    7.8e-5; tests/test_knockdown.py asserts 5e-4)."""
+def test_imperfect_shell_demo_matches_its_reference_and_tends_to_the_bifurcation(tmp_path):
+    """demos/imperfect_shell.py, small (γ = 10², mesh 0.6, three elements across β0, 10 278
+    dofs): the FEM's knockdown at δ/h = 0.05 is a fold at the axisymmetric reference's (measured
+    −1e-4; 1e-3 asserted), and at δ = 0 the fold lies between it and the perfect sphere's exact
+    bifurcation p*, within 2 % of p* (measured −1.0 %: the refined zone, graded about one axis,
+    is the mesh's own imperfection, and l = 2 is an asymmetric bifurcation whose knockdown grows
+    as the imperfection's square root)."""
     out = _run_demo("imperfect_shell.py", tmp_path)
-    fem, kind, ref = re.search(r"FEM (\w+) at ([0-9.]+) p_c, reference \w+ at ([0-9.]+) p_c", out).group(2, 1, 3)
-    assert kind == "fold" and float(fem) == pytest.approx(float(ref), rel=1e-2)
+    found = re.findall(r"delta/h = ([0-9.]+): FEM (\w+) at ([0-9.]+) p_c, reference (\w+)[^\n]* at ([0-9.]+) p_c", out)
+    rows = {float(a): (kind, float(fem), ref_kind, float(ref)) for a, kind, fem, ref_kind, ref in found}
+    assert sorted(rows) == [0.0, 0.05], out
+    kind, fem, ref_kind, ref = rows[0.05]
+    assert kind == ref_kind == "fold" and fem == pytest.approx(ref, rel=1e-3)
+    kind, fem0, ref_kind, p_star = rows[0.0]
+    assert ref_kind == "bifurcation" and fem < fem0 < p_star and fem0 == pytest.approx(p_star, rel=0.02)
     assert (tmp_path / "knockdown.png").exists()
 
 
-def test_stability_landscape_demo_finds_the_mountain_pass(tmp_path):
-    """demos/stability_landscape.py, small (0.55 p_c, just below the dented shell's knockdown
-    0.586): F(d) comes back to 0 at an equilibrium with exactly one negative direction (the
-    mountain pass), and the barrier Π(d*) − Π(0) is the work ∫F dd of the traced points (their
-    trapezoid, to the rule's error)."""
+def test_stability_landscape_demo_vanishes_at_the_knockdown_as_a_fold(tmp_path):
+    """demos/stability_landscape.py, small (γ = 10², 11 478 dofs, 5 % and 2 % below the dented
+    shell's knockdown p_k from the axisymmetric reference): at both pressures F(d) comes back to
+    0 at an equilibrium with exactly one negative direction (the mountain pass), and the
+    landscape is the fold's normal form Π(a) = α(p_k − p)a − βa³/3 (the demo derives it):
+    F_max and ΔE^(2/3), extrapolated linearly, vanish at p_k (measured 1.0e-3 and 1.4e-3 below
+    it: the extrapolation's O(p_k − p) curvature and the mesh; 3e-3 asserted), and
+    ΔE/(F_max d*) = 2/3 (measured 2e-4 and 7e-4 off, corrections O(p_k − p) = 2–5 %: 2e-3
+    asserted)."""
     out = _run_demo("stability_landscape.py", tmp_path)
-    m = re.search(r"F_max = ([0-9.e+-]+) .*mountain pass at d\* = [0-9.e+-]+ with (\d+) negative direction\(s\), "
-                  r"barrier ([0-9.e+-]+) \(trapezoid ([0-9.e+-]+)\)", out)
-    assert m, out
-    f_max, negative, barrier, trapezoid = float(m.group(1)), int(m.group(2)), float(m.group(3)), float(m.group(4))
-    assert f_max > 0 and negative == 1
-    assert barrier == pytest.approx(trapezoid, rel=0.05)
+    knockdown = float(re.search(r"p_k = ([0-9.]+) p_c", out).group(1))
+    passes = re.findall(r"mountain pass at d\* = [0-9.e+-]+ with (\d+) negative direction", out)
+    assert passes == ["1", "1"], out
+    zero_f, zero_e = (float(v) for v in re.search(
+        r"F_max vanishes at ([0-9.]+) p_c and barrier\^\(2/3\) at ([0-9.]+) p_c", out).groups())
+    assert zero_f == pytest.approx(knockdown, rel=3e-3) and zero_e == pytest.approx(knockdown, rel=3e-3)
+    invariants = [float(v) for v in re.findall(r"barrier/\(F_max d\*\) = ([0-9.]+)", out)]
+    assert len(invariants) == 2 and invariants == pytest.approx([2 / 3, 2 / 3], rel=2e-3)
     assert (tmp_path / "landscape.png").exists()
