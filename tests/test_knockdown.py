@@ -21,10 +21,10 @@ from fem_shells.physics.shallow_dimple import knockdown as shallow_knockdown
 
 DIMPLED = """
 [shell]
-fvk = 1000
+fvk = {gamma}
 young = 1e4
 [mesh]
-size = 0.4
+size = {size}
 [[imperfection]]
 kind = "dimple"
 amplitude = {amplitude}
@@ -36,9 +36,11 @@ xdmf = false
 """
 
 
-def _dimpled(amplitude, width):
-    """The dimpled scene with the dimple's zone at β0/4 (β0 = λ γ^(-1/4)): 21k dofs, 31 s alone."""
-    return DIMPLED.format(amplitude=amplitude, width=width, zone=width * 1e3 ** -0.25 / 4)
+def _dimpled(amplitude, width, gamma=1e3, size=0.4, across=4):
+    """The dimpled scene with ``across`` elements across β0 = λ γ^(-1/4) in the dimple's zone
+    (γ = 10³, mesh 0.4, β0/4: 21k dofs, 31 s alone; γ = 10², mesh 0.6, β0/3: 10k dofs, 17 s)."""
+    return DIMPLED.format(gamma=gamma, size=size, amplitude=amplitude, width=width,
+                          zone=width * gamma ** -0.25 / across)
 
 
 def _run(tmp_path, text, name="out"):
@@ -118,17 +120,19 @@ def test_probe_initial_stiffness_is_the_prestressed_spheres(tmp_path, ratio):
 
 @pytest.mark.mpi
 def test_knockdown_and_probe_on_two_ranks(tmp_path):
-    """The same knockdown run and the probe's first tangent under mpirun -n 2: the fold at the
-    reference's p_max to 2e-3, the stiffness at the exact compliance's to 2e-3."""
+    """A knockdown run (γ = 10², δ/h = 1, λ = 1.5 on mesh 0.6: serially −5e-5 from the reference)
+    and the probe's first tangent under mpirun -n 2: the fold at the reference's p_max to 1e-3,
+    the stiffness at the exact compliance's to 2e-3."""
     from conftest import mpirun
     from fem_shells.physics import theory
-    for name, text in (("knockdown", _dimpled(1.0, 1.5)), ("probe", PROBE.format(ratio=0.5))):
+    for name, text in (("knockdown", _dimpled(1.0, 1.5, gamma=1e2, size=0.6, across=3)),
+                       ("probe", PROBE.format(ratio=0.5))):
         scene = tmp_path / f"{name}.toml"
         scene.write_text(text)
         proc = mpirun(["-m", "fem_shells.cli", "run", str(scene), "-o", str(tmp_path / name)])
         assert proc.returncode == 0, proc.stderr[-3000:]
     results = {n: json.loads((tmp_path / n / "results.json").read_text()) for n in ("knockdown", "probe")}
     assert results["knockdown"]["knockdown"]["ratio"] == pytest.approx(
-        imperfect_knockdown(1e3, 1.0, width=1.5)["p"], rel=2e-3)
+        imperfect_knockdown(1e2, 1.0, width=1.5)["p"], rel=1e-3)
     exact = 1 / theory.point_probe_compliance(1e4, 1 / 3, 10.0, 1.0, 0.5 * 4 * math.sqrt(1e5))
     assert results["probe"]["probe"]["stiffness"] == pytest.approx(exact, rel=2e-3)
