@@ -28,9 +28,10 @@ except NameError:           # a notebook (no __file__), which Jupyter runs in it
     ROOT = Path.cwd().resolve().parent
 sys.path.insert(0, str(ROOT))
 
+from fem_shells.analyses.knockdown import knockdown  # noqa: E402
 from fem_shells.physics.axisymmetric import imperfect_knockdown  # noqa: E402
 from fem_shells.physics.theory import uniform_bifurcation_levels  # noqa: E402
-from fem_shells.run import run_scene  # noqa: E402
+from fem_shells.run import build_model  # noqa: E402
 from fem_shells.scene import load_scene  # noqa: E402
 
 SMALL = os.environ.get("FEM_SHELLS_DEMO_SMALL") == "1"
@@ -45,8 +46,12 @@ ZONE = 3 if SMALL else 6          # elements across the dimple's half-width β0
 # %% [markdown]
 # ## 2. The knockdown, FEM and reference
 #
-# Each depth is one run of the scene with `--set` overrides; the reference traces the same
-# shell's axisymmetric path and locates its fold to round-off. At δ = 0 the reference is the
+# Each depth is the scene with `--set` overrides. `build_model` meshes the sphere (refined in
+# the dimple's zone), moves the nodes onto the dented surface and builds the shell on it, at
+# rest and stress-free; `knockdown` (what `fem-shells run` calls for `[analysis.knockdown]`)
+# traces its pressure-controlled path to the first critical point and leaves the shell at the
+# last point, one step past it. The reference traces the same shell's axisymmetric path and
+# locates its fold to round-off. At δ = 0 the reference is the
 # perfect sphere's exact first bifurcation p* (`theory.uniform_bifurcation_levels`), the limit
 # of every dimple's fold as δ → 0 (Koiter). The FEM's δ = 0 keeps the dimple's refined zone:
 # a mesh graded about one axis is itself a small imperfection, and its fold lies a little
@@ -59,7 +64,10 @@ for amplitude in AMPLITUDES:
     scene = load_scene(SCENE, [f"shell.fvk={GAMMA}", f"imperfection.0.amplitude={amplitude}",
                                f"imperfection.0.width={WIDTH}", f"mesh.size={MESH}",
                                f"imperfection.0.mesh_size={beta0 / ZONE}"])
-    fem = run_scene(scene, OUT / f"amplitude_{amplitude:g}")["knockdown"]
+    model = build_model(scene)
+    (OUT / f"amplitude_{amplitude:g}").mkdir(parents=True, exist_ok=True)
+    fem = knockdown(model, scene["analysis.knockdown"], OUT / f"amplitude_{amplitude:g}",
+                    scene.parameters().critical_pressure, xdmf=False)
     if amplitude > 0:
         ref = imperfect_knockdown(GAMMA, amplitude, width=WIDTH)
         ref_kind, ref_p = ref["kind"], ref["p"]
@@ -94,3 +102,30 @@ fig.tight_layout()
 OUT.mkdir(parents=True, exist_ok=True)
 fig.savefig(OUT / "knockdown.png", dpi=120)
 print(f"knockdown curve: {OUT / 'knockdown.png'}")
+
+# %% [markdown]
+# ## 4. The dimple as it buckles
+#
+# The deepest dimple's shell just past its fold: its displacement from the dented rest shape
+# less its mean (a translation, which the pins decide) and less the mean of its normal part
+# (the uniform shrinking under the pressure): what is left is the dimple's own deflection,
+# scaled to 0.15 R at its largest and coloured by its normal component.
+
+# %%
+import numpy as np  # noqa: E402
+from mpi4py import MPI  # noqa: E402
+
+from fem_shells.io.plots import render_modes  # noqa: E402
+
+if MPI.COMM_WORLD.size == 1:
+    amplitude, ratio, kind, _ = rows[-1]
+    u = model.displacement()
+    x = u.function_space.tabulate_dof_coordinates()
+    values = u.x.array.reshape(-1, 3)
+    values -= values.mean(axis=0)
+    normal = x / np.linalg.norm(x, axis=1)[:, None]
+    values -= np.mean(np.einsum("ij,ij->i", values, normal)) * normal
+    render_modes([(f"past the {kind} at {ratio:.4f} p_c", u)], OUT / "buckled_dimple.png",
+                 title=f"delta/h = {amplitude:g}, lambda = {WIDTH:g}, gamma = {GAMMA:g}")
+    print(f"the buckled dimple: {OUT / 'buckled_dimple.png'}")
+

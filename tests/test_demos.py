@@ -171,7 +171,7 @@ def test_imperfect_shell_demo_matches_its_reference_and_tends_to_the_bifurcation
     """demos/imperfect_shell.py, small (γ = 10², mesh 0.6, three elements across β0, 10 278
     dofs): the FEM's knockdown at δ/h = 0.05 is a fold at the axisymmetric reference's (measured
     −1e-4; 1e-3 asserted), and at δ = 0 the fold lies between it and the perfect sphere's exact
-    bifurcation p*, within 2 % of p* (measured −1.0 %: the refined zone, graded about one axis,
+    bifurcation p*, within 2 % of p* (measured −0.84 %: the refined zone, graded about one axis,
     is the mesh's own imperfection, and l = 2 is an asymmetric bifurcation whose knockdown grows
     as the imperfection's square root)."""
     out = _run_demo("imperfect_shell.py", tmp_path)
@@ -182,7 +182,7 @@ def test_imperfect_shell_demo_matches_its_reference_and_tends_to_the_bifurcation
     assert kind == ref_kind == "fold" and fem == pytest.approx(ref, rel=1e-3)
     kind, fem0, ref_kind, p_star = rows[0.0]
     assert ref_kind == "bifurcation" and fem < fem0 < p_star and fem0 == pytest.approx(p_star, rel=0.02)
-    assert (tmp_path / "knockdown.png").exists()
+    assert (tmp_path / "knockdown.png").exists() and (tmp_path / "buckled_dimple.png").stat().st_size > 10_000
 
 
 def test_stability_landscape_demo_vanishes_at_the_knockdown_as_a_fold(tmp_path):
