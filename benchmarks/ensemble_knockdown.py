@@ -65,9 +65,15 @@ def main():
     for f in fits:
         params = ", ".join(f"{k} = {v:.4g}" for k, v in f["params"].items())
         lines.append(f"| {f['family']} | {params} | {f['ks']:.4f} | {f['p_value']:.3f} | {f['aic']:.2f} |")
+    best, second = sorted(fits, key=lambda f: f["aic"])[:2]
+    rejected = [f["family"] for f in fits if f["p_value"] < 0.05]
     times = [float(r["elapsed_s"]) for r in ok]
-    lines += ["", f"Per shell: {np.mean(times):.0f} s mean, {max(times):.0f} s max (two workers sharing 2 cores).",
-              "", "![knockdown histogram and fits](ensemble_knockdown.png)", ""]
+    lines += ["", f"The lowest AIC is the {best['family']} law's, {second['aic'] - best['aic']:.1f} below the "
+              f"{second['family']}'s; the KS test at 5 % rejects "
+              + (", ".join(rejected) if rejected else "none of the three") + f" on {len(kd)} shells "
+              "(its p-values are biased high: the parameters are fitted to the same sample).",
+              "", f"Per shell: {np.mean(times):.0f} s mean, {max(times):.0f} s max ({args.j} worker(s) on the "
+              "2-core machine).", "", "![knockdown histogram and fits](ensemble_knockdown.png)", ""]
     write_section(Path(args.md), lines)
     _plot(kd, fits, p_star / par.critical_pressure, Path(args.png))
     print("\n".join(lines))
