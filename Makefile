@@ -18,6 +18,11 @@ STAMP    := $(VENV)/.installed
 STACK    ?= debian
 # every suite run lists its 25 slowest tests, so that a new slow one is seen the day it arrives
 PYTEST_REPORT := --durations=25
+# one BLAS/OpenMP thread per process: the suite's factorisations are small (≤ 60k dofs) and CI
+# runs two suites and 2-rank MPI tests on 2 cores, where more threads only contend (measured:
+# a knockdown run's 89 LDLᵀ factorisations took 25.5 s with OpenBLAS's default threads, 18.6 s
+# with one, beside another job)
+TEST_ENV := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
 
 .PHONY: setup demo test test-fast test-all benchmarks clean setup-current test-current test-fast-current test-all-current
 
@@ -27,7 +32,7 @@ test: test-current
 else
 setup: $(STAMP)
 test: setup
-	$(VPY) -m pytest -q $(PYTEST_REPORT)
+	$(TEST_ENV) $(VPY) -m pytest -q $(PYTEST_REPORT)
 endif
 
 .apt-done: Makefile
@@ -58,10 +63,10 @@ demo: setup
 FAST := -m "fast and not slow and not mpi"
 
 test-fast: setup
-	$(VPY) -m pytest -q $(FAST) $(PYTEST_REPORT)
+	$(TEST_ENV) $(VPY) -m pytest -q $(FAST) $(PYTEST_REPORT)
 
 test-all: setup
-	$(VPY) -m pytest -q -m "slow or not slow"
+	$(TEST_ENV) $(VPY) -m pytest -q -m "slow or not slow"
 
 benchmarks: setup
 	$(VPY) benchmarks/buckling_accuracy.py
@@ -116,13 +121,13 @@ $(STAMP_CUR): pyproject.toml constraints-current.txt requirements-current.txt
 	@touch $@
 
 test-current: setup-current
-	$(VPY_CUR) -m pytest -q $(PYTEST_REPORT)
+	$(TEST_ENV) $(VPY_CUR) -m pytest -q $(PYTEST_REPORT)
 
 test-fast-current: setup-current
-	$(VPY_CUR) -m pytest -q $(FAST) $(PYTEST_REPORT)
+	$(TEST_ENV) $(VPY_CUR) -m pytest -q $(FAST) $(PYTEST_REPORT)
 
 test-all-current: setup-current
-	$(VPY_CUR) -m pytest -q -m "slow or not slow"
+	$(TEST_ENV) $(VPY_CUR) -m pytest -q -m "slow or not slow"
 
 clean:
 	rm -rf $(VENV) $(VENV_CUR) .apt-done results meshes/*.npz
