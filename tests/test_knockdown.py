@@ -118,6 +118,33 @@ def test_probe_initial_stiffness_is_the_prestressed_spheres(tmp_path, ratio):
     assert res["stiffness"] == pytest.approx(exact, rel=2e-3) and res["stop"] == "max_steps"
 
 
+PERFECT_PROBE = """
+[shell]
+fvk = 100
+young = 1e4
+[mesh]
+size = 0.6
+[analysis.probe]
+pressure_ratio = 0.5
+direction = [0.0, 0.0, -1.0]
+mesh_size = 0.06
+[output]
+xdmf = false
+"""
+
+
+def test_probe_of_the_perfect_sphere_lets_go_as_its_dent_slides_off(tmp_path):
+    """On the perfect sphere (γ = 10², 0.5 p_c) the probed path turns back in d before F comes
+    back to 0: every rotation of the probed dent is an equilibrium of the unprobed sphere, so
+    as F falls the probe's hold on the dent's position goes and the mode that takes over moves
+    it sideways, azimuthal order m = 1 about the probe's axis (measured: 99 % of the normal
+    displacement's azimuthal power within 3ℓ; the dented shell, whose dent fixes its position,
+    reaches F = 0 instead: tests/test_demos.py)."""
+    res = _run(tmp_path, PERFECT_PROBE)["probe"]
+    assert res["stop"] == "displacement_fold" and res["displacement_fold"]["force"] > 0
+    assert res["displacement_fold"]["m"] == 1 and res["displacement_fold"]["m_fraction"] > 0.9
+
+
 @pytest.mark.mpi
 def test_knockdown_and_probe_on_two_ranks(tmp_path):
     """A knockdown run (γ = 10², δ/h = 1, λ = 1.5 on mesh 0.6: serially −5e-5 from the reference)

@@ -178,8 +178,10 @@ def probe_landscape(model, section: dict, out, petsc_options=None, log=None, pro
                               "displacement_at_max": max(rows, key=lambda r: r["force"])["displacement"]})
     if stop == "displacement_fold":
         last = rows[-2]
+        power = azimuthal_power(problem.displacement_of(cont.tw), problem.axis, 3 * par.gamma ** -0.25)
         result["displacement_fold"] = {"displacement": last["displacement"], "force": last["force"],
-                                       "barrier": last["barrier"]}
+                                       "barrier": last["barrier"], "m": int(np.argmax(power)),
+                                       "m_fraction": float(np.max(power))}
     if stop == "force_zero":
         result.update(_mountain_pass(model, problem, rows, d0, pi0, petsc_options))
     cont.destroy()
@@ -187,11 +189,41 @@ def probe_landscape(model, section: dict, out, petsc_options=None, log=None, pro
         ends = {"force_zero": lambda: f"F = 0 at d* = {result['displacement_at_zero']:.6g}, barrier "
                                       f"{result['barrier']:.6g}, {result['negative_at_zero']} negative direction(s)",
                 "displacement_fold": lambda: f"d turns back at {result['displacement_fold']['displacement']:.6g} "
-                                             f"with F = {result['displacement_fold']['force']:.4g} (the probe lets go)",
+                                             f"with F = {result['displacement_fold']['force']:.4g} (the probe lets go; "
+                                             f"the mode there: m = {result['displacement_fold']['m']} about the "
+                                             f"probe's axis, {result['displacement_fold']['m_fraction']:.0%})",
                 "max_steps": lambda: "stopped at max_steps"}
         log.info("probe at %.4f p_c: F_max = %.6g at d = %.6g; %s", section["pressure_ratio"],
                  result["force_max"], result["displacement_at_max"], ends[stop]())
     return result
+
+
+def azimuthal_power(u, axis, cap: float, mmax: int = 4) -> np.ndarray:
+    """Fractions |c_m|²/Σ|c_m|², m = 0 … ``mmax``, of the normal displacement u·N about ``axis``
+    over the cap of polar angle ``cap`` (rad) around it: c_m = ∫_cap u·N e^{−imφ} dA, φ the
+    azimuth about the axis.  m = 0: the probed region moves in place (a dent deepens); m = 1:
+    it moves sideways (a dent slides off the probe).  At a displacement fold the probe uses the
+    cap of 3ℓ, ℓ = γ^(−1/4) R the bending length (a point load's dent is a few ℓ wide)."""
+    mesh = u.function_space.mesh
+    x = ufl.SpatialCoordinate(mesh)
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    vec = [dolfinx.fem.Constant(mesh, np.asarray(v, dtype=PETSc.ScalarType)) for v in (axis, e1, e2)]
+    r = ufl.sqrt(ufl.dot(x, x))
+    inside = ufl.conditional(ufl.gt(ufl.dot(x, vec[0]) / r, math.cos(cap)), 1.0, 0.0)
+    phi = compat.atan2(ufl.dot(x, vec[2]), ufl.dot(x, vec[1]))
+    m = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
+    un = inside * ufl.dot(u, x / r)
+    forms = [dolfinx.fem.form(un * f(m * phi) * ufl.dx(domain=mesh)) for f in (ufl.cos, ufl.sin)]
+    power = []
+    for k in range(mmax + 1):
+        m.value = k
+        c, s = (mesh.comm.allreduce(dolfinx.fem.assemble_scalar(f), op=MPI.SUM) for f in forms)
+        power.append(c * c + s * s)
+    power = np.asarray(power)
+    return power / max(power.sum(), 1e-300)
 
 
 def _maximum(cont, d0) -> dict:
