@@ -18,9 +18,12 @@ from fem_shells.analyses.path import PathTracer
 
 def knockdown_settings(section: dict) -> dict:
     """The tracer settings of ``[analysis.knockdown]``: a pressure-increasing path without
-    switching, ending at ``until_pressure_ratio`` p_c when no critical point comes first."""
+    switching, ending at ``until_pressure_ratio`` p_c when no critical point comes first; a
+    corrector not converged in 2·target + 2 iterations is cut (outside Newton's quadratic
+    basin, iterating on to 20 costs more than the halved step)."""
     return {"ds": section["ds"], "ds_min": 1e-6 * section["ds"], "ds_max": section["ds_max"],
             "target_iterations": section["target_iterations"], "max_steps": section["max_steps"],
+            "max_it": 2 * section["target_iterations"] + 2,
             "until_pressure": 0.0, "until_volume_ratio": 0.0, "direction": "increasing", "switch": False,
             "switch_ds": section["ds"], "locate_tol": section["locate_tol"]}
 

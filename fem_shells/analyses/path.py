@@ -168,7 +168,7 @@ class PathTracer:
         self.cont = ArcLengthContinuation(
             self.problem, pressure_scale=self.pc, ds=settings["ds"], ds_min=settings["ds_min"],
             ds_max=settings["ds_max"], target_iterations=settings["target_iterations"], control=control,
-            petsc_options=petsc_options, corrector=corrector)
+            petsc_options=petsc_options, corrector=corrector, max_it=settings.get("max_it", 20))
         self.lmax_q = lmax_q
         self.xdmf = xdmf
         self.results = results
