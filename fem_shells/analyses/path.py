@@ -229,31 +229,16 @@ class PathTracer:
         io.append_series_step(self.out / f"{self.name}.xdmf", self.model.mesh, u, len(self.points) - 1, self.comm)
 
     def _checkpoint(self):
-        arrays = self.cont.state_arrays()
-        step = int(self.cont.step_index)
-        name = self.out / f"{self.name}-checkpoint-{self.comm.rank}-{step}.npz"
-        tmp = name.with_name(f".{name.name}.tmp.npz")
-        np.savez(tmp, **arrays)
-        os.replace(tmp, name)
-        self.comm.barrier()
-        meta = {"step": step, "ranks": self.comm.size, "points": self.points, "critical_points": self.critical,
-                "branch": self.branch, "switched": self.switched, "last": self.cont.last.as_dict()}
-        io.write_json_atomic(self.out / f"{self.name}-checkpoint.json", meta, self.comm)
-        self.comm.barrier()
-        for extra in self.out.glob(f"{self.name}-checkpoint-{self.comm.rank}-*.npz"):
-            if extra != name and extra.exists():
-                extra.unlink()
+        io.write_checkpoint(self.out, self.name, int(self.cont.step_index), self.cont.state_arrays(),
+                            {"points": self.points, "critical_points": self.critical, "branch": self.branch,
+                             "switched": self.switched, "last": self.cont.last.as_dict()}, self.comm)
 
     def _resume(self):
-        meta = json.loads((self.out / f"{self.name}-checkpoint.json").read_text())
-        if meta["ranks"] != self.comm.size:
-            raise SolverError(f"--resume: the checkpoint was written by {meta['ranks']} ranks; "
-                              f"resume with mpirun -n {meta['ranks']}")
-        arrays = dict(np.load(self.out / f"{self.name}-checkpoint-{self.comm.rank}-{meta['step']}.npz"))
-        last = meta["last"]
-        energies = last.pop("energies")
-        extra = {k: last.pop(k) for k in list(last) if k not in PathPoint.__dataclass_fields__}
-        pt = PathPoint(energies=energies, extra=extra, **last)
+        try:
+            arrays, meta = io.read_checkpoint(self.out, self.name, self.comm)
+        except ValueError as err:
+            raise SolverError(str(err)) from None
+        pt = PathPoint.from_dict(meta["last"])
         self.cont.restore(arrays, pt)
         self.points, self.critical = meta["points"], meta["critical_points"]
         self.branch, self.switched = meta["branch"], meta["switched"]
@@ -343,10 +328,7 @@ class PathTracer:
         if resume and (self.out / f"{self.name}-checkpoint.json").exists():
             pt = self._resume()
         else:
-            if self.comm.rank == 0:
-                for old in self.out.glob(f"{self.name}-checkpoint*"):
-                    old.unlink()
-            self.comm.barrier()
+            io.remove_checkpoint(self.out, self.name, self.comm)
             self.begin()
             pt = self.cont.start(direction)
             self.emit(pt)

@@ -199,6 +199,51 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+def write_checkpoint(folder: str | Path, name: str, step: int, arrays: dict, meta: dict,
+                     comm: MPI.Comm = MPI.COMM_WORLD) -> None:
+    """A restart point of a continuation: ``NAME-checkpoint-RANK-STEP.npz`` of this rank's
+    ``arrays`` (numpy arrays), then ``NAME-checkpoint.json`` of ``meta`` with ``step`` and
+    ``ranks`` added (the json, written last and atomically, is the commit point), then this
+    rank's older .npz files removed.  :func:`read_checkpoint` reads it back."""
+    import numpy as np
+
+    folder = Path(folder)
+    target = folder / f"{name}-checkpoint-{comm.rank}-{step}.npz"
+    tmp = target.with_name(f".{target.name}.tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, target)
+    comm.barrier()
+    write_json_atomic(folder / f"{name}-checkpoint.json", {**meta, "step": step, "ranks": comm.size}, comm)
+    comm.barrier()
+    for extra in folder.glob(f"{name}-checkpoint-{comm.rank}-*.npz"):
+        if extra != target and extra.exists():
+            extra.unlink()
+
+
+def read_checkpoint(folder: str | Path, name: str, comm: MPI.Comm = MPI.COMM_WORLD):
+    """(arrays, meta) of the committed checkpoint ``name`` in ``folder`` (:func:`write_checkpoint`),
+    or None when there is none; ValueError when it was written by another number of ranks."""
+    import numpy as np
+
+    folder = Path(folder)
+    path = folder / f"{name}-checkpoint.json"
+    if not path.exists():
+        return None
+    meta = json.loads(path.read_text())
+    if meta["ranks"] != comm.size:
+        raise ValueError(f"--resume: the checkpoint was written by {meta['ranks']} ranks; "
+                         f"resume with mpirun -n {meta['ranks']}")
+    return dict(np.load(folder / f"{name}-checkpoint-{comm.rank}-{meta['step']}.npz")), meta
+
+
+def remove_checkpoint(folder: str | Path, name: str, comm: MPI.Comm = MPI.COMM_WORLD) -> None:
+    """Remove the checkpoint files of ``name`` (a run that starts afresh)."""
+    if comm.rank == 0:
+        for old in Path(folder).glob(f"{name}-checkpoint*"):
+            old.unlink()
+    comm.barrier()
+
+
 def remove_temporaries(folder: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -> None:
     """Remove the hidden temporary files and folders that a killed run left in ``folder``
     (the names of atomic writes not yet renamed: never a committed file)."""

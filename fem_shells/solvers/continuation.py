@@ -67,6 +67,14 @@ class PathPoint:
         d.update(self.extra)
         return d
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "PathPoint":
+        """The point :meth:`as_dict` wrote (a checkpoint's): its fields, the rest as ``extra``."""
+        d = dict(d)
+        energies = d.pop("energies")
+        extra = {k: d.pop(k) for k in list(d) if k not in cls.__dataclass_fields__}
+        return cls(energies=energies, extra=extra, **d)
+
 
 class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
     """Pseudo-arclength continuation of ``problem`` (see the module docstring).
