@@ -335,7 +335,8 @@ def _knockdown(run: Run) -> dict:
 
 def _probe(run: Run) -> dict:
     """[analysis.probe] (:func:`~fem_shells.analyses.probe.probe_landscape`) from the equilibrium:
-    Newton to p0, then F(d) by arc length to F = 0; probe.csv; results.json["probe"]."""
+    Newton to p0, then F(d) by arc length to F = 0; probe.csv, probe-checkpoint* (``--resume``
+    continues from it); results.json["probe"]."""
     scene, model, log = run.scene, run.model, run.log
     section = scene["analysis.probe"]
     with Progress(disable=model.comm.rank != 0, transient=True) as bar:
@@ -347,7 +348,7 @@ def _probe(run: Run) -> dict:
 
         try:
             return probe_landscape(model, section, run.out, petsc_options=run.petsc_options, log=log,
-                                   progress=progress)
+                                   progress=progress, resume=run.resume)
         except SolverError as err:
             raise SolverFailure(str(err), failure_report("probe", err)) from err
 

@@ -133,16 +133,63 @@ xdmf = false
 """
 
 
-def test_probe_of_the_perfect_sphere_lets_go_as_its_dent_slides_off(tmp_path):
+@pytest.fixture(scope="module")
+def perfect_probe(tmp_path_factory):
+    """The perfect sphere probed at 0.5 p_c (γ = 10², mesh 0.6): (scene file, output folder)."""
+    from fem_shells.cli import main
+    folder = tmp_path_factory.mktemp("perfect_probe")
+    scene = folder / "probe.toml"
+    scene.write_text(PERFECT_PROBE)
+    assert main(["run", str(scene), "-o", str(folder / "out")]) == 0
+    return scene, folder / "out"
+
+
+def test_probe_of_the_perfect_sphere_lets_go_as_its_dent_slides_off(perfect_probe):
     """On the perfect sphere (γ = 10², 0.5 p_c) the probed path turns back in d before F comes
     back to 0: every rotation of the probed dent is an equilibrium of the unprobed sphere, so
     as F falls the probe's hold on the dent's position goes and the mode that takes over moves
     it sideways, azimuthal order m = 1 about the probe's axis (measured: 99 % of the normal
     displacement's azimuthal power within 3ℓ; the dented shell, whose dent fixes its position,
     reaches F = 0 instead: tests/test_demos.py)."""
-    res = _run(tmp_path, PERFECT_PROBE)["probe"]
+    res = json.loads((perfect_probe[1] / "results.json").read_text())["probe"]
     assert res["stop"] == "displacement_fold" and res["displacement_fold"]["force"] > 0
     assert res["displacement_fold"]["m"] == 1 and res["displacement_fold"]["m_fraction"] > 0.9
+
+
+def test_probe_killed_and_resumed_traces_the_same_landscape(perfect_probe, tmp_path):
+    """kill -9 after the third probe point, then ``fem-shells run --resume``: the landscape of the
+    uninterrupted run, point for point, and the same end (the perfect sphere's displacement fold)."""
+    import csv
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from fem_shells.cli import main
+    scene, whole = perfect_probe
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "fem_shells.cli", "run", str(scene), "-o", str(out)],
+                            env=dict(os.environ, PYTHONPATH=os.getcwd()), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+    def rows(folder):
+        with open(folder / "probe.csv") as f:
+            return list(csv.DictReader(f))
+    deadline = time.time() + 300
+    while time.time() < deadline and not ((out / "probe.csv").exists() and len(rows(out)) >= 3):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert 3 <= len(rows(out)) < len(rows(whole)), "the run finished before it could be killed"
+    assert main(["run", "--resume", str(out)]) == 0
+    resumed, reference = rows(out), rows(whole)
+    assert [r["step"] for r in resumed] == [r["step"] for r in reference]
+    for key in ("displacement", "force", "barrier"):
+        assert [float(r[key]) for r in resumed] == pytest.approx([float(r[key]) for r in reference], rel=1e-9,
+                                                                 abs=1e-12)
+    a, b = (json.loads((f / "results.json").read_text())["probe"] for f in (out, whole))
+    assert a["stop"] == b["stop"] and a["force_max"] == pytest.approx(b["force_max"], rel=1e-9)
 
 
 @pytest.mark.mpi

@@ -37,10 +37,10 @@ import ufl
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fem_shells import compat
+from fem_shells import compat, io
 from fem_shells.analyses.path import ShellPathProblem
 from fem_shells.physics.shell import PIN_TOLERANCE, _nearest_vertex, min_edge_length, pin_dofs
-from fem_shells.solvers.continuation import ArcLengthContinuation
+from fem_shells.solvers.continuation import ArcLengthContinuation, PathPoint
 from fem_shells.solvers.eigen import ldlt_factorisation
 from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.newton import solve_equilibrium
@@ -121,14 +121,26 @@ def probe_scale(params) -> float:
     return 8 * math.sqrt(params.bending * params.young) / params.radius * params.thickness
 
 
-def probe_landscape(model, section: dict, out, petsc_options=None, log=None, progress=None) -> dict:
+def probe_landscape(model, section: dict, out, petsc_options=None, log=None, progress=None,
+                    resume=False) -> dict:
     """F(d) at the pressure ``section["pressure_ratio"]`` p_c, from the unprobed equilibrium
-    through F_max to F = 0 (or to where d turns back, or ``max_steps``); probe.csv as it goes.  Returns
-    results.json["probe"] (module docstring; all forces in force, displacements in length)."""
+    through F_max to F = 0 (or to where d turns back, or ``max_steps``); probe.csv as it goes,
+    and after every point a checkpoint (``probe-checkpoint*``, io.write_checkpoint) from which
+    ``resume=True`` continues a killed run with the same points.  Returns results.json["probe"]
+    (module docstring; all forces in force, displacements in length)."""
     par = model.params
     p0 = section["pressure_ratio"] * par.critical_pressure
-    if p0 != float(model.pressure.value):
-        solve_equilibrium(model, pressure=p0, steps=section["load_steps"], petsc_options=petsc_options)
+    out = Path(out)
+    try:
+        saved = io.read_checkpoint(out, "probe", model.comm) if resume else None
+    except ValueError as err:
+        raise SolverError(str(err)) from None
+    if saved is None:
+        io.remove_checkpoint(out, "probe", model.comm)
+        if p0 != float(model.pressure.value):
+            solve_equilibrium(model, pressure=p0, steps=section["load_steps"], petsc_options=petsc_options)
+    else:
+        model.pressure.value = p0          # the probed state comes from the checkpoint
     problem = ProbeProblem(model, section["direction"])
     fs = probe_scale(par)
     # a corrector not converged in 2·target + 2 iterations is outside Newton's quadratic basin:
@@ -137,41 +149,55 @@ def probe_landscape(model, section: dict, out, petsc_options=None, log=None, pro
                                  ds_max=section["ds_max"], target_iterations=section["target_iterations"],
                                  control="volume", petsc_options=petsc_options, prefix="fem_shells_probe_",
                                  max_it=2 * section["target_iterations"] + 2)
-    d0, pi0 = problem.volume(), problem.potential()      # d and ΔE are measured from the unprobed state
-    rows, out = [], Path(out)
+    state = {"rows": [], "maximum": None}
 
     def record(pt):
-        row = {"step": pt.step, "displacement": d0 - pt.volume, "force": pt.pressure,
-               "barrier": problem.potential() - pi0, "negative_displacement_control": pt.negative("volume"),
+        row = {"step": pt.step, "displacement": state["d0"] - pt.volume, "force": pt.pressure,
+               "barrier": problem.potential() - state["pi0"], "negative_displacement_control": pt.negative("volume"),
                "negative_force_control": pt.negative("pressure"), "newton_iterations": pt.newton_iterations,
                "ds": pt.ds}
-        rows.append(row)
-        _append_csv(out / "probe.csv", row, model.comm, first=len(rows) == 1)
+        state["rows"].append(row)
+        _write_csv(out / "probe.csv", [row], model.comm, first=len(state["rows"]) == 1)
+        io.write_checkpoint(out, "probe", int(cont.step_index), cont.state_arrays(),
+                            {**state, "last": pt.as_dict()}, model.comm)
         if progress:
             progress(row)
-        return row
 
-    stop, maximum = "max_steps", None
+    def ended(rows):
+        if len(rows) < 2:
+            return None
+        if rows[-1]["force"] <= 0.0 and max(r["force"] for r in rows) > 0.0:
+            return "force_zero"
+        if rows[-1]["displacement"] < rows[-2]["displacement"]:
+            return "displacement_fold"     # d turns back: the probe no longer holds the shell
+        return None
+
     try:
-        first = cont.start(+1.0, by="pressure")
-        stiffness = -first.dp_ds / (first.dv_ds * problem.reference_volume)   # dF/dd of the first tangent
-        record(first)
-        while cont.step_index < section["max_steps"]:
+        if saved is None:
+            state["d0"], state["pi0"] = problem.volume(), problem.potential()   # d, ΔE: from the unprobed state
+            first = cont.start(+1.0, by="pressure")
+            state["stiffness"] = -first.dp_ds / (first.dv_ds * problem.reference_volume)   # dF/dd, first tangent
+            record(first)
+        else:
+            arrays, meta = saved
+            cont.restore(arrays, PathPoint.from_dict(meta.pop("last")))
+            state.update({k: meta[k] for k in ("rows", "maximum", "d0", "pi0", "stiffness")})
+            _write_csv(out / "probe.csv", state["rows"], model.comm, first=True)   # rows after it dropped
+        stop = ended(state["rows"])
+        while stop is None and cont.step_index < section["max_steps"]:
             before = cont.last
             pt = cont.step()
-            row = record(pt)
-            if maximum is None and before.dp_ds > 0 >= pt.dp_ds:
-                maximum = _maximum(cont, d0)
-            if row["force"] <= 0.0 and max(r["force"] for r in rows) > 0.0:
-                stop = "force_zero"
-                break
-            if row["displacement"] < rows[-2]["displacement"]:
-                stop = "displacement_fold"     # d turns back: the probe no longer holds the shell
-                break
+            if state["maximum"] is None and before.dp_ds > 0 >= pt.dp_ds:
+                state["maximum"] = _maximum(cont, state["d0"])
+            record(pt)
+            stop = ended(state["rows"])
+        stop = stop or "max_steps"
     except SolverError as err:
         cont.destroy()
+        rows = state["rows"]
         raise SolverError(f"probe at p = {p0:.6g}: {err}", step=err.step, load=err.load,
                           last_good=rows[-1] if rows else None) from None
+    rows, maximum, d0, pi0, stiffness = (state[k] for k in ("rows", "maximum", "d0", "pi0", "stiffness"))
     result = {"pressure": p0, "pressure_ratio": section["pressure_ratio"], "probe_point": problem.point.tolist(),
               "force_scale": fs, "stiffness": stiffness, "stop": stop, "points": rows}
     result.update(maximum or {"force_max": max(r["force"] for r in rows),
@@ -252,11 +278,12 @@ def _mountain_pass(model, problem, rows, d0, pi0, petsc_options) -> dict:
             "barrier_trapezoid": work, "negative_at_zero": int(negative)}
 
 
-def _append_csv(path: Path, row: dict, comm, first: bool):
+def _write_csv(path: Path, rows: list, comm, first: bool):
+    """``rows`` into probe.csv: a new file with its header (``first``), else appended."""
     if comm.rank != 0:
         return
     with open(path, "w" if first else "a", newline="") as f:
         w = csv.DictWriter(f, fieldnames=CSV_COLUMNS, extrasaction="ignore")
         if first:
             w.writeheader()
-        w.writerow(row)
+        w.writerows(rows)
