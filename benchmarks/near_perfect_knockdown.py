@@ -1,7 +1,10 @@
 """What the near-perfect limit costs: mesh, dimple core and step for κ_d to 1 %.
 
-    .venv/bin/python benchmarks/near_perfect_knockdown.py [-j 1] [--amplitudes 0.05,0.2,1]
-        [--sizes 0.5,0.4,0.3] [--cores 2,4] [--ds-max 0.1,0.4]
+    .venv/bin/python benchmarks/near_perfect_knockdown.py [-j 2] [--amplitudes 0.05,0.2,1]
+        [--sizes 0.8,0.5,0.4,0.3] [--cores 1,2,4] [--ds-max 0.1,0.3]
+
+A rerun into the same -o folder runs only the grid's new points (the sweep resumes) and
+tabulates all of them.
 
 ``scenes/dimpled_knockdown.toml`` (γ = 10³, λ = 1.5) swept with ``fem-shells sweep`` over the
 dimple's amplitude δ/h, the mesh size away from the dimple (``mesh.size``), the element size
@@ -10,8 +13,8 @@ in the dimple's core (``imperfection.0.mesh_size`` = β0/n for each n of ``--cor
 (``analysis.knockdown.ds_max``). Every run is set beside
 ``physics.axisymmetric.imperfect_knockdown`` (the same energy on states of revolution, no FEM
 code, converged to 4e-6 p_c), and for each amplitude the cheapest run within 1 % of it is
-named. The section "The near-perfect limit: what 1 % costs" of docs/imperfections.md gets the
-table: κ_d, its error, the critical point's type, dofs, steps and wall time of every run.
+named, and within 0.1 %. The section "The near-perfect limit: what 1 % costs" of
+docs/imperfections.md gets the table: κ_d, its error, the critical point's type, dofs, steps and wall time of every run.
 
 As δ → 0 the dimple's fold approaches the perfect sphere's bifurcation and the mesh, graded
 about one axis, becomes an imperfection of its own (at δ = 0 the FEM folds 2.6e-3 below p*):
@@ -33,16 +36,16 @@ from fem_shells.physics.axisymmetric import imperfect_knockdown  # noqa: E402
 from fem_shells.scene import load_scene  # noqa: E402
 
 SCENE = ROOT / "scenes" / "dimpled_knockdown.toml"
-TOLERANCE = 0.01
+TOLERANCES = (0.01, 0.001)
 
 
 def main():
     parser = argparse.ArgumentParser()
-    parser.add_argument("-j", type=int, default=1)
+    parser.add_argument("-j", type=int, default=2)
     parser.add_argument("--amplitudes", default="0.05,0.2,1")
-    parser.add_argument("--sizes", default="0.5,0.4,0.3")
-    parser.add_argument("--cores", default="2,4", help="core element sizes β0/n: the n")
-    parser.add_argument("--ds-max", default="0.1,0.4")
+    parser.add_argument("--sizes", default="0.8,0.5,0.4,0.3")
+    parser.add_argument("--cores", default="1,2,4", help="core element sizes β0/n: the n")
+    parser.add_argument("--ds-max", default="0.1,0.3")
     parser.add_argument("-o", default=str(ROOT / "results" / "near_perfect_knockdown"))
     parser.add_argument("--md", default=str(ROOT / "docs" / "imperfections.md"))
     args = parser.parse_args()
@@ -74,12 +77,14 @@ def main():
         wall_s = float(r["elapsed_s"])
         table.append(f"{head} {float(r['knockdown']):.5f} | {error:+.2e} | {r['knockdown_type']} | "
                      f"{res['mesh']['dofs']} | {steps} | {wall_s:.0f} |")
-        if abs(error) <= TOLERANCE and (amp not in best or wall_s < best[amp][0]):
-            best[amp] = (wall_s, head, error, res["mesh"]["dofs"])
+        for tol in TOLERANCES:
+            if abs(error) <= tol and ((amp, tol) not in best or wall_s < best[amp, tol][0]):
+                best[amp, tol] = (wall_s, head, error, res["mesh"]["dofs"])
     lines = ["## The near-perfect limit: what 1 % costs", "",
              f"Written by `benchmarks/near_perfect_knockdown.py --amplitudes {args.amplitudes} --sizes {args.sizes} "
              f"--cores {args.cores} --ds-max {args.ds_max} -j {args.j}` on {date.today()} (commit {head_commit()}): "
-             f"{len(rows)} FEM runs in {wall:.0f} s wall. `scenes/dimpled_knockdown.toml`: γ = {gamma:.4g}, "
+             f"{len(rows)} FEM runs ({wall:.0f} s wall for the points this invocation ran; a rerun into the same "
+             "folder resumes the grid). `scenes/dimpled_knockdown.toml`: γ = {gamma:.4g}, "
              f"λ = {width:g} (β0 = {beta0:.4f} rad); mesh size away from the dimple, element size in its core "
              "(`imperfection.0.mesh_size`) and the path's largest step (`analysis.knockdown.ds_max`) varied; "
              "reference `physics.axisymmetric.imperfect_knockdown` "
@@ -87,14 +92,16 @@ def main():
              + ".", "",
              "| δ/h | mesh | core | ds_max | FEM κ_d | FEM/ref − 1 | type | dofs | steps | wall (s) |",
              "|---|---|---|---|---|---|---|---|---|---|", *table, "",
-             f"Cheapest within {TOLERANCE:.0%} (wall time of the run alone in its worker):", ""]
-    for amp in sorted(references):
-        if amp in best:
-            wall_s, head, error, dofs = best[amp]
-            lines.append(f"- δ/h = {amp:g}: `{head.strip('| ').replace(' | ', ', ')}` — {dofs} dofs, "
-                         f"{wall_s:.0f} s, error {error:+.1e}")
-        else:
-            lines.append(f"- δ/h = {amp:g}: no run of this grid within {TOLERANCE:.0%}")
+             "The cheapest run within each tolerance (δ/h, mesh, core, ds_max; wall time of the run in its "
+             "worker, the workers sharing the 2 cores):", ""]
+    for tol in TOLERANCES:
+        for amp in sorted(references):
+            if (amp, tol) in best:
+                wall_s, head, error, dofs = best[amp, tol]
+                lines.append(f"- {tol:.1%}, δ/h = {amp:g}: `{head.strip('| ').replace(' | ', ', ')}` — {dofs} dofs, "
+                             f"{wall_s:.0f} s, error {error:+.1e}")
+            else:
+                lines.append(f"- {tol:.1%}, δ/h = {amp:g}: no run of this grid")
     lines.append("")
     write_section(Path(args.md), lines)
     print("\n".join(lines))
