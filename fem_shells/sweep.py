@@ -197,15 +197,17 @@ def _console_to(path: Path | None):
     """The run's console output into ``path`` (or nowhere): rich's log and progress, and the
     root logger's stream handlers (ffcx's import binds one to stderr; the JIT's compiler lines)."""
     with open(path if path is not None else os.devnull, "w") as f, redirect_stdout(f), redirect_stderr(f):
-        handlers = [h for h in logging.getLogger().handlers
-                    if type(h) is logging.StreamHandler]  # not FileHandler: a file stays a file
-        before = [h.setStream(f) for h in handlers]
-        try:
+        def streams():      # not FileHandler: a file stays a file
+            return [h for h in logging.getLogger().handlers if type(h) is logging.StreamHandler]
+        before = {h: h.stream for h in streams()}
+        for h in before:
+            h.stream = f    # not setStream, which flushes the old stream: it may be an earlier point's
+        try:                # closed console (a handler made during that point, bound to it)
             yield
         finally:
-            for h, stream in zip(handlers, before):
-                if stream is not None:
-                    h.setStream(stream)
+            for h in streams():     # a handler made during this point is bound to f: to stderr
+                if h.stream is f:
+                    h.stream = before.get(h, sys.__stderr__)
 
 
 def run_point(point: Point, out: Path, petsc_options=(), comm: MPI.Comm = MPI.COMM_SELF,
