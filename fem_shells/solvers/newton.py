@@ -205,10 +205,7 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
 
     The load goes from the current state (its pressure, its volume) to the target in
     ``steps`` equal increments; a failed step is halved (up to ``max_cutbacks`` times
-    in a row).  From the second step on, Newton starts from the secant predictor
-    w_k + (Δt_k+1/Δt_k)(w_k − w_k−1) (the pressure too, under volume control): the
-    branch is smooth between critical points, so the predictor's error is O(Δt²) where
-    the last state's is O(Δt), and a step takes 2–3 iterations instead of 5–9.  ``petsc_options`` (dict) and ``options_prefix`` configure the KSP
+    in a row).  ``petsc_options`` (dict) and ``options_prefix`` configure the KSP
     (default preonly + LU MUMPS).  ``progress(record)`` is called per Newton iteration
     and per converged step.  On failure raises :class:`SolverError` (step, load,
     history) with the model's state and pressure left at the last converged step.
@@ -227,19 +224,10 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
     t, dt = 0.0, 1.0 / steps
     cut = 0
     step = 0
-    x = model.state_vector
-    converged = x.copy()                    # the last converged state and its pressure
-    p_converged = float(model.pressure.value)
-    secant, secant_dt, secant_dp = x.duplicate(), None, 0.0     # its change over the last step
     try:
         while t < 1.0 - 1e-14:
             dt = min(dt, 1.0 - t)
             load = start + (t + dt) * (target - start)
-            if secant_dt is not None:
-                x.axpy(dt / secant_dt, secant)
-                model.update_ghosts()
-                if vol_ctrl:
-                    model.pressure.value = p_converged + dt / secant_dt * secant_dp
 
             def log(rec, step=step, load=load):
                 rec = dict(rec, step=step, load=load)
@@ -252,9 +240,6 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
                 else:
                     its, _ = newton.solve(pressure=load, log=log)
             except SolverError as e:
-                converged.copy(x)
-                model.update_ghosts()
-                model.pressure.value = p_converged
                 cut += 1
                 if cut > max_cutbacks or dt < 0.5**max_cutbacks / steps * (1 - 1e-12):
                     last = {"pressure": float(model.pressure.value), "volume_ratio": model.volume() / v0}
@@ -266,11 +251,6 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
                 dt *= 0.5
                 continue
             total_it += its
-            x.copy(secant)
-            secant.axpy(-1.0, converged)
-            secant_dt, secant_dp = dt, float(model.pressure.value) - p_converged
-            x.copy(converged)
-            p_converged = float(model.pressure.value)
             t += dt
             step += 1
             cut = 0
@@ -279,8 +259,6 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
                 progress({"step": step, "load": load, "converged": True, "newton_iterations": its})
     finally:
         newton.destroy()
-        converged.destroy()
-        secant.destroy()
     vol = model.volume()
     return EquilibriumResult(float(model.pressure.value), vol, vol / v0, model.energies(),
                              total_it, step, history)
