@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import csv
 import io as _io
-import json
 import os
 from pathlib import Path
 
@@ -234,10 +233,14 @@ class PathTracer:
                              "switched": self.switched, "last": self.cont.last.as_dict()}, self.comm)
 
     def _resume(self):
+        """The checkpointed point, the tracer and continuation restored to it (None: no checkpoint)."""
         try:
-            arrays, meta = io.read_checkpoint(self.out, self.name, self.comm)
+            saved = io.read_checkpoint(self.out, self.name, self.comm)
         except ValueError as err:
             raise SolverError(str(err)) from None
+        if saved is None:
+            return None
+        arrays, meta = saved
         pt = PathPoint.from_dict(meta["last"])
         self.cont.restore(arrays, pt)
         self.points, self.critical = meta["points"], meta["critical_points"]
@@ -325,9 +328,8 @@ class PathTracer:
     def run(self, resume=False, direction=None):
         s = self.s
         direction = direction if direction is not None else (1.0 if s["direction"] == "increasing" else -1.0)
-        if resume and (self.out / f"{self.name}-checkpoint.json").exists():
-            pt = self._resume()
-        else:
+        pt = self._resume() if resume else None
+        if pt is None:
             io.remove_checkpoint(self.out, self.name, self.comm)
             self.begin()
             pt = self.cont.start(direction)
