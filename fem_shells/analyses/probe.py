@@ -144,7 +144,7 @@ def probe_landscape(model, section: dict, out, petsc_options=None, log=None, pro
     problem = ProbeProblem(model, section["direction"])
     fs = probe_scale(par)
     # a corrector not converged in 2·target + 2 iterations is outside Newton's quadratic basin:
-    # cutting the step then is cheaper than iterating on to 20 (near F = 0 it halves the cost)
+    # cutting the step then is cheaper than iterating on to 20
     cont = ArcLengthContinuation(problem, pressure_scale=fs, ds=section["ds"], ds_min=1e-6 * section["ds"],
                                  ds_max=section["ds_max"], target_iterations=section["target_iterations"],
                                  control="volume", petsc_options=petsc_options, prefix="fem_shells_probe_",
