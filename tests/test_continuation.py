@@ -10,12 +10,15 @@ import sys
 from pathlib import Path
 
 import pytest
+from petsc4py import PETSc
 
 sys.path.insert(0, str(Path(__file__).parent))
-from arch_problem import FOLD_P, ArchProblem, exact_pressure  # noqa: E402
+from arch_problem import FOLD_P, ArchProblem, TwoDofProblem, exact_pressure  # noqa: E402
 
 from fem_shells import compat  # noqa: E402
 from fem_shells.solvers.continuation import ArcLengthContinuation  # noqa: E402
+from fem_shells.solvers.errors import SolverError  # noqa: E402
+from fem_shells.solvers.newton import solve_parameter_path  # noqa: E402
 
 #: the inner loop of development (make test-fast): unit tests, seconds each
 pytestmark = pytest.mark.fast
@@ -257,3 +260,42 @@ def test_the_tangent_factor_gives_the_stability_count(options, separate):
         assert pt.negative_pressure == (1 if W_FOLDS[0] < w < W_FOLDS[1] else 0), (w, pt.negative_pressure)
         assert abs(pt.pressure - exact_pressure(w)) < 1e-10
     cont.destroy()
+
+
+class SaturatingSpring(TwoDofProblem):
+    """R = (f(w) − √3 t, s), f(w) = 2w/(1 + w²): a force that saturates at f(1) = 1, so the
+    equilibria w(t) of the load √3 t end at the limit point t = 1/√3 and none exist beyond it
+    (an irrational t: no step of the path lands on it)."""
+
+    def __init__(self):
+        super().__init__()
+        self.t = 0.0
+
+    def assemble_residual(self, b=None):
+        b = b or self.state_vector.duplicate()
+        w, s = self.values()
+        b.setArray([2 * w / (1 + w * w) - math.sqrt(3) * self.t, s])
+        return b
+
+    def assemble_jacobian(self, A=None):
+        if A is None:
+            A = PETSc.Mat().createAIJ((2, 2), nnz=1, comm=self.comm)
+        w = self.values()[0]
+        A.setValue(0, 0, 2 * (1 - w * w) / (1 + w * w) ** 2)
+        A.setValue(1, 1, 1.0)
+        A.assemble()
+        return A
+
+
+def test_a_parameter_path_stops_short_of_its_limit_point():
+    """Steps that converge (below t = 1/√3) and steps that fail (beyond) alternate near the
+    limit point; the path must stop once a step falls below 1/(steps·2^max_cutbacks) = 1/448,
+    with the state kept at the last converged t < 1/√3, not creep towards 1/√3 for ever."""
+    prob, steps = SaturatingSpring(), 7
+    with pytest.raises(SolverError, match="step cut to") as err:
+        solve_parameter_path(prob, lambda t: setattr(prob, "t", t), steps=steps, max_cutbacks=6)
+    kept = err.value.last_good["parameter"]
+    assert 1 / math.sqrt(3) - 2 / steps < kept < 1 / math.sqrt(3) and prob.t == kept
+    w = prob.values()[0]
+    assert abs(2 * w / (1 + w * w) - math.sqrt(3) * kept) < 1e-10    # the equilibrium of that t
+    assert 0 < err.value.load - kept < 1 / (steps * 2**6)     # the step that failed: below the floor

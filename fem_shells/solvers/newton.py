@@ -281,9 +281,11 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
 
     ``set_parameter(t)`` changes the problem (e.g. scales a coefficient Function);
     ``before_step(t)`` (optional) may change the initial guess of each step. A failed
-    step is halved (up to ``max_cutbacks`` times in a row; the parameter and state go
-    back to the last converged t), then :class:`SolverError` names the step, t and the
-    residuals. ``progress(record)`` is called per Newton iteration, converged step and
+    step is halved (the parameter and state go back to the last converged t) up to
+    ``max_cutbacks`` times in a row and never below 1/(steps·2^max_cutbacks): near a limit
+    point of the path in t, where its equilibria end, steps that converge and steps that
+    fail alternate and t creeps towards the limit point without reaching it.  Then
+    :class:`SolverError` names the step, t and the residuals. ``progress(record)`` is called per Newton iteration, converged step and
     cutback (``"cutback": True``, with the t it retries).
     """
     steps = max(int(steps), 1)
@@ -313,10 +315,10 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
                 problem.update_ghosts()
                 cut += 1
                 cuts_total += 1
-                if cut > max_cutbacks:
+                if cut > max_cutbacks or dt < 0.5**max_cutbacks / steps * (1 - 1e-12):
                     raise SolverError(
-                        f"Newton failed at parameter step {step}, t = {t_new:.6g}, after {max_cutbacks} "
-                        f"cutbacks; state kept at t = {t:.6g}; {_last_attempt(e)}",
+                        f"Newton failed at parameter step {step}, t = {t_new:.6g}, with the step cut to "
+                        f"{dt:.3g}; state kept at t = {t:.6g}; {_last_attempt(e)}",
                         step=step, load=t_new, history=e.history, last_good={"parameter": t}) from None
                 dt *= 0.5
                 if progress:
