@@ -12,7 +12,7 @@ VPY      := $(VENV)/bin/python
 # evolver-nox: Surface Evolver, only for benchmarks/evolver (its tests skip without it)
 APT_PKGS := python3-dolfinx python3-petsc4py python3-slepc4py python3-gmsh python3-meshio \
             python3-scipy python3-sympy python3-matplotlib python3-rich python3-pytest \
-            python3-venv python3-pip python3-setuptools python3-hypothesis openmpi-bin libopenblas0-pthread \
+            python3-venv python3-pip python3-setuptools python3-hypothesis python3-pytest-xdist openmpi-bin libopenblas0-pthread \
             evolver-nox
 STAMP    := $(VENV)/.installed
 STACK    ?= debian
@@ -23,6 +23,10 @@ PYTEST_REPORT := --durations=25
 # a knockdown run's 89 LDLᵀ factorisations took 25.5 s with OpenBLAS's default threads, 18.6 s
 # with one, beside another job)
 TEST_ENV := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
+# the suite on TEST_JOBS pytest-xdist workers (default: one per core); a module's tests stay on
+# one worker (--dist loadscope), so a module's fixtures are built once. TEST_JOBS=0: one process.
+TEST_JOBS ?= $(shell nproc)
+PYTEST_JOBS := -n $(TEST_JOBS) --dist loadscope
 
 .PHONY: setup demo test test-fast test-all benchmarks clean setup-current test-current test-fast-current test-all-current
 
@@ -32,7 +36,7 @@ test: test-current
 else
 setup: $(STAMP)
 test: setup
-	$(TEST_ENV) $(VPY) -m pytest -q $(PYTEST_REPORT)
+	$(TEST_ENV) $(VPY) -m pytest -q $(PYTEST_JOBS) $(PYTEST_REPORT)
 endif
 
 .apt-done: Makefile
@@ -63,7 +67,7 @@ demo: setup
 FAST := -m "fast and not slow and not mpi"
 
 test-fast: setup
-	$(TEST_ENV) $(VPY) -m pytest -q $(FAST) $(PYTEST_REPORT)
+	$(TEST_ENV) $(VPY) -m pytest -q $(PYTEST_JOBS) $(FAST) $(PYTEST_REPORT)
 
 test-all: setup
 	$(TEST_ENV) $(VPY) -m pytest -q -m "slow or not slow"
@@ -121,10 +125,10 @@ $(STAMP_CUR): pyproject.toml constraints-current.txt requirements-current.txt
 	@touch $@
 
 test-current: setup-current
-	$(TEST_ENV) $(VPY_CUR) -m pytest -q $(PYTEST_REPORT)
+	$(TEST_ENV) $(VPY_CUR) -m pytest -q $(PYTEST_JOBS) $(PYTEST_REPORT)
 
 test-fast-current: setup-current
-	$(TEST_ENV) $(VPY_CUR) -m pytest -q $(FAST) $(PYTEST_REPORT)
+	$(TEST_ENV) $(VPY_CUR) -m pytest -q $(PYTEST_JOBS) $(FAST) $(PYTEST_REPORT)
 
 test-all-current: setup-current
 	$(TEST_ENV) $(VPY_CUR) -m pytest -q -m "slow or not slow"
