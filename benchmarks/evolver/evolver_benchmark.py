@@ -13,11 +13,17 @@ R0 = (3/4π)^{1/3}, H0 = 1/R0, ν = 1/3 and Y = γ_paper κ_E/R0² with
 (docs/theory.md) κ = κ_E/2, so γ = Y R0²/κ = 2 γ_paper.
 
 ``--side-by-side`` runs, in this one process and one after the other, Evolver's (8,0)
-cycle (rest sphere, ΔV = 0.01 V0, to V/V0 = 0.75) and our FEM shell of
-``scenes/icosahedral_deflation.toml`` (the same twelve +1 disclinations, γ, H0 and core
-a = the (8,0) mean bond; arc-length continuation under volume control to 0.75 and back,
-``fem-shells run`` in a subprocess, one thread), adds both to docs/evolver_results.json
-(key "side_by_side") and overlays the FEM loop on the figure.
+cycle (ΔV = 0.01 V0, to V/V0 = 0.75; the first ``--rest``, default flat: equilateral
+references, a flat crystal with twelve cone points, the model the FEM scene is) and our FEM
+shell of ``scenes/icosahedral_deflation.toml`` (the same twelve +1 disclinations, γ, H0 and
+core a = the (8,0) mean bond; arc-length continuation under volume control to 0.75 and
+back, ``fem-shells run`` in a subprocess, one thread), once per ``--fem`` variant (a string
+of ``--set`` overrides, then optionally `` -- `` and PETSc options; default: the scene as it
+is), adds them to docs/evolver_results.json (key "side_by_side") and overlays the first FEM
+loop on the figure:
+
+    evolver_benchmark.py --side-by-side --fem "" \
+        --fem "mesh.size=0.4 mesh.core_size=0.12 analysis.cycle.p_step=16.24 -- -snes_lag_jacobian -2"
 """
 
 from __future__ import annotations
@@ -111,15 +117,19 @@ def run_cycle(p: int, rest: str, dv: float, vmin: float, young: float, workdir: 
 FEM_SCENE = ROOT / "scenes" / "icosahedral_deflation.toml"
 
 
-def run_fem(workdir: Path) -> dict:
-    """The FEM shell of FEM_SCENE through its deflation cycle (``fem-shells run``, timed):
-    its points (V/V0, p in the paper's units, stable), jumps, dofs and wall time."""
-    out = workdir / "fem_icosahedral_deflation"
+def run_fem(workdir: Path, variant: str = "", index: int = 0) -> dict:
+    """The FEM shell of FEM_SCENE through its deflation cycle (``fem-shells run``, timed), with
+    ``variant``'s overrides ("key=value ... [-- PETSc options]"): its points (V/V0, p in the
+    paper's units, stable), jumps, dofs and wall time."""
+    sets, _, petsc = variant.partition("--")
+    out = workdir / f"fem_icosahedral_deflation_{index}"
     exe = Path(sys.executable).parent / "fem-shells"
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    print(f"  FEM: {FEM_SCENE.name} ...", flush=True)
+    args = [a for kv in ["output.xdmf=false", *sets.split()] for a in ("--set", kv)]
+    args += ["--", *petsc.split()] if petsc.split() else []
+    print(f"  FEM: {FEM_SCENE.name} {variant} ...", flush=True)
     t = time.perf_counter()
-    proc = subprocess.run([str(exe), "run", str(FEM_SCENE), "-o", str(out), "--set", "output.xdmf=false"],
+    proc = subprocess.run([str(exe), "run", str(FEM_SCENE), "-o", str(out), *args],
                           capture_output=True, text=True, env=env, cwd=ROOT)
     wall = time.perf_counter() - t
     if proc.returncode:
@@ -129,8 +139,8 @@ def run_fem(workdir: Path) -> dict:
         states = [{"volume": float(r["volume_ratio"]), "pressure": float(r["pressure"]),
                    "stable": r["stable"] == "True"} for r in csv.DictReader(f)]
     print(f"    {wall:.1f} s", flush=True)
-    return {"scene": FEM_SCENE.name, "dofs": res["mesh"]["dofs"], "cells": res["mesh"]["cells"],
-            "wall_s": wall, "states": states, "jumps": res["cycle"]["jumps"]}
+    return {"scene": FEM_SCENE.name, "variant": variant.strip(), "dofs": res["mesh"]["dofs"],
+            "cells": res["mesh"]["cells"], "wall_s": wall, "states": states, "jumps": res["cycle"]["jumps"]}
 
 
 def lattice_rows(ps) -> list[dict]:
@@ -244,8 +254,11 @@ def main(argv=None):
     ap.add_argument("--add-runs", action="store_true",
                     help="run only the cycles and add them to docs/evolver_results.json")
     ap.add_argument("--side-by-side", action="store_true",
-                    help="run Evolver's (8,0) cycle and the FEM cycle in this run, add both to "
-                         "docs/evolver_results.json")
+                    help="run Evolver's (8,0) cycle (the first --rest) and the FEM cycle in this run, "
+                         "add both to docs/evolver_results.json")
+    ap.add_argument("--fem", action="append", default=None, metavar="VARIANT",
+                    help="with --side-by-side: one FEM run with these overrides ('key=value ... "
+                         "[-- PETSc options]'); repeat for several (default: the scene as it is)")
     ap.add_argument("--render-only", action="store_true",
                     help="rewrite docs/evolver.md and the figure from docs/evolver_results.json")
     args = ap.parse_args(argv)
@@ -256,10 +269,10 @@ def main(argv=None):
     elif args.side_by_side:
         data = json.loads(results.read_text())
         t0 = time.perf_counter()
-        evolver = run_cycle(8, "sphere", 0.01, 0.75, data["young"], args.workdir)
+        evolver = run_cycle(8, args.rest[0], 0.01, 0.75, data["young"], args.workdir)
         data["side_by_side"] = {"date": f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M}",
-                                "load": os.getloadavg()[0],
-                                "evolver": evolver, "fem": run_fem(args.workdir),
+                                "load": os.getloadavg()[0], "evolver": evolver,
+                                "fem": [run_fem(args.workdir, v, i) for i, v in enumerate(args.fem or [""])],
                                 "total_s": time.perf_counter() - t0}
         results.write_text(json.dumps(data, indent=1, default=float))
     elif args.add_runs:
@@ -285,43 +298,70 @@ def _load(side) -> str:
     return f"load average {load:.1f} at the start" if isinstance(load, float) else str(load or "load not recorded")
 
 
+def _converged_jumps() -> dict | None:
+    """The jump pressures p/p_c before each jump of the finest run of benchmarks/cycle_accuracy.py
+    (docs/cycle_accuracy.json): the mesh- and step-converged loop the FEM variants are held to."""
+    path = DOCS / "cycle_accuracy.json"
+    runs = [r for r in json.loads(path.read_text()) if r.get("exit") == 0] if path.exists() else []
+    if not runs:
+        return None
+    finest = max(runs, key=lambda r: (r["dofs"], -r["ds"]))
+    return {"h": finest["h"], "core_size": finest["core_size"], "ds": finest["ds"], "dofs": finest["dofs"],
+            "snap": finest["jumps"]["snap"]["p_before"], "pop-back": finest["jumps"]["pop-back"]["p_before"]}
+
+
 def _side_by_side(w, side, pc_ours):
-    """The section comparing Evolver's (8,0) cycle and the FEM cycle of the same run."""
-    ev, fem = side["evolver"], side["fem"]
+    """The section comparing Evolver's (8,0) cycle and the FEM variants of the same run."""
+    ev, fems = side["evolver"], side["fem"]
+    rest = {"flat": "flat rest: equilateral references, a flat crystal with twelve cone points, the model "
+                    "the FEM scene is", "sphere": "rest sphere: each facet stress-free in its initial shape"}
     w("## Evolver and the FEM in one run\n")
     w(f"`--side-by-side` on {side['date']} UTC, one after the other in one process "
-      f"(total {side['total_s']:.0f} s; {_load(side)}): Surface Evolver's (8,0) shell (rest sphere, ΔV = {ev['dv']:g} V0 "
-      f"to V/V0 = {ev['vmin']:g} and back, each state relaxed by the recipe above) and our FEM shell "
-      f"of `scenes/{fem['scene']}` (P2 × HHJ1, {fem['cells']} cells; the same twelve +1 disclinations, "
+      f"(total {side['total_s']:.0f} s; {_load(side)}): Surface Evolver's (8,0) shell ({rest[ev['rest']]}; "
+      f"ΔV = {ev['dv']:g} V0 to V/V0 = {ev['vmin']:g} and back, each state relaxed by the recipe above) and "
+      f"our FEM shell of `scenes/{fems[0]['scene']}` (P2 × HHJ1; the same twelve +1 disclinations, "
       "γ, H0 and core a = the (8,0) mean bond; pseudo-arclength continuation under volume control, "
-      "critical points located, jumps at fixed volume by inertia-controlled descent), one thread "
-      "each. Pressures in the paper's units and, in brackets, in units of our p_c = "
-      f"{pc_ours:.1f}.\n")
-    w("| model | unknowns | states | wall [s] | snap: V/V0, p before → after | pop-back: V/V0, p before → after |")
-    w("|---|---|---|---|---|---|")
+      "critical points located, jumps at fixed volume by inertia-controlled descent) with the "
+      "overrides in the first column, one thread each. Pressures in the paper's units and, in brackets, "
+      f"in units of our p_c = {pc_ours:.1f}.\n")
+    ref = _converged_jumps()
+    w("| model | unknowns | states | wall [s] | / Evolver | snap: V/V0, p before → after | "
+      "pop-back: V/V0, p before → after | Δ snap p | Δ pop-back p |")
+    w("|---|---|---|---|---|---|---|---|---|")
     ju, jl = ev["jumps"]["upper"], ev["jumps"]["lower"]
 
     def ev_jump(j):
         return "none" if j is None else (f"{j['V_before']:.3f} → {j['V_after']:.3f}: {j['p_before']:.1f} → "
                                          f"{j['p_after']:.1f} ({j['p_before'] / pc_ours:.3f} → {j['p_after'] / pc_ours:.3f})")
 
-    def fem_jump(leg):
+    def fem_jump(fem, leg):
         js = [j for j in fem["jumps"] if j["leg"] == leg]   # leg 0: deflation (the snap), 1: reinflation
-        if not js:
-            return "none"
-        j = js[0]
-        return (f"{j['volume_ratio_before']:.4f}: {j['pressure']:.1f} → {j['pressure_after']:.1f} "
-                f"({j['pressure'] / pc_ours:.3f} → {j['pressure_after'] / pc_ours:.3f})")
-    w(f"| Surface Evolver, (8,0) lattice | {ev['dofs']} (3 × {ev['vertices']} vertices) | {len(ev['states'])} | "
-      f"{ev['wall_s']:.1f} | {ev_jump(ju)} | {ev_jump(jl)} |")
-    w(f"| FEM, this repository | {fem['dofs']} dofs | {len(fem['states'])} points | {fem['wall_s']:.1f} | "
-      f"{fem_jump(0)} | {fem_jump(1)} |")
-    w(f"\nWall-time ratio FEM / Evolver in this run: {fem['wall_s'] / ev['wall_s']:.2f}. Accuracy of "
-      "each: Evolver's jumps are bracketed by one volume step (ΔV above); the FEM's critical points are "
-      "located to 10⁻³ of an arc step (the jump pressures converged in mesh and step to ~10⁻³ p_c: "
-      "docs/results.md, \"The icosahedral loop\", where the differences between the two models "
-      "are discussed). Figure: the FEM loop is the black line over Evolver's cycles, its jumps "
-      "arrows.\n")
+        return js[0] if js else None
+
+    def fem_cell(j):
+        return "none" if j is None else (f"{j['volume_ratio_before']:.4f}: {j['pressure']:.1f} → "
+                                         f"{j['pressure_after']:.1f} ({j['pressure_ratio']:.4f} → "
+                                         f"{j['pressure_after_ratio']:.4f})")
+
+    def delta(j, name):
+        return "—" if j is None or ref is None else f"{abs(j['pressure_ratio'] / ref[name] - 1):.1e}"
+
+    w(f"| Surface Evolver, (8,0) lattice, {ev['rest']} rest | {ev['dofs']} (3 × {ev['vertices']} vertices) | "
+      f"{len(ev['states'])} | {ev['wall_s']:.1f} | 1 | {ev_jump(ju)} | {ev_jump(jl)} | | |")
+    for fem in fems:
+        snap, pop = fem_jump(fem, 0), fem_jump(fem, 1)
+        name = f"`{fem['variant']}`" if fem["variant"] else "the scene as it is"
+        w(f"| FEM, {name} | {fem['dofs']} dofs | {len(fem['states'])} points | "
+          f"{fem['wall_s']:.1f} | {fem['wall_s'] / ev['wall_s']:.2f} | {fem_cell(snap)} | {fem_cell(pop)} | "
+          f"{delta(snap, 'snap')} | {delta(pop, 'pop-back')} |")
+    w("\nAccuracy of each: Evolver's jumps are bracketed by one volume step (ΔV above); the FEM's "
+      "critical points are located to 10⁻³ of an arc step, and Δ is the relative difference of its jump "
+      "pressures (p/p_c before the jump) from the mesh- and step-converged loop"
+      + (f" (benchmarks/cycle_accuracy.py's finest run: h = {ref['h']:g}, core elements {ref['core_size']:g}, "
+         f"ds = {ref['ds']:g}, {ref['dofs']} dofs)" if ref else " (not run: benchmarks/cycle_accuracy.py)")
+      + ". The two models differ in their bending energy (docs/results.md, \"The icosahedral loop\"); "
+      "this table compares their cost. Figure: the first FEM loop is the black line over Evolver's "
+      "cycles, its jumps arrows.\n")
 
 
 def render(data: dict):
@@ -346,7 +386,7 @@ def render(data: dict):
     dv, vmin = runs[0]["dv"], runs[0]["vmin"]
     total = data["total_s"]
     side = data.get("side_by_side")
-    plot(runs, DOCS / "evolver_pv.png", pc_paper, pc_ours, side and side["fem"])
+    plot(runs, DOCS / "evolver_pv.png", pc_paper, pc_ours, side and side["fem"][0])
 
     md = []
     w = md.append
