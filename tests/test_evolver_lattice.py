@@ -178,3 +178,35 @@ def test_pressure_is_minus_energy_derivative(tmp_path):
     assert all(t["negative_eigenvalues"] == 0 for t in s)
     assert s[1]["pressure"] > 0                       # deflated: compressed
     assert s[1]["pressure"] == pytest.approx(-(e[2] - e[0]) / (2 * d), rel=1e-4)
+
+
+def test_like_with_like_splits_each_cycle_at_its_jumps():
+    """Two synthetic deflation cycles whose FEM pressures are 1.1 × Evolver's on both branches
+    (unbuckled p = 400(1 − V), buckled p = 50): the comparison finds +10 % on each, whatever the
+    two grids, though the reinflation's landing repeats a deflation state."""
+    import evolver_benchmark as eb
+
+    def cycle(scale, vs_down, vs_back, v_snap, v_pop):
+        up = [{"volume": v, "pressure": scale * 400 * (1 - v)} for v in vs_down if v >= v_snap]
+        low = [{"volume": v, "pressure": scale * 50.0} for v in vs_down if v < v_snap]
+        low += [{"volume": v, "pressure": scale * 50.0} for v in vs_back if v <= v_pop]
+        back = [{"volume": v, "pressure": scale * 400 * (1 - v)} for v in vs_back if v > v_pop]
+        return up + low + back, low[0], back[0]
+
+    grid = np.round(np.arange(0.99, 0.745, -0.01), 10)
+    ev_states, ev_snap, ev_pop = cycle(1.0, grid, grid[::-1], 0.80, 0.87)
+    ev = {"states": ev_states, "jumps": {
+        "upper": {"V_before": 0.80, "p_before": 80.0, "V_after": ev_snap["volume"], "p_after": ev_snap["pressure"]},
+        "lower": {"V_before": 0.87, "p_before": 50.0, "V_after": ev_pop["volume"], "p_after": ev_pop["pressure"]}}}
+    fine = np.linspace(0.995, 0.74, 52)
+    fem_states, fem_snap, fem_pop = cycle(1.1, fine, fine[::-1], 0.80, 0.87)
+    fem = {"states": fem_states, "jumps": [
+        {"leg": 0, "volume_ratio_before": 0.80, "pressure": 88.0, "volume_ratio_after": fem_snap["volume"],
+         "pressure_after": fem_snap["pressure"]},
+        {"leg": 1, "volume_ratio_before": 0.87, "pressure": 55.0, "volume_ratio_after": fem_pop["volume"],
+         "pressure_after": fem_pop["pressure"]}]}
+    out = eb.like_with_like(ev, fem, pc=100.0)
+    for name in ("unbuckled", "buckled"):
+        assert out[name]["relative"] == pytest.approx([0.1, 0.1], abs=1e-12), (name, out[name])
+        assert out[name]["states"] >= 5
+    assert out["snap"]["fem"][1] / out["snap"]["evolver"][1] == pytest.approx(1.1)

@@ -310,6 +310,48 @@ def _converged_jumps() -> dict | None:
             "snap": finest["jumps"]["snap"]["p_before"], "pop-back": finest["jumps"]["pop-back"]["p_before"]}
 
 
+def _branches(states, after_jumps):
+    """Split a cycle's states (in order) at its jumps: ``after_jumps`` are the (V/V0, p) of each
+    jump's landing, in the order of the cycle (each looked for after the one before: a landing
+    can repeat a state of an earlier leg); returns the segments' stable (V/V0, p) arrays,
+    sorted by V/V0."""
+    cuts = []
+    for v, p in after_jumps:
+        cuts.append(next(i for i in range(cuts[-1] + 1 if cuts else 0, len(states))
+                         if abs(states[i]["volume"] - v) < 1e-9
+                         and abs(states[i]["pressure"] - p) < 1e-9 * max(1.0, abs(p))))
+    segments, start = [], 0
+    for cut in [*cuts, len(states)]:
+        pts = sorted((st["volume"], st["pressure"]) for st in states[start:cut] if st.get("stable", True))
+        segments.append(np.array(pts).reshape(-1, 2))
+        start = cut
+    return segments
+
+
+def like_with_like(ev, fem, pc: float) -> dict:
+    """Evolver's cycle against the FEM's at equal V/V0: the relative difference p_FEM/p_Ev − 1 of
+    the unbuckled branches (the deflation branch up to each snap) and of the buckled branches
+    (between snap and pop-back) at Evolver's states inside the FEM branch's volume range where
+    p_Ev ≥ 0.1 ``pc`` (the FEM's points interpolated linearly in V/V0), and both jumps."""
+    ju, jl = ev["jumps"]["upper"], ev["jumps"]["lower"]
+    ev_seg = _branches(ev["states"], [(ju["V_after"], ju["p_after"]), (jl["V_after"], jl["p_after"])])
+    fem_seg = _branches(fem["states"], [(j["volume_ratio_after"], j["pressure_after"]) for j in fem["jumps"]])
+    out = {}
+    for name, k in (("unbuckled", 0), ("buckled", 1)):
+        e, f = ev_seg[k], fem_seg[k]
+        # relative differences where the pressure is at least a tenth of p_c (not about p = 0)
+        inside = (e[:, 0] >= f[:, 0].min()) & (e[:, 0] <= f[:, 0].max()) & (e[:, 1] >= 0.1 * pc)
+        fp = np.interp(e[inside, 0], f[:, 0], f[:, 1])
+        rel, diff = fp / e[inside, 1] - 1, (fp - e[inside, 1]) / pc
+        out[name] = {"volumes": [float(e[inside, 0].min()), float(e[inside, 0].max())],
+                     "relative": [float(rel.min()), float(rel.max())],
+                     "difference": [float(diff.min()), float(diff.max())], "states": int(inside.sum())}
+    snap, pop = (next(j for j in fem["jumps"] if j["leg"] == leg) for leg in (0, 1))
+    out["snap"] = {"fem": (snap["volume_ratio_before"], snap["pressure"]), "evolver": (ju["V_before"], ju["p_before"])}
+    out["pop-back"] = {"fem": (pop["volume_ratio_before"], pop["pressure"]), "evolver": (jl["V_before"], jl["p_before"])}
+    return out
+
+
 def _side_by_side(w, side, pc_ours):
     """The section comparing Evolver's (8,0) cycle and the FEM variants of the same run."""
     ev, fems = side["evolver"], side["fem"]
@@ -354,6 +396,21 @@ def _side_by_side(w, side, pc_ours):
         w(f"| FEM, {name} | {fem['dofs']} dofs | {len(fem['states'])} points | "
           f"{fem['wall_s']:.1f} | {fem['wall_s'] / ev['wall_s']:.2f} | {fem_cell(snap)} | {fem_cell(pop)} | "
           f"{delta(snap, 'snap')} | {delta(pop, 'pop-back')} |")
+    cmp = like_with_like(ev, fems[0], pc_ours)
+    un, bu = cmp["unbuckled"], cmp["buckled"]
+    (vs, ps), (ves, pes) = cmp["snap"]["fem"], cmp["snap"]["evolver"]
+    (vp, pp), (vep, pep) = cmp["pop-back"]["fem"], cmp["pop-back"]["evolver"]
+    w(f"\n**Like with like ({ev['rest']} rest against the FEM as the scene is), at equal V/V0.** "
+      f"The unbuckled branch: p_FEM/p_Evolver − 1 from {un['relative'][0]:+.1%} to {un['relative'][1]:+.1%} "
+      f"(p_FEM − p_Evolver from {un['difference'][0]:+.3f} to {un['difference'][1]:+.3f} p_c) "
+      f"at Evolver's {un['states']} states from V/V0 = {un['volumes'][0]:.2f} to {un['volumes'][1]:.2f} "
+      "(where p ≥ 0.1 p_c). "
+      f"The snap: the FEM's at V/V0 = {vs:.4f}, {ps / pc_ours:.3f} p_c; Evolver's from {ves:.2f} "
+      f"(its last state before the jump), {pes / pc_ours:.3f} p_c ({ps / pes - 1:+.1%}). The buckled branch: "
+      f"{bu['relative'][0]:+.1%} to {bu['relative'][1]:+.1%} ({bu['difference'][0]:+.3f} to "
+      f"{bu['difference'][1]:+.3f} p_c) at Evolver's {bu['states']} states from "
+      f"V/V0 = {bu['volumes'][0]:.2f} to {bu['volumes'][1]:.2f}. The pop-back: the FEM's at V/V0 = {vp:.4f}, "
+      f"{pp / pc_ours:.3f} p_c; Evolver's from {vep:.2f}, {pep / pc_ours:.3f} p_c ({pp / pep - 1:+.1%}).\n")
     w("\nAccuracy of each: Evolver's jumps are bracketed by one volume step (ΔV above); the FEM's "
       "critical points are located to 10⁻³ of an arc step, and Δ is the relative difference of its jump "
       "pressures (p/p_c before the jump) from the mesh- and step-converged loop"
