@@ -56,6 +56,7 @@ def petsc_version() -> str:
     return ".".join(map(str, PETSc.Sys.getVersion()))
 
 vector_element = _stack.vector_element            # [P_k]^3 on the mesh's cell
+scalar_element = _stack.scalar_element            # P_k scalar Lagrange
 hhj_element = _stack.hhj_element                  # HHJ(k), value shape 3x3 on a surface in 3D
 mixed_element = _stack.mixed_element
 function_space = _stack.function_space            # FunctionSpace / functionspace(mesh, element)

@@ -26,6 +26,11 @@ def vector_element(mesh, degree: int, dim: int = 3):
     return basix.ufl.element("Lagrange", mesh.basix_cell(), degree, shape=(dim,))
 
 
+def scalar_element(mesh, degree: int):
+    """P_degree scalar Lagrange element on the mesh's cell."""
+    return basix.ufl.element("Lagrange", mesh.basix_cell(), degree)
+
+
 def hhj_element(mesh, degree: int):
     """Hellan–Herrmann–Johnson element (reference shape 2x2, mapped to gdim x gdim)."""
     return basix.ufl.element("HHJ", mesh.basix_cell(), degree)

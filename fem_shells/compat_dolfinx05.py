@@ -26,6 +26,11 @@ def vector_element(mesh, degree: int, dim: int = 3):
     return ufl.VectorElement("Lagrange", mesh.ufl_cell(), degree, dim=dim)
 
 
+def scalar_element(mesh, degree: int):
+    """P_degree scalar Lagrange element on the mesh's cell."""
+    return ufl.FiniteElement("Lagrange", mesh.ufl_cell(), degree)
+
+
 def hhj_element(mesh, degree: int):
     """Hellan–Herrmann–Johnson element (UFL's, value shape gdim x gdim; not basix's wrapper,
     which reports the 2x2 reference shape)."""

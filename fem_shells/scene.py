@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from fem_shells.physics import defects as _defects
-from fem_shells.physics.parameters import POISSON_RANGE, ShellParameters
+from fem_shells.physics.parameters import BENDING_MODELS, POISSON_RANGE, ShellParameters
 from fem_shells.shapes import imperfections as _imperfections
 
 
@@ -73,8 +73,9 @@ SCHEMA: dict[str, list[Field]] = {
         Field("rest_curvature", str, "sphere", "-", "rest curvature b̄: 'sphere' (stress-free) or 'flat' (b̄ = 0)",
               choices=("sphere", "flat")),
         Field("rest_mean_curvature", NUMBER, 0.0, "1/length", "H0 of the 'sphere' rest curvature (0: 1/R)", at_least=0),
-        Field("bending_model", str, "koiter", "-", "'koiter' (Kirchhoff–Love, HHJ) or 'none' (pure membrane)",
-              choices=("koiter", "none")),
+        Field("bending_model", str, "koiter", "-", "'koiter' (Kirchhoff–Love, HHJ, in the rest metric), "
+              "'helfrich' (the paper's κ_E ∫(H − H0)² dA on the current surface, κ_E = 2 × bending) or 'none' "
+              "(pure membrane)", choices=BENDING_MODELS),
     ],
     "defects": [
         Field("layout", str, "none", "-", "disclination layout", choices=_defects.LAYOUTS),

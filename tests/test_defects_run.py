@@ -40,8 +40,11 @@ def _run(tmp_path, text, name="out", extra=()):
     return code, tmp_path / name
 
 
-def test_defected_run_reports_sites_ramp_and_branch(tmp_path):
-    code, out = _run(tmp_path, TETRAHEDRAL)
+@pytest.mark.parametrize("bending", ["koiter", "helfrich"])
+def test_defected_run_reports_sites_ramp_and_branch(tmp_path, bending):
+    """Both bending energies: the ramp reaches t = 1 and the four cones point outward (with
+    Helfrich's multiplier s in P1 instead of P2 this ramp stalled at t = 0.014)."""
+    code, out = _run(tmp_path, TETRAHEDRAL, extra=("--set", f"shell.bending_model={bending}"))
     assert code == 0
     results = json.loads((out / "results.json").read_text())
     assert results["computed"][-2:] == ["rest_metric", "equilibrium"]

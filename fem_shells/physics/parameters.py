@@ -17,6 +17,8 @@ from dataclasses import dataclass
 #: Poisson ratio range (exclusive) accepted everywhere: a thin plate of an isotropic 3D
 #: solid has −1 < ν < 1/2.
 POISSON_RANGE = (-1.0, 0.5)
+#: the bending energies a shell can have ("none": a membrane)
+BENDING_MODELS = ("koiter", "helfrich", "none")
 
 
 @dataclass
@@ -27,7 +29,10 @@ class ShellParameters:
     poisson: ν in POISSON_RANGE; bending: bending rigidity κ = E h³ / (12 (1 − ν²));
     rest_curvature: "sphere" (b̄ = H0 R × discrete curvature of the reference,
     H0 = rest_mean_curvature or 1/R) or "flat" (b̄ = 0);
-    bending_model: "koiter" (HHJ mixed) or "none" (pure membrane).
+    bending_model: "koiter" (HHJ mixed: κ/2 e^{−2ω}[(1−ν)|b−b̄|² + ν tr(b−b̄)²] in the rest metric),
+    "helfrich" (the paper's and Surface Evolver's κ_E ∫(H − H0)² dA on the current surface,
+    κ_E = 2κ, no Gaussian-curvature term; mixed with a scalar multiplier) or "none" (pure
+    membrane).
     """
 
     radius: float = 1.0
@@ -41,8 +46,8 @@ class ShellParameters:
     def __post_init__(self):
         if self.rest_curvature not in ("sphere", "flat"):
             raise ValueError(f"rest_curvature must be 'sphere' or 'flat', got {self.rest_curvature!r}")
-        if self.bending_model not in ("koiter", "none"):
-            raise ValueError(f"bending_model must be 'koiter' or 'none', got {self.bending_model!r}")
+        if self.bending_model not in BENDING_MODELS:
+            raise ValueError(f"bending_model must be one of {BENDING_MODELS}, got {self.bending_model!r}")
         low, high = POISSON_RANGE
         if not (low < self.poisson < high):
             raise ValueError(f"poisson must lie in ({low:g}, {high:g}), got {self.poisson}")

@@ -177,6 +177,42 @@ def koiter_hhj_lagrangian(kin: Kinematics, sigma, kappa, poisson, omega, curvatu
     return L - bending_compliance(kin, sigma, kappa, poisson, omega, dx)
 
 
+def _current_metric_inverse(kin: Kinematics):
+    """C⁺ = (C + N⊗N)⁻¹ − N⊗N: the inverse of the current metric C = FᵀF on the reference
+    tangent plane (zero along N)."""
+    N = kin.N()
+    return ufl.inv(kin.C() + ufl.outer(N, N)) - ufl.outer(N, N)
+
+
+def _area_ratio(kin: Kinematics):
+    """J = dA_φ/dA, the current over the reference area element."""
+    n = kin.area_normal()
+    return ufl.sqrt(ufl.dot(n, n))
+
+
+def helfrich_lagrangian(kin: Kinematics, s, kappa, curvature_factor, radius, dx, dS):
+    """L_H(u, s) = <2H, s> − ∫ (2H̄ s + s²/κ_E) dA_φ, κ_E = 2κ: the paper's (and Surface
+    Evolver's) bending energy in mixed form, on the current surface φ.
+
+    Maximising over the scalar s (continuous P2, the degree of u) gives s = κ_E (H − H̄) and U_H = κ_E ∫ (H − H̄)² dA_φ,
+    H = tr_a(b)/2 the mean curvature, no Gaussian-curvature term.  <2H, s> is
+    :func:`hessian_pairing` with σ = s J C⁺ (J = dA_φ/dA, C⁺ the inverse current metric): in a
+    cell σ : Hess_ν φ = s J tr(C⁺ b) = 2H s J, and on an edge each side contributes s sin θ_s dℓ_φ,
+    θ_s the angle of the side to the averaged normal (docs/theory.md, "Helfrich bending").  With the
+    outward normal a sphere of radius r has 2H = −2/r, so the rest value is H̄ = −c/R (c = H0 R,
+    0 for a flat rest).  With H̄ = 0 the energy is unchanged by a uniform scaling of φ.
+    """
+    J = _area_ratio(kin)
+    L = hessian_pairing(kin, s * J * _current_metric_inverse(kin), dx, dS, deformed=True)
+    hbar = -curvature_factor / radius
+    return L - (2 * hbar * s + s * s / (2 * kappa)) * J * dx
+
+
+def helfrich_energy(kin: Kinematics, s, kappa, dx):
+    """∫ s²/κ_E dA_φ: the Helfrich energy at s-stationarity (s = κ_E (H − H̄))."""
+    return s * s / (2 * kappa) * _area_ratio(kin) * dx
+
+
 # ---------------------------------------------------------------------------
 # the model
 # ---------------------------------------------------------------------------
@@ -292,9 +328,11 @@ class ShellModel:
         self.dx = ufl.Measure("dx", domain=mesh, metadata=md)
         self.dS = ufl.Measure("dS", domain=mesh, metadata=md)
         Pu = compat.vector_element(mesh, self.element_degree)
-        self.has_bending = params.bending_model == "koiter" and params.bending > 0
+        self.has_bending = params.bending_model != "none" and params.bending > 0
         if self.has_bending:
-            self.space = compat.function_space(mesh, compat.mixed_element([Pu, compat.hhj_element(mesh, self.element_degree - 1)]))
+            moments = (compat.hhj_element(mesh, self.element_degree - 1) if params.bending_model == "koiter"
+                       else compat.scalar_element(mesh, 2))      # helfrich: s = κ_E (H − H̄), continuous P2
+            self.space = compat.function_space(mesh, compat.mixed_element([Pu, moments]))
             Wu = self.space.sub(0)
             Vu, umap = compat.collapse(Wu)
         else:
@@ -326,11 +364,16 @@ class ShellModel:
         self.energy["stretching"] = stretching_energy(self.kin, Y, nu, self.omega, self.dx)
         self.volume_form = volume(self.kin, self.dx)
         L = self.energy["stretching"]
-        if self.has_bending:
+        if self.has_bending and params.bending_model == "koiter":
             self.energy["bending_lagrangian"] = koiter_hhj_lagrangian(
                 self.kin, self.sigma, kappa, nu, self.omega,
                 cf, self.dx, self.dS)
             self.energy["bending"] = bending_compliance(self.kin, self.sigma, kappa, nu, self.omega, self.dx)
+        elif self.has_bending:
+            self.energy["bending_lagrangian"] = helfrich_lagrangian(self.kin, self.sigma, kappa, cf, params.radius,
+                                                                    self.dx, self.dS)
+            self.energy["bending"] = helfrich_energy(self.kin, self.sigma, kappa, self.dx)
+        if self.has_bending:
             L = L + self.energy["bending_lagrangian"]
         self.energy["pressure_work"] = self.pressure * self.volume_form
         # extra terms (e.g. the potential of a dead load, used in tests): name -> callable(model) -> UFL
@@ -473,7 +516,8 @@ class ShellModel:
         f_ref = p_s ‖dV/du‖ (force) with p_s = max(|p|, p_c) (Y/R for a membrane) is the
         norm of the pressure load at the shell's own pressure scale; the σ rows are
         measured against the norm of the reference curvature's pairing with the σ test
-        functions, ‖⟨Hess_N x_ref, τ⟩‖ (the size of the terms that cancel in them).
+        functions, ‖⟨Hess_N x_ref, τ⟩‖ (the size of the terms that cancel in them; for
+        Helfrich's scalar s, τ = t P: the reference mean curvature's pairing).
         Independent of the units of Y, κ and R.
         """
         nown = self.space.dofmap.index_map.size_local * self.space.dofmap.index_map_bs
@@ -487,6 +531,8 @@ class ShellModel:
         if self.has_bending:
             if "curvature_rows" not in self.compiled:
                 _, tau = ufl.split(ufl.TestFunction(self.space))
+                if self.params.bending_model == "helfrich":
+                    tau = tau * self.kin.P()      # the scalar test function's σ = t J C⁺ at rest
                 self.compiled["curvature_rows"] = dolfinx.fem.form(
                     hessian_pairing(self.kin, tau, self.dx, self.dS, deformed=False))
             sigma_rows = np.setdiff1d(np.arange(nown, dtype=np.int32), u_rows)

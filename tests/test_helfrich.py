@@ -1,0 +1,92 @@
+"""The paper's bending energy, κ_E ∫(H − H0)² dA on the current surface (bending_model =
+"helfrich", κ_E = 2κ): numbers fixed by the closed forms of the energy on uniform spheres.
+
+A sphere φ = λX of the reference radius R has H = 1/(λR) (in magnitude) and area 4πλ²R², so
+
+  U_H(λ) = κ_E 4πλ²R² (1/(λR) − c/R)² = 8πκ (1 − cλ)²     (c = H0 R: 1 'sphere', 0 'flat'),
+
+independent of λ for c = 0 (scale invariance: the bending strain of a uniformly scaled sphere is
+zero for Helfrich, not for Koiter's rest-metric energy, whose U_b = 4πκ(1 + ν)(λ − c)²).  With the
+stretching U_s = 4πR²Y ε²/(1 − ν), ε = (λ² − 1)/2, and V = 4πλ³R³/3, dΠ/dλ = 0 at pressure p:
+
+  4πR²Y λ(λ² − 1)/(1 − ν) − 16πκ c (1 − cλ) + 4π p λ² R³ = 0.
+"""
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from fem_shells.analyses.equilibrium import solve_moments
+from fem_shells.mesh import sphere_mesh
+from fem_shells.physics.shell import ShellModel, ShellParameters
+from fem_shells.solvers.newton import solve_equilibrium
+
+#: the inner loop of development (make test-fast): small solves, seconds each
+pytestmark = pytest.mark.fast
+
+NU = 1.0 / 3.0
+
+
+def helfrich_stretch(p, kappa, c=1.0, R=1.0, Y=1.0, nu=NU):
+    """λ of the uniform equilibrium at p with the Helfrich bending energy (module docstring)."""
+    return brentq(lambda l: 4 * math.pi * R**2 * Y * l * (l * l - 1) / (1 - nu)
+                  - 16 * math.pi * kappa * c * (1 - c * l) + 4 * math.pi * p * l * l * R**3, 0.3, 3.0)
+
+
+def koiter_stretch(p, kappa, c=1.0, R=1.0, Y=1.0, nu=NU):
+    """The same with Koiter's U_b = 4πκ(1 + ν)(λ − c)² (tests/test_shell_uniform.py)."""
+    return brentq(lambda l: 4 * math.pi * R**2 * Y * l * (l * l - 1) / (1 - nu)
+                  + 8 * math.pi * kappa * (1 + nu) * (l - c) + 4 * math.pi * p * l * l * R**3, 0.3, 3.0)
+
+
+def scaled_sphere_energies(size, rest, lams, gamma=1e3):
+    """U_H of φ = λX on the P2 sphere of mesh ``size`` (σ-solve at each λ), and κ."""
+    par = ShellParameters.from_gamma(gamma, bending_model="helfrich", rest_curvature=rest)
+    model = ShellModel(sphere_mesh(size=size, degree=2), par)
+    out = []
+    for lam in lams:
+        model.set_displacement(lambda x, lam=lam: (lam - 1) * x)
+        solve_moments(model)
+        out.append(model.energies()["bending"])
+    return np.array(out), par.bending
+
+
+def test_a_flat_rest_helfrich_energy_does_not_see_a_uniform_scaling():
+    """c = 0: U_H of spheres scaled by 0.8, 1 and 1.25 is one number to round-off (the discrete
+    energy is scale invariant: ⟨2H, s⟩ scales as λ, ∫ s² dA_φ as λ²), and that number is 8πκ to
+    the mesh's accuracy (h = 0.3: 5e-4 asserted; measured 5.1e-4 at h = 0.4, 3.2e-5 at 0.2)."""
+    energies, kappa = scaled_sphere_energies(0.3, "flat", (0.8, 1.0, 1.25))
+    assert np.ptp(energies) < 1e-12 * energies.mean(), energies
+    assert energies.mean() == pytest.approx(8 * math.pi * kappa, rel=5e-4)
+
+
+def test_rest_sphere_helfrich_energy_converges_to_the_closed_form():
+    """c = 1: U_H(λ) = 8πκ(1 − λ)² at λ = 0.8 and 1.25 on meshes 0.4 and 0.2; the relative
+    error falls at least as h³ (P2 geometry, u and s; measured: 1.4e-2 → 8.5e-4 at λ = 0.8,
+    rate 4)."""
+    lams = (0.8, 1.25)
+    errors = []
+    for size in (0.4, 0.2):
+        energies, kappa = scaled_sphere_energies(size, "sphere", lams)
+        exact = np.array([8 * math.pi * kappa * (1 - lam) ** 2 for lam in lams])
+        errors.append(np.abs(energies / exact - 1))
+    rate = np.log2(errors[0] / errors[1])
+    assert np.all(errors[1] < 2e-3) and np.all(rate > 3.0), (errors, rate)
+
+
+def test_helfrich_uniform_deflation_is_its_own_root_not_koiters():
+    """A thick stress-free sphere (γ = 10, where bending moves λ) at p = 0.3 p_c: V/V0 = λ³ of
+    the Helfrich root to 1e-4 (the mesh's error: 2.4e-5 measured at h = 0.3), while Koiter's
+    root lies 0.011 away, 100× farther than the tolerance."""
+    par = ShellParameters.from_gamma(10.0, bending_model="helfrich")
+    model = ShellModel(sphere_mesh(size=0.3, degree=2), par)
+    p = 0.3 * par.critical_pressure
+    res = solve_equilibrium(model, pressure=p, steps=3)
+    lam_h = helfrich_stretch(p, par.bending)
+    lam_k = koiter_stretch(p, par.bending)
+    assert abs(res.volume_ratio - lam_h**3) < 1e-4, (res.volume_ratio, lam_h**3)
+    assert abs(lam_k**3 - lam_h**3) > 100 * 1e-4, (lam_k**3, lam_h**3)
+    # the bending energy of the computed state against the closed form at its own stretch
+    lam = res.volume_ratio ** (1 / 3)
+    assert res.energy["bending"] == pytest.approx(8 * math.pi * par.bending * (1 - lam) ** 2, rel=1e-3)
