@@ -1,6 +1,7 @@
-"""Where a Newton iteration and a continuation step spend their time, on 1 and 2 MPI ranks.
+"""Where a Newton iteration and a continuation step spend their time, on 1, 2, … MPI ranks.
 
     .venv/bin/python benchmarks/newton_iteration.py [--sizes 0.15 0.08] [--ranks 1 2] [--gamma 1e3] [--rounds 1]
+    .venv/bin/python benchmarks/newton_iteration.py --sizes 0.05 0.03 --ranks 1 2 4 8 16   # strong scaling
 
 The driver runs the worker under ``mpirun -n r`` for each r of ``--ranks`` (one after
 the other, in this run; ``--rounds`` times, alternating, since the speed of a shared VM
@@ -27,6 +28,12 @@ geometry, P2 × HHJ1, quadrature 4):
   CPU-time ratio what the ranks had to do (OpenMPI busy-waits, so waiting counts as CPU:
   the CPU ratio is a lower bound of the speedup an idle 2-core machine would give);
 * serial only: Jacobian assembly time at quadrature degrees 2, 4, 6.
+
+The section ends with the strong-scaling table of the Newton solve: per size and rank count,
+dofs per rank, time per Newton iteration, per LU factorisation (with its solve) and per
+Jacobian assembly, speedup over 1 rank and parallel efficiency.  Two cores settle no speedup
+claim (docs/benchmarks.md); ``--ranks 1 2 4 8 16`` on a larger machine gives the table with
+one command.
 """
 from __future__ import annotations
 
@@ -297,6 +304,7 @@ def table(results, args, t_total, versions):
         sp.append(f"h = {s:g} ({pairs[0][0]['dofs']} dofs): " + ", ".join(parts))
     if sp:
         lines += ["", "Speedup 2 ranks / 1 rank, wall time, the median over the rounds: " + "; ".join(sp) + "."]
+    lines += strong_scaling(results, args.sizes)
     for r in failed:
         lines += ["", f"Failed (not in the tables): h = {r['size']:g}, {r['ranks']} rank(s), round {r.get('round', 1)}, "
                   f"{r['dofs']} dofs, the equilibrium at 0.4 p_c: {r['failed']}"]
@@ -322,6 +330,32 @@ def table(results, args, t_total, versions):
                   + (" for a worker that traces a path (every serial size here ran the continuation too)."
                      if all(r["size"] in args.path_sizes for r in ser) else
                      " (a mix of workers with and without the continuation: a rough figure).")]
+    return lines
+
+
+def strong_scaling(results, sizes) -> list[str]:
+    """The strong-scaling table of the Newton solve: per mesh size and rank count, dofs per rank,
+    wall time per Newton iteration, per LU factorisation (+ its solve; one per iteration) and per
+    Jacobian assembly (medians over the rounds), and the speedup over 1 rank with its parallel
+    efficiency (speedup / ranks; per round against that round's 1-rank run, the median)."""
+    lines = ["", "Strong scaling of the Newton solve (`--ranks 1 2 4 8 16` on a larger machine; medians over "
+             "the rounds):", "",
+             "| h | dofs | ranks | dofs per rank | per iteration [s] | LU factor + solve [s] | J assembly [s] | "
+             "speedup | efficiency |", "|---|---|---|---|---|---|---|---|---|"]
+    for s in sizes:
+        for n in sorted({r["ranks"] for r in results if r["size"] == s}):
+            rows = [r for r in results if r["size"] == s and r["ranks"] == n]
+            its = [max(r["newton"]["iterations"], 1) for r in rows]
+            per = [r["newton"]["total"] / i for r, i in zip(rows, its)]
+            fac = [r["newton"]["t_factor_solve"] / i for r, i in zip(rows, its)]
+            asm = [r["newton"]["t_assemble_jacobian"] / i for r, i in zip(rows, its)]
+            pairs = round_pairs(results, s, n) if n > 1 else []
+            speed = [(a["newton"]["total"] / max(a["newton"]["iterations"], 1))
+                     / (b["newton"]["total"] / max(b["newton"]["iterations"], 1)) for a, b in pairs]
+            sp_cell = f"{np.median(speed):.2f}" if speed else ("1" if n == 1 else "—")
+            eff_cell = f"{np.median(speed) / n:.0%}" if speed else ("100%" if n == 1 else "—")
+            lines.append(f"| {s:g} | {rows[0]['dofs']} | {n} | {rows[0]['dofs'] // n} | {np.median(per):.2f} | "
+                         f"{np.median(fac):.2f} | {np.median(asm):.3f} | {sp_cell} | {eff_cell} |")
     return lines
 
 

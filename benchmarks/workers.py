@@ -38,9 +38,10 @@ def run_rounds(script: str, ranks, rounds: int, worker_args):
     return results
 
 
-def round_pairs(results, size) -> list:
-    """[(1-rank record, 2-rank record)] at mesh ``size``, one pair per round that ran both
-    (records without a "round" are round 1)."""
+def round_pairs(results, size, ranks: int = 2) -> list:
+    """[(1-rank record, ``ranks``-rank record)] at mesh ``size``, one pair per round that ran
+    both (records without a "round" are round 1)."""
     by = {(r["size"], r["ranks"], r.get("round", 1)): r for r in results}
     rounds = sorted({r.get("round", 1) for r in results})
-    return [(by[(size, 1, k)], by[(size, 2, k)]) for k in rounds if (size, 1, k) in by and (size, 2, k) in by]
+    return [(by[(size, 1, k)], by[(size, ranks, k)]) for k in rounds
+            if (size, 1, k) in by and (size, ranks, k) in by]
