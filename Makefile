@@ -82,7 +82,7 @@ benchmarks: setup
 	$(VPY) benchmarks/evolver/evolver_benchmark.py --add-runs --P 8 --rest flat --dv 0.01 --vmin 0.75 \
 	  --fine 0.80 0.81 0.002 --fine 0.87 0.88 0.002
 	$(VPY) benchmarks/evolver/evolver_benchmark.py --side-by-side --fem "" \
-	  --fem "mesh.size=0.4 mesh.core_size=0.12 analysis.cycle.p_step=16.24"
+	  --fem "mesh.size=0.4 mesh.core_size=0.12 analysis.cycle.p_step=16.24" --fem "shell.bending_model=helfrich"
 	$(VPY) benchmarks/hybrid_hhj.py --sizes 0.15 0.08
 	$(VPY) benchmarks/newton_iteration.py --sizes 0.08 0.05 --ranks 1 2 --path-sizes 0.08 0.05 --rounds 2
 	$(VPY) benchmarks/largest_problem.py --sizes 0.05 0.03

@@ -336,9 +336,14 @@ def like_with_like(ev, fem, pc: float) -> dict:
     ju, jl = ev["jumps"]["upper"], ev["jumps"]["lower"]
     ev_seg = _branches(ev["states"], [(ju["V_after"], ju["p_after"]), (jl["V_after"], jl["p_after"])])
     fem_seg = _branches(fem["states"], [(j["volume_ratio_after"], j["pressure_after"]) for j in fem["jumps"]])
+    # the FEM's snap: the deflation jump that drops the pressure most (a jump to a neighbouring
+    # branch at nearly the same pressure can come before it); its buckled branch follows it
+    k_snap = max((k for k, j in enumerate(fem["jumps"]) if j["leg"] == 0),
+                 key=lambda k: fem["jumps"][k]["pressure"] - fem["jumps"][k]["pressure_after"])
+    snap = fem["jumps"][k_snap]
+    pop = next(j for j in fem["jumps"][k_snap + 1:] if j["leg"] == 1)
     out = {}
-    for name, k in (("unbuckled", 0), ("buckled", 1)):
-        e, f = ev_seg[k], fem_seg[k]
+    for name, e, f in (("unbuckled", ev_seg[0], fem_seg[0]), ("buckled", ev_seg[1], fem_seg[k_snap + 1])):
         # relative differences where the pressure is at least a tenth of p_c (not about p = 0)
         inside = (e[:, 0] >= f[:, 0].min()) & (e[:, 0] <= f[:, 0].max()) & (e[:, 1] >= 0.1 * pc)
         fp = np.interp(e[inside, 0], f[:, 0], f[:, 1])
@@ -346,7 +351,6 @@ def like_with_like(ev, fem, pc: float) -> dict:
         out[name] = {"volumes": [float(e[inside, 0].min()), float(e[inside, 0].max())],
                      "relative": [float(rel.min()), float(rel.max())],
                      "difference": [float(diff.min()), float(diff.max())], "states": int(inside.sum())}
-    snap, pop = (next(j for j in fem["jumps"] if j["leg"] == leg) for leg in (0, 1))
     out["snap"] = {"fem": (snap["volume_ratio_before"], snap["pressure"]), "evolver": (ju["V_before"], ju["p_before"])}
     out["pop-back"] = {"fem": (pop["volume_ratio_before"], pop["pressure"]), "evolver": (jl["V_before"], jl["p_before"])}
     return out
@@ -377,16 +381,21 @@ def _side_by_side(w, side, pc_ours):
                                          f"{j['p_after']:.1f} ({j['p_before'] / pc_ours:.3f} → {j['p_after'] / pc_ours:.3f})")
 
     def fem_jump(fem, leg):
-        js = [j for j in fem["jumps"] if j["leg"] == leg]   # leg 0: deflation (the snap), 1: reinflation
-        return js[0] if js else None
+        """Leg 0 (deflation): the snap, its largest pressure drop; leg 1 (reinflation): the pop-back."""
+        js = [j for j in fem["jumps"] if j["leg"] == leg]
+        if not js:
+            return None
+        return max(js, key=lambda j: j["pressure"] - j["pressure_after"]) if leg == 0 else js[0]
 
     def fem_cell(j):
         return "none" if j is None else (f"{j['volume_ratio_before']:.4f}: {j['pressure']:.1f} → "
                                          f"{j['pressure_after']:.1f} ({j['pressure_ratio']:.4f} → "
                                          f"{j['pressure_after_ratio']:.4f})")
 
-    def delta(j, name):
-        return "—" if j is None or ref is None else f"{abs(j['pressure_ratio'] / ref[name] - 1):.1e}"
+    def delta(fem, j, name):
+        """Against the converged loop, which is Koiter's: not for a variant of another energy."""
+        other = "shell.bending_model=" in fem["variant"] and "bending_model=koiter" not in fem["variant"]
+        return "—" if j is None or ref is None or other else f"{abs(j['pressure_ratio'] / ref[name] - 1):.1e}"
 
     w(f"| Surface Evolver, (8,0) lattice, {ev['rest']} rest | {ev['dofs']} (3 × {ev['vertices']} vertices) | "
       f"{len(ev['states'])} | {ev['wall_s']:.1f} | 1 | {ev_jump(ju)} | {ev_jump(jl)} | | |")
@@ -395,30 +404,33 @@ def _side_by_side(w, side, pc_ours):
         name = f"`{fem['variant']}`" if fem["variant"] else "the scene as it is"
         w(f"| FEM, {name} | {fem['dofs']} dofs | {len(fem['states'])} points | "
           f"{fem['wall_s']:.1f} | {fem['wall_s'] / ev['wall_s']:.2f} | {fem_cell(snap)} | {fem_cell(pop)} | "
-          f"{delta(snap, 'snap')} | {delta(pop, 'pop-back')} |")
-    cmp = like_with_like(ev, fems[0], pc_ours)
-    un, bu = cmp["unbuckled"], cmp["buckled"]
-    (vs, ps), (ves, pes) = cmp["snap"]["fem"], cmp["snap"]["evolver"]
-    (vp, pp), (vep, pep) = cmp["pop-back"]["fem"], cmp["pop-back"]["evolver"]
-    w(f"\n**Like with like ({ev['rest']} rest against the FEM as the scene is), at equal V/V0.** "
-      f"The unbuckled branch: p_FEM/p_Evolver − 1 from {un['relative'][0]:+.1%} to {un['relative'][1]:+.1%} "
-      f"(p_FEM − p_Evolver from {un['difference'][0]:+.3f} to {un['difference'][1]:+.3f} p_c) "
-      f"at Evolver's {un['states']} states from V/V0 = {un['volumes'][0]:.2f} to {un['volumes'][1]:.2f} "
-      "(where p ≥ 0.1 p_c). "
-      f"The snap: the FEM's at V/V0 = {vs:.4f}, {ps / pc_ours:.3f} p_c; Evolver's from {ves:.2f} "
-      f"(its last state before the jump), {pes / pc_ours:.3f} p_c ({ps / pes - 1:+.1%}). The buckled branch: "
-      f"{bu['relative'][0]:+.1%} to {bu['relative'][1]:+.1%} ({bu['difference'][0]:+.3f} to "
-      f"{bu['difference'][1]:+.3f} p_c) at Evolver's {bu['states']} states from "
-      f"V/V0 = {bu['volumes'][0]:.2f} to {bu['volumes'][1]:.2f}. The pop-back: the FEM's at V/V0 = {vp:.4f}, "
-      f"{pp / pc_ours:.3f} p_c; Evolver's from {vep:.2f}, {pep / pc_ours:.3f} p_c ({pp / pep - 1:+.1%}).\n")
+          f"{delta(fem, snap, 'snap')} | {delta(fem, pop, 'pop-back')} |")
+    w(f"\n**Like with like ({ev['rest']} rest), at equal V/V0** (`like_with_like`: each cycle split at its "
+      "jumps; p_FEM/p_Evolver − 1 at Evolver's states inside the FEM branch's range where p ≥ 0.1 p_c, and in "
+      "brackets p_FEM − p_Evolver in p_c; Evolver's jump at its last state before it):\n")
+    w("| FEM variant | unbuckled branch | snap V/V0: FEM, Evolver | snap p/p_c: FEM, Evolver | buckled branch | "
+      "pop-back V/V0: FEM, Evolver | pop-back p/p_c: FEM, Evolver |")
+    w("|---|---|---|---|---|---|---|")
+    for fem in fems:
+        cmp = like_with_like(ev, fem, pc_ours)
+        un, bu = cmp["unbuckled"], cmp["buckled"]
+        (vs, ps), (ves, pes) = cmp["snap"]["fem"], cmp["snap"]["evolver"]
+        (vp, pp), (vep, pep) = cmp["pop-back"]["fem"], cmp["pop-back"]["evolver"]
+        name = f"`{fem['variant']}`" if fem["variant"] else "the scene as it is"
+        branch = lambda b: (f"{b['relative'][0]:+.1%} to {b['relative'][1]:+.1%} ({b['difference'][0]:+.3f} to "  # noqa: E731
+                            f"{b['difference'][1]:+.3f}), V/V0 {b['volumes'][0]:.2f}–{b['volumes'][1]:.2f}")
+        w(f"| {name} | {branch(un)} | {vs:.4f}, {ves:.2f} | {ps / pc_ours:.3f}, {pes / pc_ours:.3f} "
+          f"({ps / pes - 1:+.1%}) | {branch(bu)} | {vp:.4f}, {vep:.2f} | {pp / pc_ours:.3f}, {pep / pc_ours:.3f} "
+          f"({pp / pep - 1:+.1%}) |")
     w("\nAccuracy of each: Evolver's jumps are bracketed by one volume step (ΔV above); the FEM's "
       "critical points are located to 10⁻³ of an arc step, and Δ is the relative difference of its jump "
       "pressures (p/p_c before the jump) from the mesh- and step-converged loop"
       + (f" (benchmarks/cycle_accuracy.py's finest run: h = {ref['h']:g}, core elements {ref['core_size']:g}, "
          f"ds = {ref['ds']:g}, {ref['dofs']} dofs)" if ref else " (not run: benchmarks/cycle_accuracy.py)")
-      + ". The two models differ in their bending energy (docs/results.md, \"The icosahedral loop\"); "
-      "this table compares their cost. Figure: the first FEM loop is the black line over Evolver's "
-      "cycles, its jumps arrows.\n")
+      + "; that loop is Koiter's, so a variant with another bending energy has no Δ. The scene's bending energy is "
+      "Koiter's, in the rest metric; Evolver's is Helfrich's κ_E∫(H − H0)² dA, which a "
+      "`shell.bending_model=helfrich` variant gives the FEM (docs/results.md, \"The icosahedral loop\"). "
+      "Figure: the first FEM loop is the black line over Evolver's cycles, its jumps arrows.\n")
 
 
 def render(data: dict):
