@@ -90,3 +90,19 @@ def test_helfrich_uniform_deflation_is_its_own_root_not_koiters():
     # the bending energy of the computed state against the closed form at its own stretch
     lam = res.volume_ratio ** (1 / 3)
     assert res.energy["bending"] == pytest.approx(8 * math.pi * par.bending * (1 - lam) ** 2, rel=1e-3)
+
+
+@pytest.mark.parametrize("rest, c", [("sphere", 1.0), ("flat", 0.0)])
+def test_theory_uniform_stretch_is_the_helfrich_root(rest, c):
+    """theory.uniform_equilibrium_stretch(..., bending_model="helfrich") (the defect ramp's
+    start) against this module's own root of dΠ/dλ = 0, γ = 10, p from −0.3 to 0.5 p_c; at p = 0
+    with a flat rest the Helfrich sphere is at rest (λ = 1: U_H does not depend on λ)."""
+    from fem_shells.physics import theory
+
+    par = ShellParameters.from_gamma(10.0, bending_model="helfrich", rest_curvature=rest)
+    for ratio in (-0.3, 0.0, 0.2, 0.5):
+        p = ratio * par.critical_pressure
+        lam = theory.uniform_equilibrium_stretch(p, par.young, par.poisson, par.bending, par.radius, rest,
+                                                 "helfrich")
+        assert lam == pytest.approx(helfrich_stretch(p, par.bending, c=c), abs=1e-12)
+    assert theory.uniform_equilibrium_stretch(0.0, 1.0, NU, 0.1, 1.0, "flat", "helfrich") == 1.0

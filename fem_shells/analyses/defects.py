@@ -106,7 +106,7 @@ def _start_from_uniform_equilibrium(model) -> None:
         return
     kappa = float(model.constants["bending"].value) if model.has_bending else 0.0
     lam = uniform_equilibrium_stretch(float(model.pressure.value), p.young, p.poisson, kappa, p.radius,
-                                      p.rest_curvature)
+                                      p.rest_curvature, p.bending_model)
     if lam != 1.0:
         model.set_displacement(lambda x: (lam - 1.0) * x)
 

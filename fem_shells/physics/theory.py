@@ -126,21 +126,28 @@ def classical_buckling_pressure(young: float, bending: float, radius: float) -> 
 
 
 def uniform_equilibrium_stretch(pressure: float, young: float, poisson: float, bending: float,
-                                radius: float = 1.0, rest_curvature: str = "sphere") -> float:
+                                radius: float = 1.0, rest_curvature: str = "sphere",
+                                bending_model: str = "koiter") -> float:
     """Stretch λ of the uniform equilibrium φ = λX at pressure p.
 
-    Solves f(λ, p) = Yλ(λ²-1)/(1-ν) + 2κ(1+ν)(λ-λ̄)/R² + pRλ² = 0 (R = 1
-    units: κ → κ/R², p → pR) by Newton from λ = 1 (the branch through the
-    rest state).  For ``flat`` and p = 0: λ0² = 1 - 2(1-ν²)κ/(YR²).
+    Solves f(λ, p) = Yλ(λ²-1)/(1-ν) + b(λ) + pRλ² = 0 (R = 1 units: κ → κ/R², p → pR) by
+    Newton from λ = 1 (the branch through the rest state), with the bending term
+    b = 2κ(1+ν)(λ-λ̄)/R² of Koiter's U_b = 4πκ(1+ν)(λ-λ̄)² or b = −4κλ̄(1-λ̄λ)/R² of
+    Helfrich's U_H = 8πκ(1-λ̄λ)² (``bending_model``; λ̄ = c = H0 R, 0 for ``flat``).
+    For ``flat`` and p = 0: λ0² = 1 - 2(1-ν²)κ/(YR²) (Koiter), λ0 = 1 (Helfrich).
     """
     lb = _rest(rest_curvature)
     k = bending / radius**2
     p = pressure * radius
     nu = poisson
+    if bending_model == "helfrich":
+        bend, dbend = (lambda lam: -4 * k * lb * (1 - lb * lam)), (lambda lam: 4 * k * lb**2)
+    else:
+        bend, dbend = (lambda lam: 2 * k * (1 + nu) * (lam - lb)), (lambda lam: 2 * k * (1 + nu))
     lam = 1.0
     for _ in range(100):
-        f = young * lam * (lam**2 - 1) / (1 - nu) + 2 * k * (1 + nu) * (lam - lb) + p * lam**2
-        df = young * (3 * lam**2 - 1) / (1 - nu) + 2 * k * (1 + nu) + 2 * p * lam
+        f = young * lam * (lam**2 - 1) / (1 - nu) + bend(lam) + p * lam**2
+        df = young * (3 * lam**2 - 1) / (1 - nu) + dbend(lam) + 2 * p * lam
         step = f / df
         lam -= step
         if abs(step) < 1e-15:
