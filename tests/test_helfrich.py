@@ -106,3 +106,35 @@ def test_theory_uniform_stretch_is_the_helfrich_root(rest, c):
                                                  "helfrich")
         assert lam == pytest.approx(helfrich_stretch(p, par.bending, c=c), abs=1e-12)
     assert theory.uniform_equilibrium_stretch(0.0, 1.0, NU, 0.1, 1.0, "flat", "helfrich") == 1.0
+
+
+@pytest.fixture(scope="module")
+def bump_models():
+    mesh = sphere_mesh(size=0.2, degree=2)
+    return {bm: ShellModel(mesh, ShellParameters.from_gamma(1e3, bending_model=bm)) for bm in ("koiter", "helfrich")}
+
+
+@pytest.mark.parametrize("l", [2, 3, 4])
+def test_bending_of_a_normal_bump_against_both_closed_forms(bump_models, l):
+    """The bending energy's second variation, mode by mode: φ = X(1 + εP_l(cos θ)) on the unit
+    rest sphere, ε = 1e-3, [U(ε) + U(−ε) − 2U(0)]/2 with the moments solved.  With
+    δb = −∇∇w + w g (w = εP_l, −Δw = Lw, L = l(l + 1), ∫|∇∇w|² = (L² − L)∫w² on the unit sphere):
+
+      Helfrich: κ_E ∫(δH)² = (κ/2)(L − 2)² ∫w²      (δ(2H) = tr δb − tr δa = (L − 2)w),
+      Koiter:  (κ/2)[(1 − ν)(L² + L + 2) + ν(L + 2)²] ∫w²,     ∫w² = 4πε²/(2l + 1).
+
+    Both within 2e-3 at h = 0.2 (measured: Helfrich ≤ 1.3e-3, 1.4e-4 at h = 0.1; Koiter ≤ 4.5e-4)."""
+    from numpy.polynomial import legendre
+
+    P, L, eps = legendre.Legendre.basis(l), l * (l + 1), 1e-3
+    w2 = 4 * math.pi * eps**2 / (2 * l + 1)
+    exact = {"helfrich": lambda k: k / 2 * (L - 2) ** 2 * w2,
+             "koiter": lambda k: k / 2 * ((1 - NU) * (L * L + L + 2) + NU * (L + 2) ** 2) * w2}
+    for name, model in bump_models.items():
+        u = []
+        for e in (eps, -eps, 0.0):
+            model.set_displacement(lambda x, e=e: e * P(x[2] / np.linalg.norm(x, axis=0)) * x / np.linalg.norm(x, axis=0))
+            solve_moments(model)
+            u.append(model.energies()["bending"])
+        second = (u[0] + u[1] - 2 * u[2]) / 2
+        assert second == pytest.approx(exact[name](model.params.bending), rel=2e-3), name
