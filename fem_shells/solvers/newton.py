@@ -192,6 +192,12 @@ class NewtonSolver:
         raise SolverError(f"Newton did not converge ({reason})", history=history)
 
 
+def _out_of_cutbacks(cut: int, dt: float, steps: int, max_cutbacks: int) -> bool:
+    """A load or parameter path gives up: ``cut`` failures in a row beyond ``max_cutbacks``, or
+    a step ``dt`` below the floor 1/(steps·2^max_cutbacks) that the cutbacks can reach."""
+    return cut > max_cutbacks or dt < 0.5**max_cutbacks / steps * (1 - 1e-12)
+
+
 def _last_attempt(error: SolverError) -> str:
     """What a step's failed last Newton attempt says of itself: its error and its residuals."""
     return f"the last attempt: {error}, residuals {[h['residual'] for h in error.history if 'residual' in h]}"
@@ -241,7 +247,7 @@ def solve_equilibrium(model, pressure=None, volume_ratio=None, steps=10, petsc_o
                     its, _ = newton.solve(pressure=load, log=log)
             except SolverError as e:
                 cut += 1
-                if cut > max_cutbacks or dt < 0.5**max_cutbacks / steps * (1 - 1e-12):
+                if _out_of_cutbacks(cut, dt, steps, max_cutbacks):
                     last = {"pressure": float(model.pressure.value), "volume_ratio": model.volume() / v0}
                     raise SolverError(
                         f"Newton failed at step {step}, load {load:.6g} "
@@ -285,8 +291,9 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
     ``max_cutbacks`` times in a row and never below 1/(steps·2^max_cutbacks): near a limit
     point of the path in t, where its equilibria end, steps that converge and steps that
     fail alternate and t creeps towards the limit point without reaching it.  Then
-    :class:`SolverError` names the step, t and the residuals. ``progress(record)`` is called per Newton iteration, converged step and
-    cutback (``"cutback": True``, with the t it retries).
+    :class:`SolverError` names the step, t and the residuals. ``progress(record)`` is called
+    per Newton iteration, converged step and cutback (``"cutback": True``, with the t it
+    retries).
     """
     steps = max(int(steps), 1)
     newton = NewtonSolver(problem, petsc_options, options_prefix, rtol=rtol, atol=atol, stol=stol,
@@ -315,7 +322,7 @@ def solve_parameter_path(problem, set_parameter, steps=10, before_step=None, pet
                 problem.update_ghosts()
                 cut += 1
                 cuts_total += 1
-                if cut > max_cutbacks or dt < 0.5**max_cutbacks / steps * (1 - 1e-12):
+                if _out_of_cutbacks(cut, dt, steps, max_cutbacks):
                     raise SolverError(
                         f"Newton failed at parameter step {step}, t = {t_new:.6g}, with the step cut to "
                         f"{dt:.3g}; state kept at t = {t:.6g}; {_last_attempt(e)}",
