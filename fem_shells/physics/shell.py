@@ -194,13 +194,15 @@ def helfrich_lagrangian(kin: Kinematics, s, kappa, curvature_factor, radius, dx,
     """L_H(u, s) = <2H, s> − ∫ (2H̄ s + s²/κ_E) dA_φ, κ_E = 2κ: the paper's (and Surface
     Evolver's) bending energy in mixed form, on the current surface φ.
 
-    Maximising over the scalar s (continuous P2, the degree of u) gives s = κ_E (H − H̄) and U_H = κ_E ∫ (H − H̄)² dA_φ,
-    H = tr_a(b)/2 the mean curvature, no Gaussian-curvature term.  <2H, s> is
+    Maximising over the scalar s (continuous P2) gives s = κ_E (H − H̄) and
+    U_H = κ_E ∫ (H − H̄)² dA_φ, H = tr_a(b)/2 the mean curvature, no Gaussian-curvature term.
+    <2H, s> is
     :func:`hessian_pairing` with σ = s J C⁺ (J = dA_φ/dA, C⁺ the inverse current metric): in a
-    cell σ : Hess_ν φ = s J tr(C⁺ b) = 2H s J, and on an edge each side contributes s sin θ_s dℓ_φ,
-    θ_s the angle of the side to the averaged normal (docs/theory.md, "Helfrich bending").  With the
-    outward normal a sphere of radius r has 2H = −2/r, so the rest value is H̄ = −c/R (c = H0 R,
-    0 for a flat rest).  With H̄ = 0 the energy is unchanged by a uniform scaling of φ.
+    cell σ : Hess_ν φ = s J tr(C⁺ b) = 2H s J, and on an edge each side contributes
+    s sin θ_s dℓ_φ, θ_s the angle of the side to the averaged normal (docs/theory.md,
+    "Helfrich bending").  With the outward normal a sphere of radius r has 2H = −2/r, so the
+    rest value is H̄ = −c/R (c = H0 R, 0 for a flat rest).  With H̄ = 0 the energy is unchanged
+    by a uniform scaling of φ.
     """
     J = _area_ratio(kin)
     L = hessian_pairing(kin, s * J * _current_metric_inverse(kin), dx, dS, deformed=True)
@@ -364,16 +366,16 @@ class ShellModel:
         self.energy["stretching"] = stretching_energy(self.kin, Y, nu, self.omega, self.dx)
         self.volume_form = volume(self.kin, self.dx)
         L = self.energy["stretching"]
-        if self.has_bending and params.bending_model == "koiter":
-            self.energy["bending_lagrangian"] = koiter_hhj_lagrangian(
-                self.kin, self.sigma, kappa, nu, self.omega,
-                cf, self.dx, self.dS)
-            self.energy["bending"] = bending_compliance(self.kin, self.sigma, kappa, nu, self.omega, self.dx)
-        elif self.has_bending:
-            self.energy["bending_lagrangian"] = helfrich_lagrangian(self.kin, self.sigma, kappa, cf, params.radius,
-                                                                    self.dx, self.dS)
-            self.energy["bending"] = helfrich_energy(self.kin, self.sigma, kappa, self.dx)
         if self.has_bending:
+            if params.bending_model == "koiter":
+                self.energy["bending_lagrangian"] = koiter_hhj_lagrangian(
+                    self.kin, self.sigma, kappa, nu, self.omega,
+                    cf, self.dx, self.dS)
+                self.energy["bending"] = bending_compliance(self.kin, self.sigma, kappa, nu, self.omega, self.dx)
+            else:
+                self.energy["bending_lagrangian"] = helfrich_lagrangian(self.kin, self.sigma, kappa, cf,
+                                                                        params.radius, self.dx, self.dS)
+                self.energy["bending"] = helfrich_energy(self.kin, self.sigma, kappa, self.dx)
             L = L + self.energy["bending_lagrangian"]
         self.energy["pressure_work"] = self.pressure * self.volume_form
         # extra terms (e.g. the potential of a dead load, used in tests): name -> callable(model) -> UFL
