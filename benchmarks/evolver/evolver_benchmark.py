@@ -51,6 +51,7 @@ import calibration as cal  # noqa: E402
 import evolver_model as em  # noqa: E402
 import icosadeltahedron as ico  # noqa: E402
 from fem_shells.physics import theory  # noqa: E402
+from fem_shells.scene import load_scene  # noqa: E402
 from fem_shells.shapes import platonic as pl  # noqa: E402
 from fem_shells.shapes import spectroscopy as sp  # noqa: E402
 
@@ -139,7 +140,8 @@ def run_fem(workdir: Path, variant: str = "", index: int = 0) -> dict:
         states = [{"volume": float(r["volume_ratio"]), "pressure": float(r["pressure"]),
                    "stable": r["stable"] == "True"} for r in csv.DictReader(f)]
     print(f"    {wall:.1f} s", flush=True)
-    return {"scene": FEM_SCENE.name, "variant": variant.strip(), "dofs": res["mesh"]["dofs"],
+    return {"scene": FEM_SCENE.name, "variant": variant.strip(), "bending_model": res["parameters"]["bending_model"],
+            "dofs": res["mesh"]["dofs"],
             "cells": res["mesh"]["cells"], "wall_s": wall, "states": states, "jumps": res["cycle"]["jumps"]}
 
 
@@ -300,13 +302,15 @@ def _load(side) -> str:
 
 def _converged_jumps() -> dict | None:
     """The jump pressures p/p_c before each jump of the finest run of benchmarks/cycle_accuracy.py
-    (docs/cycle_accuracy.json): the mesh- and step-converged loop the FEM variants are held to."""
+    (docs/cycle_accuracy.json): the mesh- and step-converged loop the FEM variants are held to,
+    with FEM_SCENE's bending energy (cycle_accuracy.py varies only the mesh and the step)."""
     path = DOCS / "cycle_accuracy.json"
     runs = [r for r in json.loads(path.read_text()) if r.get("exit") == 0] if path.exists() else []
     if not runs:
         return None
     finest = max(runs, key=lambda r: (r["dofs"], -r["ds"]))
     return {"h": finest["h"], "core_size": finest["core_size"], "ds": finest["ds"], "dofs": finest["dofs"],
+            "bending_model": load_scene(FEM_SCENE).parameters().bending_model,
             "snap": finest["jumps"]["snap"]["p_before"], "pop-back": finest["jumps"]["pop-back"]["p_before"]}
 
 
@@ -393,9 +397,10 @@ def _side_by_side(w, side, pc_ours):
                                          f"{j['pressure_after_ratio']:.4f})")
 
     def delta(fem, j, name):
-        """Against the converged loop, which is Koiter's: not for a variant of another energy."""
-        other = "shell.bending_model=" in fem["variant"] and "bending_model=koiter" not in fem["variant"]
-        return "—" if j is None or ref is None or other else f"{abs(j['pressure_ratio'] / ref[name] - 1):.1e}"
+        """Against the converged loop (the scene's own energy): not for a variant of another one."""
+        if j is None or ref is None or fem["bending_model"] != ref["bending_model"]:
+            return "—"
+        return f"{abs(j['pressure_ratio'] / ref[name] - 1):.1e}"
 
     w(f"| Surface Evolver, (8,0) lattice, {ev['rest']} rest | {ev['dofs']} (3 × {ev['vertices']} vertices) | "
       f"{len(ev['states'])} | {ev['wall_s']:.1f} | 1 | {ev_jump(ju)} | {ev_jump(jl)} | | |")
