@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from test_shell_uniform import uniform_lambda
+
 from fem_shells.analyses.equilibrium import solve_moments
 from fem_shells.mesh import sphere_mesh
 from fem_shells.physics.shell import ShellModel, ShellParameters
@@ -32,12 +34,6 @@ def helfrich_stretch(p, kappa, c=1.0, R=1.0, Y=1.0, nu=NU):
     """λ of the uniform equilibrium at p with the Helfrich bending energy (module docstring)."""
     return brentq(lambda l: 4 * math.pi * R**2 * Y * l * (l * l - 1) / (1 - nu)
                   - 16 * math.pi * kappa * c * (1 - c * l) + 4 * math.pi * p * l * l * R**3, 0.3, 3.0)
-
-
-def koiter_stretch(p, kappa, c=1.0, R=1.0, Y=1.0, nu=NU):
-    """The same with Koiter's U_b = 4πκ(1 + ν)(λ − c)² (tests/test_shell_uniform.py)."""
-    return brentq(lambda l: 4 * math.pi * R**2 * Y * l * (l * l - 1) / (1 - nu)
-                  + 8 * math.pi * kappa * (1 + nu) * (l - c) + 4 * math.pi * p * l * l * R**3, 0.3, 3.0)
 
 
 def scaled_sphere_energies(size, rest, lams, gamma=1e3):
@@ -84,7 +80,7 @@ def test_helfrich_uniform_deflation_is_its_own_root_not_koiters():
     p = 0.3 * par.critical_pressure
     res = solve_equilibrium(model, pressure=p, steps=3)
     lam_h = helfrich_stretch(p, par.bending)
-    lam_k = koiter_stretch(p, par.bending)
+    lam_k = uniform_lambda(p, kappa=par.bending)     # Koiter's U_b = 4πκ(1 + ν)(λ − c)²
     assert abs(res.volume_ratio - lam_h**3) < 1e-4, (res.volume_ratio, lam_h**3)
     assert abs(lam_k**3 - lam_h**3) > 100 * 1e-4, (lam_k**3, lam_h**3)
     # the bending energy of the computed state against the closed form at its own stretch
