@@ -14,7 +14,8 @@ in the dimple's core (``imperfection.0.mesh_size`` = β0/n for each n of ``--cor
 ``physics.axisymmetric.imperfect_knockdown`` (the same energy on states of revolution, no FEM
 code, converged to 4e-6 p_c), and for each amplitude the cheapest run within 1 % of it is
 named, and within 0.1 %. The section "The near-perfect limit: what 1 % costs" of
-docs/imperfections.md gets the table: κ_d, its error, the critical point's type, dofs, steps and wall time of every run.
+docs/imperfections.md gets the table: κ_d, its error, the critical point's type, dofs, steps
+and wall time of every run.
 
 As δ → 0 the dimple's fold approaches the perfect sphere's bifurcation and the mesh, graded
 about one axis, becomes an imperfection of its own (at δ = 0 the FEM folds 2.6e-3 below p*):

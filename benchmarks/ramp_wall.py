@@ -115,7 +115,6 @@ def main(argv=None):
             continue
         except SolverError:
             print(f"   Δt = {dt:.0e}: failed: " + " → ".join(f"{h:.2e}" for h in hist))
-        set_state(x0, kept + dt)
         x = x0.copy()
         for it in range(3):
             set_state(x, kept + dt)
