@@ -11,13 +11,15 @@ of the run, and both jumps (snap on deflation, pop-back on reinflation: V/V0 and
 before and after). The finest setting run is the reference; the table gives each jump
 pressure's relative difference from it and names the cheapest setting within 1 % and within
 0.1 % of it (a difference from the finest mesh, not an error against an exact loop: there is
-none). Results land in docs/cycle_accuracy.json as each run ends (a rerun skips the settings
-done); the section "Accuracy against time: the icosahedral loop" of docs/benchmarks.md is
-rewritten after every run.
+none). Results land in docs/cycle_accuracy.json as each run ends, with the commit and date
+it ran at (a rerun skips the settings done, unless ``--rerun``); after every run the section
+"Accuracy against time: the icosahedral loop" of docs/benchmarks.md and the table
+"icosahedral-loop-accuracy" of docs/results.md are rewritten.
 """
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import os
 import subprocess
@@ -27,7 +29,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-from docs_section import write_section  # noqa: E402  (benchmarks/ is the script folder)
+from docs_section import head_commit, write_section, write_table  # noqa: E402  (benchmarks/ is the script folder)
 from fem_shells.scene import load_scene  # noqa: E402
 
 SCENE = ROOT / "scenes" / "icosahedral_deflation.toml"
@@ -54,7 +56,8 @@ def run(setting) -> dict:
     proc = subprocess.run([str(exe), "run", str(SCENE), "-o", str(out)] + [a for s in sets for a in ("--set", s)],
                           capture_output=True, text=True, env=env, cwd=ROOT)
     wall = time.perf_counter() - t
-    record = {"h": h, "core_size": c, "ds": ds, "wall_s": wall, "exit": proc.returncode}
+    record = {"h": h, "core_size": c, "ds": ds, "wall_s": wall, "exit": proc.returncode,
+              "commit": head_commit(), "date": f"{datetime.date.today()}"}
     if proc.returncode:
         record["error"] = proc.stderr.strip()[-500:]
         return record
@@ -69,19 +72,32 @@ def run(setting) -> dict:
     return record
 
 
+def section(records) -> list[str]:
+    """docs/benchmarks.md's section: a heading, what was run, :func:`table`."""
+    return ["## Accuracy against time: the icosahedral loop", "",
+            "`benchmarks/cycle_accuracy.py`: `scenes/icosahedral_deflation.toml` (the paper's shell, γ = 376, "
+            "core a = 0.0934, volume control to V/V0 = 0.75 and back) at each mesh size h, core element "
+            "size and arc step ds, one `fem-shells run` each, one thread, two runs at a time on the 2-core "
+            "machine (other jobs beside them: the wall times are indicative). Differences are relative to "
+            "the finest setting run (last row), not errors against an exact loop.", "",
+            *table(records), "", f"Runs: {runs_stamp(records)}.", ""]
+
+
+def runs_stamp(records) -> str:
+    """The commits and dates the runs were made at ("not recorded" for runs from before)."""
+    commits = sorted({r.get("commit", "not recorded") for r in records})
+    dates = sorted({r.get("date", "not recorded") for r in records})
+    return f"commit{'s' if len(commits) > 1 else ''} {', '.join(commits)}; {', '.join(dates)}"
+
+
 def table(records) -> list[str]:
+    """The table of the runs, the failed ones and the cheapest setting within 1 % and 0.1 %."""
     ok = sorted((r for r in records if r.get("exit") == 0), key=lambda r: (r["dofs"], -r["ds"]))
-    lines = ["## Accuracy against time: the icosahedral loop", "",
-             "`benchmarks/cycle_accuracy.py`: `scenes/icosahedral_deflation.toml` (the paper's shell, γ = 376, "
-             "core a = 0.0934, volume control to V/V0 = 0.75 and back) at each mesh size h, core element "
-             "size and arc step ds, one `fem-shells run` each, one thread, two runs at a time on the 2-core "
-             "machine (other jobs beside them: the wall times are indicative). Differences are relative to "
-             "the finest setting run (last row), not errors against an exact loop.", "",
-             "| h | core elements | ds | dofs | points | wall [s] | snap V/V0 | snap p/p_c before → after | "
+    lines = ["| h | core elements | ds | dofs | points | wall [s] | snap V/V0 | snap p/p_c before → after | "
              "pop-back V/V0 | pop-back p/p_c before → after | Δ snap p | Δ pop-back p |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     if not ok:
-        return lines + ["", "No run has finished.", ""]
+        return lines + ["", "No run has finished."]
     ref = ok[-1]
 
     def diff(r, name):
@@ -111,7 +127,7 @@ def table(records) -> list[str]:
             notes.append(f"{name} pressure within {level * 100:g} % of the finest: "
                          + (f"h = {best['h']:g}, core {best['core_size']:g}, ds = {best['ds']:g} "
                             f"({best['dofs']} dofs, {best['wall_s']:.0f} s)" if best else "no coarser setting run"))
-    lines += ["", "Cheapest setting (by wall time): " + "; ".join(notes) + ".", ""]
+    lines += ["", "Cheapest setting (by wall time): " + "; ".join(notes) + "."]
     return lines
 
 
@@ -119,9 +135,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--settings", type=int, nargs="+", default=list(range(len(SETTINGS))))
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--rerun", action="store_true", help="run the settings asked for even if done")
     args = ap.parse_args()
     records = json.loads(RESULTS.read_text()) if RESULTS.exists() else []
-    done = {(r["h"], r["core_size"], r["ds"]) for r in records if r.get("exit") == 0}
+    done = set() if args.rerun else {(r["h"], r["core_size"], r["ds"]) for r in records if r.get("exit") == 0}
     todo = [SETTINGS[i] for i in args.settings if SETTINGS[i] not in done]
     print(f"{len(todo)} settings to run, {len(done)} done", flush=True)
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
@@ -130,7 +147,9 @@ def main():
             records = [r for r in records if (r["h"], r["core_size"], r["ds"]) != (record["h"], record["core_size"], record["ds"])]
             records.append(record)
             RESULTS.write_text(json.dumps(records, indent=1))
-            write_section(ROOT / "docs" / "benchmarks.md", table(records))
+            write_section(ROOT / "docs" / "benchmarks.md", section(records))
+            write_table(ROOT / "docs" / "results.md", "icosahedral-loop-accuracy", table(records),
+                        "benchmarks/cycle_accuracy.py", runs_stamp(records))
             print(json.dumps({k: v for k, v in record.items() if k != "error"}), flush=True)
 
 

@@ -30,8 +30,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from docs_section import write_section  # noqa: E402
-from scene_sweep import head_commit, run_scene_sweep  # noqa: E402
+from docs_section import head_commit, write_section  # noqa: E402
+from scene_sweep import run_scene_sweep  # noqa: E402
 
 from fem_shells.physics.axisymmetric import imperfect_knockdown  # noqa: E402
 from fem_shells.scene import load_scene  # noqa: E402

@@ -28,7 +28,3 @@ def run_scene_sweep(scene: Path, varies: list[str], out, jobs: int = 1, sets=(),
         return list(csv.DictReader(f)), wall
 
 
-def head_commit() -> str:
-    """The short hash of the checkout's HEAD (the tables say which code wrote them)."""
-    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                          cwd=ROOT).stdout.strip()

@@ -51,9 +51,11 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(ROOT))
 
 import calibration as cal  # noqa: E402
+from docs_section import head_commit, write_table  # noqa: E402
 import evolver_model as em  # noqa: E402
 import icosadeltahedron as ico  # noqa: E402
 from fem_shells.physics import theory  # noqa: E402
@@ -335,8 +337,9 @@ def main(argv=None):
 
 
 def _stamp() -> dict:
-    """When and how a run was made: UTC date, the 1-minute load average at its start, its options."""
-    return {"date": f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M}",
+    """When and how a run was made: UTC date, the commit, the 1-minute load average at its start,
+    its options."""
+    return {"date": f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M}", "commit": head_commit(),
             "load": os.getloadavg()[0], "command": " ".join(sys.argv[1:])}
 
 
@@ -487,6 +490,39 @@ def _side_by_side(w, side, pc_ours):
       "Koiter's, in the rest metric; Evolver's is Helfrich's κ_E∫(H − H0)² dA, which a "
       "`shell.bending_model=helfrich` variant gives the FEM (docs/results.md, \"The icosahedral loop\"). "
       "Figure: the first FEM loop is the black line over Evolver's cycles, its jumps arrows.\n")
+
+
+#: the paper's jump pressures (elastic-platonic-shells.tex, the (8,0) shell's loading-unloading
+#: cycle: "p_b^u ≈ 210", "p_b^l ≈ 50", in its units, where its p_c = 4√(κ_E Y)/R0² ≈ 230)
+PAPER_JUMPS = {"snap": 210.0, "pop-back": 50.0}
+
+
+def results_loop_table(side, pc_paper: float, pc_ours: float) -> list[str]:
+    """docs/results.md's table "icosahedral-loop": the paper's jumps, and Evolver's and the FEM
+    variants' of one ``--side-by-side`` run, in units of p_c (the paper's for its row, ours,
+    4√(κY)/R0² with κ = κ_E/2, for the rest; in brackets ours for the paper's too)."""
+    ev, fems = side["evolver"], side["fem"]
+    lines = ["| | p_c used | snap: V/V0, p/p_c before → after | pop-back: V/V0, p/p_c before → after | wall [s] |",
+             "|---|---|---|---|---|",
+             f"| the paper ((8,0) lattice, Evolver, gradient descent; its text) | {pc_paper:.1f} | "
+             f"p ≈ {PAPER_JUMPS['snap']:.0f}: {PAPER_JUMPS['snap'] / pc_paper:.2f} ({PAPER_JUMPS['snap'] / pc_ours:.2f}) | "
+             f"p ≈ {PAPER_JUMPS['pop-back']:.0f}: {PAPER_JUMPS['pop-back'] / pc_paper:.2f} "
+             f"({PAPER_JUMPS['pop-back'] / pc_ours:.2f}) | |"]
+
+    def ev_jump(j):
+        return "none" if j is None else (f"{j['V_before']:.3f} → {j['V_after']:.3f}: {j['p_before'] / pc_ours:.3f} → "
+                                         f"{j['p_after'] / pc_ours:.3f}")
+
+    lines.append(f"| Evolver, (8,0) lattice, {ev['rest']} rest, ΔV = {ev['dv']:g} V0 | {pc_ours:.1f} | "
+                 f"{ev_jump(ev['jumps']['upper'])} | {ev_jump(ev['jumps']['lower'])} | {ev['wall_s']:.0f} |")
+    for fem in fems:
+        snap, pop = (None if k is None else fem["jumps"][k] for k in snap_and_pop(fem["jumps"]))
+        cell = lambda j: "none" if j is None else (  # noqa: E731
+            f"{j['volume_ratio_before']:.4f}: {j['pressure_ratio']:.3f} → {j['pressure_after_ratio']:.3f} ({j['type']})")
+        name = f"`{fem['variant']}`" if fem["variant"] else "the scene as it is"
+        lines.append(f"| FEM, {name} ({fem['dofs']} dofs) | {pc_ours:.1f} | {cell(snap)} | {cell(pop)} | "
+                     f"{fem['wall_s']:.0f} |")
+    return lines
 
 
 def _uniform_pressure(volume_ratio: float, young: float, kappa: float, bending_model: str) -> float:
@@ -805,6 +841,9 @@ def render(data: dict):
         _sphere_cycle(w, data["sphere_cycle"], pc_ours)
     if side:
         _side_by_side(w, side, pc_ours)
+        write_table(DOCS / "results.md", "icosahedral-loop", results_loop_table(side, pc_paper, pc_ours),
+                    "benchmarks/evolver/evolver_benchmark.py --side-by-side",
+                    f"commit {side.get('commit', 'not recorded')}; {side['date']} UTC")
     else:
         w("## Evolver and the FEM in one run\n")
         w("Not run yet: `--side-by-side` runs Evolver's (8,0) cycle and our FEM shell of "

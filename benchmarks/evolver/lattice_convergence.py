@@ -58,7 +58,7 @@ sys.path.insert(0, str(ROOT))
 
 import evolver_model as em  # noqa: E402
 from defects_crossover import sign_change, threshold_crossing  # noqa: E402
-from scene_sweep import head_commit  # noqa: E402
+from docs_section import head_commit  # noqa: E402
 import icosadeltahedron as ico  # noqa: E402
 from fem_shells.shapes import classify  # noqa: E402
 from fem_shells.shapes import spectroscopy as sp  # noqa: E402

@@ -1,0 +1,151 @@
+"""Run the five Platonic demos and write their tables into docs/results.md.
+
+    .venv/bin/python benchmarks/platonic_demos.py --size small|demo|full [--demos cube,octahedron]
+                                                   [KEY=VALUE ...]
+
+Each demo (``demos/NAME.py``, with ``--small`` or ``--demo`` for those sizes, and the
+KEY=VALUE scene overrides given) runs in its own process with one BLAS thread, one after the
+other; its ``summary.json`` gives the cells, points, jumps (p/p_c before → after, at V/V0),
+the mean radial excess at the defects (> 0: the outward branch) and the fingerprint W_l at the
+solid's lowest even l beside the ideal solid's (from geometry, fem_shells.shapes.platonic).
+The wall time and the process's CPU time (user + system) are measured here. A demo that
+stops early (exit status 3: a solver failure, its points kept) is a row that says so.
+
+Every finished run is kept in docs/platonic_demos.json, with the commit and date it ran at,
+in place of an earlier run of the same size, demo and overrides; after each run the table of
+its size ("platonic-demos-small", "-demo", "-full") in docs/results.md is rewritten from the
+kept runs, so runs of a few demos each add up to the tables. Two invocations may run side by
+side (one per core): the read-modify-write of the rows is locked.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import fcntl
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from docs_section import head_commit, write_table  # noqa: E402
+
+DEMOS = ("icosahedron", "dodecahedron", "cube", "octahedron", "tetrahedron")
+SIZES = {"small": ["--small"], "demo": ["--demo"], "full": []}
+ROWS = ROOT / "docs" / "platonic_demos.json"
+DOC = ROOT / "docs" / "results.md"
+SCRIPT = "benchmarks/platonic_demos.py"
+
+
+def run_demo(demo: str, size: str, sets: list[str]) -> dict:
+    """One run of ``demos/DEMO.py`` at ``size`` with the overrides ``sets``: its summary's
+    numbers, the wall and CPU time, the exit status."""
+    out = ROOT / "results" / "platonic_demos" / size / "_".join([demo, *sets]).replace("/", "-")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").unlink(missing_ok=True)
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", FEM_SHELLS_DEMO_OUT=str(out))
+    env.pop("FEM_SHELLS_DEMO_SMALL", None)
+    cpu0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+    with (out / "demo.log").open("w") as log:
+        proc = subprocess.run([sys.executable, str(ROOT / "demos" / f"{demo}.py"), *SIZES[size], *sets],
+                              stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
+    wall, cpu1 = time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_CHILDREN)
+    row = {"demo": demo, "size": size, "sets": sets, "commit": head_commit(),
+           "date": f"{datetime.date.today()}", "exit": proc.returncode, "wall_s": wall,
+           "cpu_s": (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)}
+    summary = out / "summary.json"
+    if summary.exists():
+        s = json.loads(summary.read_text())
+        row.update(cells=s["cells"], points=s["points"], jumps=s["jumps"], fingerprint=s["fingerprint"],
+                   radial_excess=s["branch_radial_excess"], failure=s["failure"], final=s["final"])
+    else:
+        row["error"] = (out / "demo.log").read_text()[-400:]
+    return row
+
+
+def _jumps(row: dict, leg: str) -> str:
+    """The jumps of one leg ("loading", "unloading"): type (l), V/V0: p/p_c before → after."""
+    cells = []
+    for j in row.get("jumps", []):
+        if j["leg"] == leg:
+            kind = f"{j['type']} (l = {j['l']})" if j.get("l") else j["type"]
+            cells.append(f"{kind} {j['volume_ratio_before']:.4f}: {j['pressure_ratio']:.4f} → "
+                         f"{j['pressure_after_ratio']:.4f}")
+    return "; ".join(cells) or "none"
+
+
+def _outcome(row: dict) -> str:
+    if row["exit"] == 0:
+        return "whole loop, exit 0"
+    if "failure" in row and row["failure"]:
+        return f"stopped early (exit {row['exit']}): {row['failure']}"
+    return f"failed (exit {row['exit']}): {row.get('error', '').strip().splitlines()[-1:] or ''}"
+
+
+def table(rows: list[dict], size: str) -> list[str]:
+    """The markdown table of the kept runs of ``size``, in the order of DEMOS."""
+    mine = sorted((r for r in rows if r["size"] == size), key=lambda r: (DEMOS.index(r["demo"]), r["sets"]))
+    lines = ["| demo | scene changes | cells | points | wall / CPU (s) | loading jumps: V/V0: p/p_c before → after "
+             "| unloading jumps | radial excess at the defects (R) | fingerprint: W_l (ideal; ratio) | outcome |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in mine:
+        fp = r.get("fingerprint")
+        finger = "—" if not fp or fp["W"] is None else \
+            f"W_{fp['l']} = {fp['W']:+.6f} ({fp['ideal']:+.6f}; {fp['ratio']:.6f})"
+        lines.append(f"| {r['demo']} | {' '.join(r['sets']) or '–'} | {r.get('cells', '—')} | {r.get('points', '—')} "
+                     f"| {r['wall_s']:.0f} / {r['cpu_s']:.0f} | {_jumps(r, 'loading')} | {_jumps(r, 'unloading')} "
+                     f"| {r['radial_excess']:+.4f} | {finger} | {_outcome(r)} |" if "cells" in r else
+                     f"| {r['demo']} | {' '.join(r['sets']) or '–'} | — | — | {r['wall_s']:.0f} / {r['cpu_s']:.0f} "
+                     f"| — | — | — | — | {_outcome(r)} |")
+    return lines
+
+
+def runs_stamp(rows: list[dict]) -> str:
+    """Which commits and dates the rows ran at, e.g. "commit 3bec959, 2026-12-24"."""
+    commits = sorted({r["commit"] for r in rows})
+    dates = sorted({r["date"] for r in rows})
+    return f"commit{'s' if len(commits) > 1 else ''} {', '.join(commits)}; {', '.join(dates)}"
+
+
+def keep(row: dict) -> None:
+    """Replace the kept run of the same size, demo and overrides by ``row``; rewrite the table
+    of its size from all kept runs (under a lock: another invocation may be writing)."""
+    with open(ROWS.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        rows = json.loads(ROWS.read_text()) if ROWS.exists() else []
+        rows = [r for r in rows if (r["size"], r["demo"], r["sets"]) != (row["size"], row["demo"], row["sets"])]
+        rows.append(row)
+        ROWS.write_text(json.dumps(rows, indent=1) + "\n")
+        mine = [r for r in rows if r["size"] == row["size"]]
+        write_table(DOC, f"platonic-demos-{row['size']}", table(rows, row["size"]), SCRIPT, runs_stamp(mine))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", choices=list(SIZES), required=True)
+    ap.add_argument("--demos", default=",".join(DEMOS), help="comma-separated, from " + ", ".join(DEMOS))
+    ap.add_argument("sets", nargs="*", metavar="KEY=VALUE", help="scene overrides for every demo run")
+    args = ap.parse_args(argv)
+    demos = [d for d in args.demos.split(",") if d]
+    unknown = [d for d in demos if d not in DEMOS]
+    if unknown:
+        ap.error(f"--demos: unknown {', '.join(unknown)}; choose from {', '.join(DEMOS)}")
+    bad = [s for s in args.sets if "=" not in s]
+    if bad:
+        ap.error(f"overrides must be KEY=VALUE, got {' '.join(bad)}")
+    for demo in demos:
+        print(f"{time.strftime('%H:%M:%S')} {demo} ({args.size}{', ' + ' '.join(args.sets) if args.sets else ''}) ...",
+              flush=True)
+        row = run_demo(demo, args.size, args.sets)
+        keep(row)
+        print(f"{time.strftime('%H:%M:%S')} {demo}: {_outcome(row)}, {row['wall_s']:.0f} s wall, "
+              f"{row['cpu_s']:.0f} s CPU", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
