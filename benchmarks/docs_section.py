@@ -2,6 +2,7 @@
 a whole "## " section, or one table between its markers with the commit and date of its run."""
 from __future__ import annotations
 
+import fcntl
 import re
 import subprocess
 from pathlib import Path
@@ -44,12 +45,17 @@ def write_table(md: Path, name: str, lines: list[str], script: str, runs: str) -
     ``name`` in ``md`` (:func:`table_markers`), followed by the line "*Written by `script`
     (runs).*", where ``runs`` says at which commit(s) and on which date(s) its rows were
     computed. Only the block changes; a file without the markers is an error (place them
-    where the table belongs, then rerun), so that a table never lands where no one reads it."""
+    where the table belongs, then rerun), so that a table never lands where no one reads it.
+    The file is locked while it is rewritten: scripts on the two cores may write their tables
+    into the same file."""
     begin, end = table_markers(name)
-    text = md.read_text()
-    if begin not in text or end not in text:
-        raise SystemExit(f"{md}: no block for table {name!r}; put the two lines\n{begin}\n{end}\n"
-                         "where the table belongs and rerun")
-    block = "\n".join([begin, *lines, "", f"*Written by `{script}` ({runs}).*", end])
-    head, rest = text.split(begin, 1)
-    md.write_text(head + block + rest.split(end, 1)[1])
+    with open(md, "r+", encoding="utf-8") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        text = f.read()
+        if begin not in text or end not in text:
+            raise SystemExit(f"{md}: no block for table {name!r}; put the two lines\n{begin}\n{end}\n"
+                             "where the table belongs and rerun")
+        head, rest = text.split(begin, 1)
+        f.seek(0)
+        f.write(head + "\n".join([begin, *lines, "", f"*Written by `{script}` ({runs}).*", end]) + rest.split(end, 1)[1])
+        f.truncate()
