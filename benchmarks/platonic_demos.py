@@ -13,7 +13,7 @@ stops early (exit status 3: a solver failure, its points kept) is a row that say
 
 Every finished run is kept in docs/platonic_demos.json, with the commit and date it ran at,
 in place of an earlier run of the same size, demo and overrides; after each run the table of
-its size ("platonic-demos-small", "-demo", "-full") in docs/results.md is rewritten from the
+its size (TABLES) in docs/results.md is rewritten from the
 kept runs, so runs of a few demos each add up to the tables. Two invocations may run side by
 side (one per core): the read-modify-write of the rows is locked.
 """
@@ -36,6 +36,7 @@ from docs_section import head_commit, write_table  # noqa: E402
 
 DEMOS = ("icosahedron", "dodecahedron", "cube", "octahedron", "tetrahedron")
 SIZES = {"small": ["--small"], "demo": ["--demo"], "full": []}
+TABLES = {"small": "platonic-demos-small", "demo": "platonic-demos-demo", "full": "platonic-demos-full"}
 ROWS = ROOT / "docs" / "platonic_demos.json"
 DOC = ROOT / "docs" / "results.md"
 SCRIPT = "benchmarks/platonic_demos.py"
@@ -121,7 +122,7 @@ def keep(row: dict) -> None:
         rows.append(row)
         ROWS.write_text(json.dumps(rows, indent=1) + "\n")
         mine = [r for r in rows if r["size"] == row["size"]]
-        write_table(DOC, f"platonic-demos-{row['size']}", table(rows, row["size"]), SCRIPT, runs_stamp(mine))
+        write_table(DOC, TABLES[row["size"]], table(rows, row["size"]), SCRIPT, runs_stamp(mine))
 
 
 def main(argv=None) -> int:
