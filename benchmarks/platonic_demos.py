@@ -14,8 +14,10 @@ stops early (exit status 3: a solver failure, its points kept) is a row that say
 Every finished run is kept in docs/platonic_demos.json, with the commit and date it ran at,
 in place of an earlier run of the same size, demo and overrides; after each run the table of
 its size (TABLES) in docs/results.md is rewritten from the
-kept runs, so runs of a few demos each add up to the tables. Two invocations may run side by
-side (one per core): the read-modify-write of the rows is locked.
+kept runs, so runs of a few demos each add up to the tables; a run without overrides also
+replaces the figures of it that docs/ shows (docs/DEMO_SIZE_loop.png, _states.png, where they
+exist). Two invocations may run side by side (one per core): the read-modify-write of the rows
+is locked.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ import fcntl
 import json
 import os
 import resource
+import shutil
 import subprocess
 import sys
 import time
@@ -59,6 +62,10 @@ def run_demo(demo: str, size: str, sets: list[str]) -> dict:
            "date": f"{datetime.date.today()}", "exit": proc.returncode, "wall_s": wall,
            "cpu_s": (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)}
     summary = out / "summary.json"
+    for picture in ("loop", "states"):
+        shown = ROOT / "docs" / f"{demo}_{size}_{picture}.png"
+        if not sets and shown.exists() and (out / f"{picture}.png").exists():
+            shutil.copyfile(out / f"{picture}.png", shown)
     if summary.exists():
         s = json.loads(summary.read_text())
         row.update(cells=s["cells"], points=s["points"], jumps=s["jumps"], fingerprint=s["fingerprint"],
