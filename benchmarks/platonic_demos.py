@@ -41,6 +41,7 @@ DEMOS = ("icosahedron", "dodecahedron", "cube", "octahedron", "tetrahedron")
 SIZES = {"small": ["--small"], "demo": ["--demo"], "full": []}
 TABLES = {"small": "platonic-demos-small", "demo": "platonic-demos-demo", "full": "platonic-demos-full"}
 ROWS = ROOT / "docs" / "platonic_demos.json"
+LOCK = ROOT / "results" / "platonic_demos.lock"     # results/ is not tracked
 DOC = ROOT / "docs" / "results.md"
 SCRIPT = "benchmarks/platonic_demos.py"
 
@@ -122,7 +123,8 @@ def runs_stamp(rows: list[dict]) -> str:
 def keep(row: dict) -> None:
     """Replace the kept run of the same size, demo and overrides by ``row``; rewrite the table
     of its size from all kept runs (under a lock: another invocation may be writing)."""
-    with open(ROWS.with_suffix(".lock"), "w") as lock:
+    LOCK.parent.mkdir(exist_ok=True)
+    with open(LOCK, "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         rows = json.loads(ROWS.read_text()) if ROWS.exists() else []
         rows = [r for r in rows if (r["size"], r["demo"], r["sets"]) != (row["size"], row["demo"], row["sets"])]
