@@ -97,7 +97,14 @@ benchmarks: setup
 	$(VPY) benchmarks/eigensolve.py --gamma 1000 --size 0.15
 	$(VPY) benchmarks/eigensolve_defected.py --gamma 1000 --size 0.15 --core 0.1
 	$(VPY) benchmarks/path_factorisations.py --sizes 0.3 0.15
-	$(VPY) benchmarks/cycle_accuracy.py --jobs 2
+	$(VPY) benchmarks/cycle_accuracy.py --jobs 2 --rerun
+	$(VPY) benchmarks/platonic_demos.py --size small
+	$(VPY) benchmarks/platonic_demos.py --size small --demos icosahedron,octahedron defects.branch=inward
+	$(VPY) benchmarks/platonic_demos.py --size demo --demos icosahedron,dodecahedron,cube,octahedron
+	$(VPY) benchmarks/platonic_demos.py --size demo --demos cube,octahedron analysis.cycle.v_min=0.7
+	$(VPY) benchmarks/platonic_demos.py --size full
+	$(VPY) benchmarks/platonic_demos.py --size full --demos icosahedron mesh.size=0.2 mesh.core_size=0.07
+	$(VPY) benchmarks/platonic_from_defects.py --size 0.25 --gamma 5000
 	$(VPY) benchmarks/shallow_knockdown.py
 	$(VPY) benchmarks/axisymmetric_knockdown.py
 	$(VPY) benchmarks/fem_knockdown.py -j 2
