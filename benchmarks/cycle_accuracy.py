@@ -29,7 +29,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-from docs_section import head_commit, write_section, write_table  # noqa: E402  (benchmarks/ is the script folder)
+from docs_section import head_commit, runs_stamp, write_section, write_table  # noqa: E402  (benchmarks/ is the script folder)
 from fem_shells.scene import load_scene  # noqa: E402
 
 SCENE = ROOT / "scenes" / "icosahedral_deflation.toml"
@@ -80,14 +80,12 @@ def section(records) -> list[str]:
             "size and arc step ds, one `fem-shells run` each, one thread, two runs at a time on the 2-core "
             "machine (other jobs beside them: the wall times are indicative). Differences are relative to "
             "the finest setting run (last row), not errors against an exact loop.", "",
-            *table(records), "", f"Runs: {runs_stamp(records)}.", ""]
+            *table(records), "", f"Runs: {runs_of(records)}.", ""]
 
 
-def runs_stamp(records) -> str:
+def runs_of(records) -> str:
     """The commits and dates the runs were made at ("not recorded" for runs from before)."""
-    commits = sorted({r.get("commit", "not recorded") for r in records})
-    dates = sorted({r.get("date", "not recorded") for r in records})
-    return f"commit{'s' if len(commits) > 1 else ''} {', '.join(commits)}; {', '.join(dates)}"
+    return runs_stamp((r.get("commit", "not recorded"), r.get("date", "not recorded")) for r in records)
 
 
 def table(records) -> list[str]:
@@ -149,7 +147,7 @@ def main():
             RESULTS.write_text(json.dumps(records, indent=1))
             write_section(ROOT / "docs" / "benchmarks.md", section(records))
             write_table(ROOT / "docs" / "results.md", "icosahedral-loop-accuracy", table(records),
-                        "benchmarks/cycle_accuracy.py", runs_stamp(records))
+                        "benchmarks/cycle_accuracy.py", runs_of(records))
             print(json.dumps({k: v for k, v in record.items() if k != "error"}), flush=True)
 
 

@@ -35,6 +35,14 @@ def write_section(md: Path, lines: list[str]) -> None:
     md.write_text(text.rstrip() + "\n")
 
 
+def runs_stamp(runs) -> str:
+    """What a table's rows ran at, from their (commit, date) pairs: "commit c1; d1" or
+    "commits c1, c2; d1, d2" (each listed once, sorted)."""
+    runs = list(runs)
+    commits, dates = sorted({c for c, _ in runs}), sorted({d for _, d in runs})
+    return f"commit{'s' if len(commits) > 1 else ''} {', '.join(commits)}; {', '.join(dates)}"
+
+
 def table_markers(name: str) -> tuple[str, str]:
     """The comment lines that open and close table ``name`` in a markdown file."""
     return f"<!-- table {name}: written by a script, do not edit -->", f"<!-- end of table {name} -->"

@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/platonic_demos.py --size small|demo|full [--demos cube,octahedron]
                                                    [KEY=VALUE ...]
+    .venv/bin/python benchmarks/platonic_demos.py --render-only      # the tables from the kept runs
 
 Each demo (``demos/NAME.py``, with ``--small`` or ``--demo`` for those sizes, and the
 KEY=VALUE scene overrides given) runs in its own process with one BLAS thread, one after the
@@ -35,7 +36,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from docs_section import head_commit, write_table  # noqa: E402
+from docs_section import head_commit, runs_stamp, write_table  # noqa: E402
 
 DEMOS = ("icosahedron", "dodecahedron", "cube", "octahedron", "tetrahedron")
 SIZES = {"small": ["--small"], "demo": ["--demo"], "full": []}
@@ -92,7 +93,8 @@ def _outcome(row: dict) -> str:
         return "whole loop, exit 0"
     if "failure" in row and row["failure"]:
         return f"stopped early (exit {row['exit']}): {row['failure']}"
-    return f"failed (exit {row['exit']}): {row.get('error', '').strip().splitlines()[-1:] or ''}"
+    last = (row.get("error") or "").strip().splitlines()
+    return f"failed (exit {row['exit']}){': ' + last[-1] if last else ''}"
 
 
 def table(rows: list[dict], size: str) -> list[str]:
@@ -113,13 +115,6 @@ def table(rows: list[dict], size: str) -> list[str]:
     return lines
 
 
-def runs_stamp(rows: list[dict]) -> str:
-    """Which commits and dates the rows ran at, e.g. "commit 3bec959, 2026-12-24"."""
-    commits = sorted({r["commit"] for r in rows})
-    dates = sorted({r["date"] for r in rows})
-    return f"commit{'s' if len(commits) > 1 else ''} {', '.join(commits)}; {', '.join(dates)}"
-
-
 def keep(row: dict) -> None:
     """Replace the kept run of the same size, demo and overrides by ``row``; rewrite the table
     of its size from all kept runs (under a lock: another invocation may be writing)."""
@@ -130,16 +125,28 @@ def keep(row: dict) -> None:
         rows = [r for r in rows if (r["size"], r["demo"], r["sets"]) != (row["size"], row["demo"], row["sets"])]
         rows.append(row)
         ROWS.write_text(json.dumps(rows, indent=1) + "\n")
-        mine = [r for r in rows if r["size"] == row["size"]]
-        write_table(DOC, TABLES[row["size"]], table(rows, row["size"]), SCRIPT, runs_stamp(mine))
+        write_tables(rows, [row["size"]])
+
+
+def write_tables(rows: list[dict], sizes) -> None:
+    """Rewrite the tables of ``sizes`` in docs/results.md from the kept ``rows``."""
+    for size in sizes:
+        mine = [r for r in rows if r["size"] == size]
+        write_table(DOC, TABLES[size], table(rows, size), SCRIPT, runs_stamp((r["commit"], r["date"]) for r in mine))
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", choices=list(SIZES), required=True)
+    ap.add_argument("--size", choices=list(SIZES))
+    ap.add_argument("--render-only", action="store_true", help="rewrite the three tables from the kept runs")
     ap.add_argument("--demos", default=",".join(DEMOS), help="comma-separated, from " + ", ".join(DEMOS))
     ap.add_argument("sets", nargs="*", metavar="KEY=VALUE", help="scene overrides for every demo run")
     args = ap.parse_args(argv)
+    if args.render_only:
+        write_tables(json.loads(ROWS.read_text()), list(SIZES))
+        return 0
+    if args.size is None:
+        ap.error("--size is required (or --render-only)")
     demos = [d for d in args.demos.split(",") if d]
     unknown = [d for d in demos if d not in DEMOS]
     if unknown:

@@ -13,7 +13,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from docs_section import table_markers, write_table  # noqa: E402
+from docs_section import runs_stamp, table_markers, write_table  # noqa: E402
 
 BLOCK = re.compile(r"<!-- table (\S+): written by a script, do not edit -->\n(.*?)\n<!-- end of table \1 -->", re.S)
 STAMP = re.compile(r"^\*Written by `(benchmarks/[\w/]+\.py)[^`]*` \((.*)\)\.\*$")
@@ -56,3 +56,9 @@ def test_write_table_without_its_block_names_the_markers(tmp_path):
     with pytest.raises(SystemExit, match="(?s)no block for table 'u'.*<!-- table u"):
         write_table(md, "u", ["| a |"], "benchmarks/x.py", "commit abc1234; 2026-12-24")
     assert md.read_text() == "# Page\n"
+
+
+def test_runs_stamp_lists_each_commit_and_date_once():
+    runs = ((c, d) for c, d in [("b2c3d4e", "2026-12-24"), ("a1b2c3d", "2026-12-17"), ("b2c3d4e", "2026-12-17")])
+    assert runs_stamp(runs) == "commits a1b2c3d, b2c3d4e; 2026-12-17, 2026-12-24"
+    assert runs_stamp([("a1b2c3d", "2026-12-24")]) == "commit a1b2c3d; 2026-12-24"
