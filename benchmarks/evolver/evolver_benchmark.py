@@ -29,7 +29,8 @@ loop on the figure:
 scene with core a = the (P,0) mean bond (elements of size a at the cores) once with each
 bending energy, Helfrich's (the lattice's) and Koiter's, and adds them to
 docs/evolver_results.json (key "loop_convergence"): how far apart the two models' jumps are
-at each P, and whether that falls with P.
+at each P, and whether that falls with P; a run with other P's only (``--P 32``) adds them
+beside the kept ones, each with its own stamp.
 """
 
 from __future__ import annotations
@@ -310,14 +311,22 @@ def main(argv=None):
     elif args.loop_convergence:
         data = json.loads(results.read_text())
         t0 = time.perf_counter()
-        data["loop_convergence"] = {**_stamp(), "runs": []}
+        kept = [r for r in data.get("loop_convergence", {}).get("runs", []) if r["P"] not in args.P]
+        if kept:   # a run adding P's to the table: the others keep their own stamp
+            data["loop_convergence"]["runs"] = kept
+        else:
+            data["loop_convergence"] = {**_stamp(), "runs": []}
         for p in args.P:
             bond = mean_bond(p)
             fem = [run_fem(args.workdir, f"defects.core={bond:.5f} mesh.core_size={bond:.5f} shell.bending_model={bm}",
                            100 + 10 * p + i) for i, bm in enumerate(("helfrich", "koiter"))]
             ev = run_cycle(p, "flat", 0.01, 0.75, data["young"], args.workdir, args.fine)
-            data["loop_convergence"]["runs"].append({"P": p, "bond": bond, "evolver": ev, "fem": fem})
-            data["loop_convergence"]["total_s"] = time.perf_counter() - t0
+            run = {"P": p, "bond": bond, "evolver": ev, "fem": fem}
+            if kept:
+                run["stamp"] = {**_stamp(), "total_s": time.perf_counter() - t0}
+            else:
+                data["loop_convergence"]["total_s"] = time.perf_counter() - t0
+            data["loop_convergence"]["runs"] = sorted(data["loop_convergence"]["runs"] + [run], key=lambda r: r["P"])
             results.write_text(json.dumps(data, indent=1, default=float))
     elif args.add_runs:
         data = json.loads(results.read_text())
@@ -615,6 +624,11 @@ def _loop_convergence(w, conv, pc_ours):
       "(the lattice's) and with Koiter's. Jumps: Evolver's last state before each (bracketed by its volume step "
       "there), the FEM's located critical point; Δ = FEM/lattice − 1 of the pressure before the jump, and the "
       "FEM's V/V0 minus the lattice's.\n")
+    for run in conv["runs"]:
+        if "stamp" in run:
+            st = run["stamp"]
+            w(f"P = {run['P']} was added by `--loop-convergence` ({st['command']}) on {st['date']} UTC "
+              f"(commit {st['commit']}; {_load(st)}; {st['total_s']:.0f} s).\n")
     w(CYCLE_TABLE)
     for run in conv["runs"]:
         _cycle_rows(w, run["P"], f"{run['bond']:.4f}", run["evolver"], run["fem"], pc_ours)
