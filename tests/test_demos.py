@@ -167,6 +167,29 @@ def test_icosahedron_demo_on_two_ranks_matches_serial(tmp_path, monkeypatch, ico
     assert b["landau"]["branch_maximum"]["amplitude"] == pytest.approx(a["landau"]["branch_maximum"]["amplitude"], rel=1e-6)
 
 
+@pytest.mark.mpi
+def test_helfrich_loop_on_two_ranks_matches_serial(tmp_path, monkeypatch):
+    """The small icosahedral loop with the paper's bending energy (`shell.bending_model =
+    "helfrich"`, κ_E∫(H − H0)² dA on the current surface) on 2 ranks: the same points, energies
+    and negative counts as serially."""
+    from conftest import mpirun
+
+    demo = [ROOT / "demos" / "icosahedron.py", "shell.bending_model=helfrich"]
+    monkeypatch.setenv("FEM_SHELLS_DEMO_SMALL", "1")
+    runs = {}
+    for name in ("serial", "ranks"):
+        monkeypatch.setenv("FEM_SHELLS_DEMO_OUT", str(tmp_path / name))
+        proc = (subprocess.run([sys.executable, *map(str, demo)], capture_output=True, text=True, cwd=ROOT,
+                               timeout=900) if name == "serial" else mpirun(demo))
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        runs[name] = list(csv.DictReader((tmp_path / name / "cycle.csv").open()))
+    assert len(runs["serial"]) == len(runs["ranks"]) > 3
+    for pa, pb in zip(runs["serial"], runs["ranks"]):
+        for key in ("pressure_ratio", "volume_ratio", "total_energy"):
+            assert float(pb[key]) == pytest.approx(float(pa[key]), rel=1e-6, abs=1e-9), key
+        assert pb["negative"] == pa["negative"]
+
+
 def test_imperfect_shell_demo_matches_its_reference_and_tends_to_the_bifurcation(tmp_path):
     """demos/imperfect_shell.py, small (γ = 10², mesh 0.6, three elements across β0, 10 278
     dofs): the FEM's knockdown at δ/h = 0.05 is a fold at the axisymmetric reference's (measured
