@@ -100,7 +100,7 @@ benchmarks: setup
 	$(VPY) benchmarks/cycle_accuracy.py --jobs 2 --rerun
 	$(VPY) benchmarks/platonic_demos.py --size small
 	$(VPY) benchmarks/platonic_demos.py --size small --demos icosahedron,octahedron defects.branch=inward
-	$(VPY) benchmarks/platonic_demos.py --size demo --demos icosahedron,dodecahedron,cube,octahedron
+	$(VPY) benchmarks/platonic_demos.py --size demo
 	$(VPY) benchmarks/platonic_demos.py --size demo --demos cube,octahedron analysis.cycle.v_min=0.7
 	$(VPY) benchmarks/platonic_demos.py --size full
 	$(VPY) benchmarks/platonic_demos.py --size full --demos icosahedron mesh.size=0.2 mesh.core_size=0.07

@@ -89,6 +89,7 @@ def _jumps(row: dict, leg: str) -> str:
 
 
 def _outcome(row: dict) -> str:
+    """How the run ended: the whole loop, stopped early (the solver's failure), or failed."""
     if row["exit"] == 0:
         return "whole loop, exit 0"
     if "failure" in row and row["failure"]:
@@ -139,7 +140,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", choices=list(SIZES))
     ap.add_argument("--render-only", action="store_true", help="rewrite the three tables from the kept runs")
-    ap.add_argument("--demos", default=",".join(DEMOS), help="comma-separated, from " + ", ".join(DEMOS))
+    ap.add_argument("--demos", help="comma-separated, from " + ", ".join(DEMOS) + " (default: all; "
+                    "all but the tetrahedron for --size demo)")
     ap.add_argument("sets", nargs="*", metavar="KEY=VALUE", help="scene overrides for every demo run")
     args = ap.parse_args(argv)
     if args.render_only:
@@ -147,10 +149,13 @@ def main(argv=None) -> int:
         return 0
     if args.size is None:
         ap.error("--size is required (or --render-only)")
-    demos = [d for d in args.demos.split(",") if d]
+    demos = [d for d in (args.demos or ",".join(DEMOS[:-1] if args.size == "demo" else DEMOS)).split(",") if d]
     unknown = [d for d in demos if d not in DEMOS]
     if unknown:
         ap.error(f"--demos: unknown {', '.join(unknown)}; choose from {', '.join(DEMOS)}")
+    if args.size == "demo" and "tetrahedron" in demos:
+        ap.error("--size demo: demos/tetrahedron.py has no --demo size (it would run full size); "
+                 "leave it out of --demos")
     bad = [s for s in args.sets if "=" not in s]
     if bad:
         ap.error(f"overrides must be KEY=VALUE, got {' '.join(bad)}")
