@@ -107,14 +107,14 @@ def spectrum_of_points(x: np.ndarray) -> dict:
 
 
 def run_cycle(p: int, rest: str, dv: float, vmin: float, young: float, workdir: Path,
-              fine=()) -> dict:
+              fine=(), timeout: float = 3600) -> dict:
     x, tri = em.shell_geometry(p)
     text = em.datafile(x, tri, young=young, kappa_e=KAPPA_E, h_zero=1 / em.R0, poisson=NU,
                        stretching="linear_elastic", rest=rest)
     targets = volume_path(dv, vmin, fine)
     print(f"  P = {p}, rest = {rest}: {len(x)} vertices, {len(targets) + 1} states ...", flush=True)
     _, out, wall = em.run(text, em.deflation_commands(targets), workdir,
-                          name=f"P{p}_{rest}" + ("_fine" if fine else ""))
+                          name=f"P{p}_{rest}" + ("_fine" if fine else ""), timeout=timeout)
     states = em.parse_states(out, len(x))
     for s in states:
         s["spectrum"] = spectrum_of_points(s.pop("points"))
@@ -250,7 +250,7 @@ def compute(args) -> dict:
     bend_cal = [cal.bending_ratio(p, l, workdir=args.workdir / "calib")
                 for p in args.calibration_P for l in BEND_LS]
     print("deflation cycles ...", flush=True)
-    runs = [run_cycle(p, rest, args.dv, args.vmin, young, args.workdir)
+    runs = [run_cycle(p, rest, args.dv, args.vmin, young, args.workdir, timeout=args.evolver_timeout)
             for p in args.P for rest in args.rest]
     return {"command": " ".join(sys.argv[1:]),
             "date": f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M}",
@@ -267,6 +267,8 @@ def main(argv=None):
     ap.add_argument("--vmin", type=float, default=0.8)
     ap.add_argument("--calibration-P", type=int, nargs="+", default=[8, 16, 32])
     ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "evolver")
+    ap.add_argument("--evolver-timeout", type=float, default=3600,
+                    help="seconds one Evolver cycle may take (the (16,0) cycle took 387 s, the (32,0) more than 3600)")
     ap.add_argument("--fine", type=float, nargs=3, action="append", default=[],
                     metavar=("LO", "HI", "DV"), help="volume step DV inside LO <= V/V0 <= HI")
     ap.add_argument("--add-runs", action="store_true",
@@ -294,7 +296,7 @@ def main(argv=None):
     elif args.side_by_side:
         data = json.loads(results.read_text())
         t0 = time.perf_counter()
-        evolver = run_cycle(8, args.rest[0], 0.01, 0.75, data["young"], args.workdir)
+        evolver = run_cycle(8, args.rest[0], 0.01, 0.75, data["young"], args.workdir, timeout=args.evolver_timeout)
         data["side_by_side"] = {**_stamp(), "evolver": evolver,
                                 "fem": [run_fem(args.workdir, v, i) for i, v in enumerate(args.fem or [""])],
                                 "total_s": time.perf_counter() - t0}
@@ -302,7 +304,7 @@ def main(argv=None):
     elif args.sphere_cycle:
         data = json.loads(results.read_text())
         t0 = time.perf_counter()
-        evolver = run_cycle(8, "sphere", 0.01, 0.75, data["young"], args.workdir, args.fine)
+        evolver = run_cycle(8, "sphere", 0.01, 0.75, data["young"], args.workdir, args.fine, args.evolver_timeout)
         data["sphere_cycle"] = {**_stamp(), "evolver": evolver,
                                 "fem": [run_fem(args.workdir, f"shell.bending_model={bm}", i, SPHERE_SCENE)
                                         for i, bm in enumerate(("helfrich", "koiter"))],
@@ -320,7 +322,7 @@ def main(argv=None):
             bond = mean_bond(p)
             fem = [run_fem(args.workdir, f"defects.core={bond:.5f} mesh.core_size={bond:.5f} shell.bending_model={bm}",
                            100 + 10 * p + i) for i, bm in enumerate(("helfrich", "koiter"))]
-            ev = run_cycle(p, "flat", 0.01, 0.75, data["young"], args.workdir, args.fine)
+            ev = run_cycle(p, "flat", 0.01, 0.75, data["young"], args.workdir, args.fine, args.evolver_timeout)
             run = {"P": p, "bond": bond, "evolver": ev, "fem": fem}
             if kept:
                 run["stamp"] = {**_stamp(), "total_s": time.perf_counter() - t0}
@@ -331,7 +333,7 @@ def main(argv=None):
     elif args.add_runs:
         data = json.loads(results.read_text())
         t0 = time.perf_counter()
-        new = [run_cycle(p, rest, args.dv, args.vmin, data["young"], args.workdir, args.fine)
+        new = [run_cycle(p, rest, args.dv, args.vmin, data["young"], args.workdir, args.fine, args.evolver_timeout)
                for p in args.P for rest in args.rest]
         data["runs"] += new
         data["command"] += f"; then {' '.join(sys.argv[1:])}"
