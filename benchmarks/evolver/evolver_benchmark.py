@@ -404,6 +404,11 @@ def snap_and_pop(jumps) -> tuple[int | None, int | None]:
     return k_snap, k_pop
 
 
+def snap_and_pop_jumps(jumps) -> tuple[dict | None, dict | None]:
+    """The snap's and the pop-back's jump records of :func:`snap_and_pop` (None where there is none)."""
+    return tuple(None if k is None else jumps[k] for k in snap_and_pop(jumps))
+
+
 def like_with_like(ev, fem, pc: float) -> dict:
     """Evolver's cycle against the FEM's at equal V/V0: the relative difference p_FEM/p_Ev − 1 of
     the unbuckled branches (the deflation branch up to each snap) and of the buckled branches
@@ -470,7 +475,7 @@ def _side_by_side(w, side, pc_ours):
     w(f"| Surface Evolver, (8,0) lattice, {ev['rest']} rest | {ev['dofs']} (3 × {ev['vertices']} vertices) | "
       f"{len(ev['states'])} | {ev['wall_s']:.1f} | 1 | {ev_jump(ju)} | {ev_jump(jl)} | | |")
     for fem in fems:
-        snap, pop = (None if k is None else fem["jumps"][k] for k in snap_and_pop(fem["jumps"]))
+        snap, pop = snap_and_pop_jumps(fem["jumps"])
         name = f"`{fem['variant']}`" if fem["variant"] else "the scene as it is"
         w(f"| FEM, {name} | {fem['dofs']} dofs | {len(fem['states'])} points | "
           f"{fem['wall_s']:.1f} | {fem['wall_s'] / ev['wall_s']:.2f} | {fem_cell(snap)} | {fem_cell(pop)} | "
@@ -526,12 +531,14 @@ def results_loop_table(side, pc_paper: float, pc_ours: float) -> list[str]:
 
     lines.append(f"| Evolver, (8,0) lattice, {ev['rest']} rest, ΔV = {ev['dv']:g} V0 | {pc_ours:.1f} | "
                  f"{ev_jump(ev['jumps']['upper'])} | {ev_jump(ev['jumps']['lower'])} | {ev['wall_s']:.0f} |")
+    def fem_jump(j):
+        return "none" if j is None else (f"{j['volume_ratio_before']:.4f}: {j['pressure_ratio']:.3f} → "
+                                         f"{j['pressure_after_ratio']:.3f} ({j['type']})")
+
     for fem in fems:
-        snap, pop = (None if k is None else fem["jumps"][k] for k in snap_and_pop(fem["jumps"]))
-        cell = lambda j: "none" if j is None else (  # noqa: E731
-            f"{j['volume_ratio_before']:.4f}: {j['pressure_ratio']:.3f} → {j['pressure_after_ratio']:.3f} ({j['type']})")
+        snap, pop = snap_and_pop_jumps(fem["jumps"])
         name = f"`{fem['variant']}`" if fem["variant"] else "the scene as it is"
-        lines.append(f"| FEM, {name} ({fem['dofs']} dofs) | {pc_ours:.1f} | {cell(snap)} | {cell(pop)} | "
+        lines.append(f"| FEM, {name} ({fem['dofs']} dofs) | {pc_ours:.1f} | {fem_jump(snap)} | {fem_jump(pop)} | "
                      f"{fem['wall_s']:.0f} |")
     return lines
 
