@@ -141,6 +141,15 @@ def test_platonic_demo_fingerprint(solid, tmp_path, request):
         assert (tmp_path / name).stat().st_size > 10_000
 
 
+def _assert_same_points(rows_a, rows_b):
+    """Two runs' cycle.csv rows, point by point: p/p_c, V/V0 and the energy to the solvers' 1e-6
+    relative tolerance, and the same negative counts."""
+    for pa, pb in zip(rows_a, rows_b):
+        for key in ("pressure_ratio", "volume_ratio", "total_energy"):
+            assert float(pb[key]) == pytest.approx(float(pa[key]), rel=1e-6, abs=1e-9), key
+        assert pb["negative"] == pa["negative"]
+
+
 @pytest.mark.mpi
 def test_icosahedron_demo_on_two_ranks_matches_serial(tmp_path, monkeypatch, icosahedron_run):
     """The small icosahedral loop on 2 ranks: the same points (p/p_c, V/V0, energy to the
@@ -158,10 +167,7 @@ def test_icosahedron_demo_on_two_ranks_matches_serial(tmp_path, monkeypatch, ico
     assert a["points"] == b["points"] and len(a["jumps"]) == len(b["jumps"])
     rows_a, rows_b = (list(csv.DictReader((d / "cycle.csv").open())) for d in (serial, ranks))
     assert len(rows_a) == len(rows_b) == a["points"]
-    for pa, pb in zip(rows_a, rows_b):
-        for key in ("pressure_ratio", "volume_ratio", "total_energy"):
-            assert float(pb[key]) == pytest.approx(float(pa[key]), rel=1e-6, abs=1e-9), key
-        assert pb["negative"] == pa["negative"]
+    _assert_same_points(rows_a, rows_b)
     assert b["fingerprint"]["W"] == pytest.approx(a["fingerprint"]["W"], rel=1e-6)
     assert b["landau"]["dominant_l"] == a["landau"]["dominant_l"]
     assert b["landau"]["branch_maximum"]["amplitude"] == pytest.approx(a["landau"]["branch_maximum"]["amplitude"], rel=1e-6)
@@ -184,10 +190,7 @@ def test_helfrich_loop_on_two_ranks_matches_serial(tmp_path, monkeypatch):
         assert proc.returncode == 0, proc.stderr[-3000:]
         runs[name] = list(csv.DictReader((tmp_path / name / "cycle.csv").open()))
     assert len(runs["serial"]) == len(runs["ranks"]) > 3
-    for pa, pb in zip(runs["serial"], runs["ranks"]):
-        for key in ("pressure_ratio", "volume_ratio", "total_energy"):
-            assert float(pb[key]) == pytest.approx(float(pa[key]), rel=1e-6, abs=1e-9), key
-        assert pb["negative"] == pa["negative"]
+    _assert_same_points(runs["serial"], runs["ranks"])
 
 
 def test_imperfect_shell_demo_matches_its_reference_and_tends_to_the_bifurcation(tmp_path):
