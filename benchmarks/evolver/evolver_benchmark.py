@@ -268,7 +268,7 @@ def main(argv=None):
     ap.add_argument("--calibration-P", type=int, nargs="+", default=[8, 16, 32])
     ap.add_argument("--workdir", type=Path, default=ROOT / "results" / "evolver")
     ap.add_argument("--evolver-timeout", type=float, default=3600,
-                    help="seconds one Evolver cycle may take (the (16,0) cycle took 387 s, the (32,0) more than 3600)")
+                    help="seconds one Evolver cycle may take (its time grows with P; docs/results.md)")
     ap.add_argument("--fine", type=float, nargs=3, action="append", default=[],
                     metavar=("LO", "HI", "DV"), help="volume step DV inside LO <= V/V0 <= HI")
     ap.add_argument("--add-runs", action="store_true",
