@@ -1,22 +1,34 @@
 """The bordered algebra of the arc-length continuation: solves with the extended Jacobian
-[[J, dV], [c_wᵀ, c_p]] of (w, p) and the inertia of the tangent J.
+of X = (w, p, μ) and the inertia of the tangent J.
 
-The extended vector X = (w, p) (:class:`Layout`) holds each rank's owned w dofs, then p on
-the last rank.  The SNES of :mod:`fem_shells.solvers.continuation` sees the extended
-Jacobian as a MatPython (:class:`BorderedJacobian`) and its preconditioner as a PCPython
-(:class:`BorderingPC`, KSP preonly, so Newton's step is exact), which eliminates the border
-with one factorisation of J (MUMPS LDLᵀ of the symmetric tangent by default, LU with
-``petsc_options={"pc_type": "lu"}``): two solves J z1 = r_w, J z2 = dV, then
-dp = (r_p − c_w·z1)/(c_p − c_w·z2), dw = z1 − dp z2.  Where J is singular (MUMPS reports a
-null pivot, or the Schur scalar c_p − c_w·z2 vanishes relative to its terms) it factors the
-assembled augmented (N+1)² matrix by LU instead.
+The extended Jacobian is
+
+    [[J,    dV,  G],
+     [c_wᵀ, c_p, 0],
+     [Gᵀ,   0,   0]]
+
+with G = (g_1 … g_k) the phase conditions' vectors (k = 0 unless an orbit is held,
+:meth:`~fem_shells.solvers.continuation.ArcLengthContinuation.hold_orbit`; μ their
+multipliers).  The extended vector X (:class:`Layout`) holds each rank's owned w dofs,
+then the 1 + k scalars (p, μ) on the last rank.  The SNES of
+:mod:`fem_shells.solvers.continuation` sees the extended Jacobian as a MatPython
+(:class:`BorderedJacobian`) and its preconditioner as a PCPython (:class:`BorderingPC`,
+KSP preonly, so Newton's step is exact), which eliminates the border with one
+factorisation of J (MUMPS LDLᵀ of the symmetric tangent by default, LU with
+``petsc_options={"pc_type": "lu"}``): the solves J z = r_w and J Z = B with
+B = (dV, G), then the (1 + k)-square Schur system S y = r_e − Cᵀz, S = D − CᵀZ
+(C = (c_w, G), D = diag(c_p, 0 …)), and dw = z − Z y.  Where J is singular (MUMPS reports
+a null pivot, or S is degenerate relative to its terms) it factors the assembled
+augmented matrix by LU instead.
 
 Stability at a converged point: the inertia of J from a MUMPS LDLᵀ (INFOG(12) negative
 pivots): the very factor that solved for the tangent at that point, so a point costs one
 factorisation more than its corrector (with LU, a separate LDLᵀ of the same J: two more).
 Pressure control: n_p = neg(J) − saddle_negatives.  Volume control (Π restricted to
 dV·δw = 0): by Haynsworth, inertia([[J, g], [gᵀ, 0]]) = inertia(J) + inertia(−gᵀJ⁻¹g), and
-the bordered matrix has inertia(J|g⊥) + (1, 1), so n_V = n_p − [gᵀ J⁻¹ g < 0].
+the bordered matrix has inertia(J|g⊥) + (1, 1), so n_V = n_p − [gᵀ J⁻¹ g < 0].  The same
+with the k phase conditions: J restricted to G⊥ has neg(J) − neg(GᵀJ⁻¹G) negative
+directions, and J restricted to (G, dV)⊥ neg(J) − neg([G, dV]ᵀJ⁻¹[G, dV]).
 """
 from __future__ import annotations
 
@@ -28,41 +40,44 @@ from fem_shells.solvers.linear import LinearSolver
 
 
 class Layout:
-    """The extended vector X = (w, p): each rank's owned w dofs, then p on the last rank."""
+    """The extended vector X = (w, e): each rank's owned w dofs, then the ``extras`` scalars
+    e = (p, μ_1 … μ_k) on the last rank."""
 
-    def __init__(self, w_template: PETSc.Vec, comm):
+    def __init__(self, w_template: PETSc.Vec, comm, extras: int = 1):
         self.comm = comm
         self.n = w_template.getLocalSize()
+        self.extras = int(extras)
         self.last = comm.rank == comm.size - 1
-        self.X = PETSc.Vec().createMPI((self.n + (1 if self.last else 0), PETSc.DECIDE), comm=comm)
+        self.X = PETSc.Vec().createMPI((self.n + (self.extras if self.last else 0), PETSc.DECIDE), comm=comm)
 
-    def split(self, X, w: PETSc.Vec) -> float:
-        """Copy the w part of X into ``w``; return p (on every rank)."""
+    def split(self, X, w: PETSc.Vec) -> np.ndarray:
+        """Copy the w part of X into ``w``; return the extras e (on every rank)."""
         a = X.getArray(readonly=True)
         w.getArray()[:] = a[:self.n]
-        p = float(a[self.n]) if self.last else 0.0
-        return self.comm.bcast(p, root=self.comm.size - 1)
+        e = a[self.n:].copy() if self.last else None
+        return self.comm.bcast(e, root=self.comm.size - 1)
 
-    def join(self, w: PETSc.Vec, p: float, X) -> None:
+    def join(self, w: PETSc.Vec, extras, X) -> None:
         a = X.getArray()
         a[:self.n] = w.getArray(readonly=True)
         if self.last:
-            a[self.n] = p
+            a[self.n:] = extras
 
 
 class BorderedJacobian:
-    """MatPython context: y = [J xw + dV xp; c_w·xw + c_p xp]."""
+    """MatPython context: y = [J xw + dV xp + G xμ; c_w·xw + c_p xp; Gᵀxw]."""
 
     def __init__(self, cont):
         self.c = cont
 
     def mult(self, mat, x, y):
         c = self.c
-        xp = c.layout.split(x, c._u1)
+        xe = c.layout.split(x, c._u1)
         c.J.mult(c._u1, c._u2)
-        c._u2.axpy(xp, c.dV)
-        row = c.cw.dot(c._u1) + c.cp * xp
-        c.layout.join(c._u2, row, y)
+        for coefficient, col in zip(xe, c._border_columns()):
+            c._u2.axpy(coefficient, col)
+        rows = [c.cw.dot(c._u1) + c.cp * xe[0], *(g.dot(c._u1) for g in c.orbit)]
+        c.layout.join(c._u2, rows, y)
 
 
 class BorderingPC:
@@ -100,54 +115,83 @@ class BorderedAlgebra:
         except PETSc.Error:
             return 0
 
+    def _border_columns(self):
+        """B = (dV, g_1 … g_k): the columns of the extended Jacobian beside J."""
+        return [self.dV, *self.orbit]
+
+    def _schur(self, Z):
+        """S = D − CᵀZ, (1 + k)-square, and the size of its terms |D| + |CᵀZ|: S is degenerate
+        when its smallest singular value, scaled by the diagonal of the sizes, is below 1e-10
+        (for k = 0: |c_p − c_w·z| ≤ 1e-10 (|c_p| + |c_w·z|))."""
+        rows = [self.cw, *self.orbit]
+        CZ = np.array([[row.dot(z) for z in Z] for row in rows])
+        D = np.zeros_like(CZ)
+        D[0, 0] = self.cp
+        return D - CZ, np.abs(D) + np.abs(CZ)
+
     def _solve_bordered(self, x, y):
-        """y = [[J, dV], [c_wᵀ, c_p]]⁻¹ x."""
-        rp = self.layout.split(x, self._u1)
+        """y = (extended Jacobian)⁻¹ x, by bordering a factorisation of J."""
+        re = self.layout.split(x, self._u1)
         if self.augmented != "always":
             try:
                 self._factor()
                 self.lin.solve(self._u1, self._z1)
                 nulls = self._null_pivots()
-                self.lin.solve(self.dV, self._z2)
-                cz2 = self.cw.dot(self._z2)
-                schur = self.cp - cz2
-                degenerate = abs(schur) <= 1e-10 * (abs(self.cp) + abs(cz2))
+                Z = self._border_solves()
+                S, size = self._schur(Z)
+                d = np.sqrt(np.maximum(np.diag(size), 1e-300))
+                degenerate = np.linalg.svd(S / np.outer(d, d), compute_uv=False)[-1] <= 1e-10
                 if self.augmented == "never" or not (nulls or degenerate):
-                    dp = (rp - self.cw.dot(self._z1)) / schur
-                    self._z1.axpy(-dp, self._z2)
-                    self.layout.join(self._z1, dp, y)
+                    rows = [self.cw, *self.orbit]
+                    e = np.linalg.solve(S, re - np.array([row.dot(self._z1) for row in rows]))
+                    for coefficient, z in zip(e, Z):
+                        self._z1.axpy(-coefficient, z)
+                    self.layout.join(self._z1, e, y)
                     return
             except SolverError:
                 if self.augmented == "never":
                     raise
         self._solve_augmented(x, y)
 
+    def _border_solves(self):
+        """Z = J⁻¹B with J's current factorisation (Vecs kept from call to call)."""
+        cols = self._border_columns()
+        while len(self._Z) < len(cols):
+            self._Z.append(self.dV.duplicate())
+        for col, z in zip(cols, self._Z):
+            self.lin.solve(col, z)
+        return self._Z[:len(cols)]
+
     def _assemble_augmented(self):
-        """The (N+1)² AIJ matrix [[J, dV], [c_wᵀ, c_p]] in the layout of X (J's rows copied)."""
+        """The (N + 1 + k)² AIJ matrix of the extended Jacobian in the layout of X (J's rows copied)."""
         comm = self.comm
         N = self.J.getSize()[0]
+        ne = self.layout.extras
         r0, r1 = self.J.getOwnershipRange()
         last = self.layout.last
-        nloc = r1 - r0 + (1 if last else 0)
-        c0, c1 = r0, r1 + (1 if last else 0)       # owned columns of X
+        nloc = r1 - r0 + (ne if last else 0)
+        c0, c1 = r0, r1 + (ne if last else 0)       # owned columns of X
         rows = [self.J.getRow(i) for i in range(r0, r1)]
         d_nnz, o_nnz = [], []
         for cols, _ in rows:
             inside = int(np.count_nonzero((cols >= c0) & (cols < c1)))
-            d_nnz.append(inside + (1 if last else 0))
-            o_nnz.append(len(cols) - inside + (0 if last else 1))
+            d_nnz.append(inside + (ne if last else 0))
+            o_nnz.append(len(cols) - inside + (0 if last else ne))
         if last:
-            d_nnz.append(nloc)
-            o_nnz.append(N + 1 - nloc)
-        A = PETSc.Mat().createAIJ(((nloc, N + 1), (nloc, N + 1)), nnz=(d_nnz, o_nnz), comm=comm)
-        dv = self.dV.getArray(readonly=True)
+            d_nnz += [nloc] * ne
+            o_nnz += [N + ne - nloc] * ne
+        A = PETSc.Mat().createAIJ(((nloc, N + ne), (nloc, N + ne)), nnz=(d_nnz, o_nnz), comm=comm)
+        border = np.column_stack([col.getArray(readonly=True) for col in self._border_columns()])
+        extra_cols = np.arange(N, N + ne, dtype=PETSc.IntType)
         for k, (cols, vals) in enumerate(rows):
             i = r0 + k
             A.setValues([i], cols, vals)
-            A.setValue(i, N, dv[k])
-        cw = np.concatenate(comm.allgather(self.cw.getArray(readonly=True).copy()))
+            A.setValues([i], extra_cols, border[k])
+        gathered = [np.concatenate(comm.allgather(v.getArray(readonly=True).copy())) for v in (self.cw, *self.orbit)]
         if last:
-            A.setValues([N], np.arange(N, dtype=PETSc.IntType), cw)
+            everything = np.arange(N, dtype=PETSc.IntType)
+            for j, row in enumerate(gathered):
+                A.setValues([N + j], everything, row)
             A.setValue(N, N, self.cp)
         A.assemble()
         return A

@@ -22,6 +22,21 @@ options work).  Its Jacobian is the bordered matrix [[J, dV], [c_wᵀ, c_p]], so
 exactly by bordering a factorisation of J, whose LDLᵀ also gives the stability count
 (:mod:`fem_shells.solvers.bordered`).  Folds and bifurcations between two points, their
 modes and branch switching: :mod:`fem_shells.solvers.critical_points`.
+
+Phase conditions (:meth:`ArcLengthContinuation.hold_orbit`).  Where the problem's
+equilibria come in continuous families — a buckling pattern of a perfect sphere turned by
+any rotation is an equal equilibrium — J has near-null directions along the family (the
+orbit) wherever the discretisation breaks the symmetry only slightly, and a corrector
+drifts along them or fails.  Held off the orbit, each step solves
+
+    R(w, p) + G μ = 0,     ⟨t_k, X − X_k⟩ = Δs,     Gᵀ(w − w_k) = 0,
+
+with g_j = M T_j w_k / ‖M T_j w_k‖ the orbit's tangents at the last point, T_j w_k (a
+problem's generators, e.g. the infinitesimal rotations of the pattern), in the arc metric
+M, and k multipliers μ: the force that holds the state on its section of the orbit.  It
+vanishes for the exactly symmetric problem (there R is orthogonal to every T_j w), so
+‖Gμ‖ / ‖p dV‖ (``orbit_force`` of each point) is the discrete problem's departure from it.
+The counts are then those of J restricted to G⊥: the orbit's neutral directions left out.
 """
 from __future__ import annotations
 
@@ -118,6 +133,10 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         self.augmented = augmented
         self.saddle = int(getattr(problem, "saddle_negatives", 0))
         x = problem.state_vector
+        self.orbit: list = []              # g_1 … g_k, the phase conditions (hold_orbit)
+        self._orbit_of = None
+        self.mu = self.mu0 = np.zeros(0)   # their multipliers: at the current iterate, at the last point
+        self._Z = []                       # J⁻¹(dV, g_1 … g_k) of the bordering
         self.layout = Layout(x, self.comm)
         self.J = problem.assemble_jacobian()
         self.R = problem.assemble_residual()
@@ -126,7 +145,7 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         if self.weight is None:
             self.weight = x.copy()
             self.weight.set(1.0)
-        self._u1, self._u2, self._z1, self._z2 = (x.duplicate() for _ in range(4))
+        self._u1, self._u2, self._z1 = (x.duplicate() for _ in range(3))
         self.cw = x.duplicate()            # arc row, w part: weight * t_w
         self.cp = 0.0                      # arc row, p part: t_p / p_s²
         self.tw = x.duplicate()            # unit tangent at the last point
@@ -149,9 +168,39 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         self._snes_setup(petsc_options or {}, prefix, rtol, atol, max_it)
         self.v0 = float(problem.reference_volume)
 
+    def hold_orbit(self, tangents_of) -> None:
+        """Phase conditions from here on (module docstring): ``tangents_of(w)`` returns the k
+        orbit tangents T_j w at a state-layout Vec w (new Vecs); ``None`` releases the orbit.
+        The next steps' corrector has 1 + k scalars beside w (its SNES is rebuilt with the
+        same options and tolerances)."""
+        if self.corrector == "newtonal" and tangents_of is not None:
+            raise ValueError("hold_orbit: the newtonal corrector has no phase conditions; use corrector 'bordered'")
+        self._orbit_of = tangents_of
+        self._anchor_orbit()
+        k = len(self.orbit)
+        rtol, atol, _, max_it = self.snes.getTolerances()
+        options = self._snes_options
+        for o in (self.snes, self.Jmat, self.Fvec, self.layout.X):
+            o.destroy()
+        self.layout = Layout(self.p.state_vector, self.comm, 1 + k)
+        self._snes_setup(options, self._prefix, rtol, atol, max_it)
+        self.mu = self.mu0 = np.zeros(k)
+
+    def _anchor_orbit(self):
+        """g_j = M T_j w0 / ‖M T_j w0‖ at the last point w0 (no-op without an orbit)."""
+        for g in self.orbit:
+            g.destroy()
+        self.orbit = []
+        if self._orbit_of is None:
+            return
+        for t in self._orbit_of(self.w0):
+            t.pointwiseMult(self.weight, t)
+            t.scale(1.0 / max(t.norm(), 1e-300))
+            self.orbit.append(t)
+
     # -- the SNES on the extended system ----------------------------------
     def _snes_setup(self, options, prefix, rtol, atol, max_it):
-        self._prefix = prefix
+        self._prefix, self._snes_options = prefix, options
         X = self.layout.X
         self.Fvec = X.duplicate()
         N = X.getSize()
@@ -187,17 +236,20 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         self.snes = snes
 
     def _set_point(self, X):
-        p = self.layout.split(X, self.p.state_vector)
+        e = self.layout.split(X, self.p.state_vector)
         self.p.update_ghosts()
+        p, self.mu = float(e[0]), e[1:]
         self.p.pressure.value = p
         return p
 
     def _snes_function(self, snes, X, F):
         p = self._set_point(X)
         self.p.assemble_residual(self.R)
+        for m, g in zip(self.mu, self.orbit):
+            self.R.axpy(m, g)
         self._u1.waxpy(-1.0, self.w0, self.p.state_vector)
         arc = self.cw.dot(self._u1) + self.cp * (p - self.p0) - self.ds_target
-        self.layout.join(self.R, arc, F)
+        self.layout.join(self.R, [arc, *(g.dot(self._u1) for g in self.orbit)], F)
 
     def _snes_jacobian(self, snes, X, J, P):
         self._set_point(X)
@@ -212,7 +264,7 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
 
     def _tangent(self, border_w, border_p):
         """Unit tangent at the current state, oriented by ⟨border, t⟩ > 0: solves
-        [[J, dV], [c_wᵀ, c_p]] t = [0; 1] with c the border direction."""
+        [[J, dV, G], [c_wᵀ, c_p, 0], [Gᵀ, 0, 0]] t = [0; 1; 0] with c the border direction."""
         self.p.assemble_jacobian(self.J)
         self.p.assemble_dvolume(self.dV)
         self._J_fresh = True
@@ -222,14 +274,12 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         out = self.layout.X.duplicate()
         rhs.set(0.0)
         self._u1.set(0.0)
-        self.layout.join(self._u1, 1.0, rhs)
+        self.layout.join(self._u1, [1.0] + [0.0] * len(self.orbit), rhs)
         self._solve_bordered(rhs, out)
-        tp = self.layout.split(out, self.tw)
+        tp = float(self.layout.split(out, self.tw)[0])
         nrm = self.norm(self.tw, tp)
         self.tw.scale(1.0 / nrm)
         self.tp = tp / nrm
-        # g·J⁻¹g for the volume-control count: z2 = J⁻¹ dV (bordering solve above), or exactly
-        # from the tangent: J t_w = -t_p dV
         for o in (rhs, out):
             o.destroy()
 
@@ -237,6 +287,15 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         """Negative counts (pressure control, volume control) at the current state."""
         neg, zero, _ = self._inertia(assemble=False)    # J: assembled by _tangent at this state
         n_p = neg - self.saddle
+        if self.orbit:
+            # J restricted to G⊥ and to (G, dV)⊥: neg(J) − neg of BᵀJ⁻¹B (module bordered)
+            Z = self._border_solves()                    # J⁻¹(dV, G), J as factored by _tangent
+            B = self._border_columns()
+            S = np.array([[b.dot(z) for z in Z] for b in B])
+            S = 0.5 * (S + S.T)
+            n_v = n_p - int(np.sum(np.linalg.eigvalsh(S) < 0))
+            n_p -= int(np.sum(np.linalg.eigvalsh(S[1:, 1:]) < 0))
+            return n_p, n_v, zero
         # s = dVᵀ J⁻¹ dV from the tangent: J t_w + t_p dV = 0 ⇒ J⁻¹dV = -t_w / t_p
         s = -self.dV.dot(self.tw) / self.tp if self.tp != 0 else math.inf
         n_v = n_p - (1 if s < 0 else 0)
@@ -247,8 +306,15 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         vol = self.p.volume()
         # dV/ds = dV·t_w
         dv_ds = self.dV.dot(self.tw) / self.v0
-        return PathPoint(self.step_index, self.arclength, float(self.p.pressure.value), vol, vol / self.v0,
-                         self.p.energies(), its, n_p, n_v, self.tp, dv_ds, self.ds)
+        p = float(self.p.pressure.value)
+        pt = PathPoint(self.step_index, self.arclength, p, vol, vol / self.v0,
+                       self.p.energies(), its, n_p, n_v, self.tp, dv_ds, self.ds)
+        if self.orbit:
+            self._u2.set(0.0)
+            for m, g in zip(self.mu, self.orbit):
+                self._u2.axpy(m, g)
+            pt.extra["orbit_force"] = self._u2.norm() / max(abs(p) * self.dV.norm(), 1e-300)
+        return pt
 
     # -- corrector -----------------------------------------------------------
     def _correct(self, ds):
@@ -259,7 +325,7 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         self.ds_target = ds
         X = self.layout.X
         self._u1.waxpy(ds, self.tw, self.w0)
-        self.layout.join(self._u1, self.p0 + ds * self.tp, X)
+        self.layout.join(self._u1, [self.p0 + ds * self.tp, *self.mu0], X)
         self.snes.solve(None, X)
         reason = self.snes.getConvergedReason()
         its = self.snes.getIterationNumber()
@@ -365,6 +431,7 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         one with sign(dp/ds) = ``direction`` (``by="volume"``: sign(dV/ds) = ``direction``)."""
         self.p.state_vector.copy(self.w0)
         self.p0 = float(self.p.pressure.value)
+        self._anchor_orbit()
         self._u1.set(0.0)
         self._tangent(self._u1, self.ps)
         sign = self.tp if by == "pressure" else self.dV.dot(self.tw)
@@ -440,7 +507,8 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         sec_w.scale(1.0 / nrm)
         turn_before = self._inner(self.tw, self.tp, sec_w, sec_p / nrm)
         x.copy(self.w0)
-        self.p0 = p
+        self.p0, self.mu0 = p, self.mu.copy()
+        self._anchor_orbit()
         self._tangent(sec_w, sec_p / nrm)
         turn_after = self._inner(self.tw, self.tp, sec_w, sec_p / nrm)
         sec_w.destroy()
@@ -460,30 +528,37 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
             self._prev = {"w": self.w0.duplicate(), "tw": self.tw.duplicate()}
         self.w0.copy(self._prev["w"])
         self.tw.copy(self._prev["tw"])
-        self._prev.update(p=self.p0, tp=self.tp, point=self.last, arclength=self.arclength)
+        self._prev.update(p=self.p0, tp=self.tp, point=self.last, arclength=self.arclength, mu=self.mu0)
 
     def _snapshot(self):
         return {"w": self.w0.copy(), "tw": self.tw.copy(), "p": self.p0, "tp": self.tp, "point": self.last,
-                "arclength": self.arclength, "ds": self.ds}
+                "arclength": self.arclength, "ds": self.ds, "mu": self.mu0}
 
     def _restore_snapshot(self, snap):
         snap["w"].copy(self.w0)
         snap["tw"].copy(self.tw)
-        self.p0, self.tp, self.last, self.arclength, self.ds = (snap[k] for k in ("p", "tp", "point",
-                                                                                 "arclength", "ds"))
+        self.p0, self.tp, self.last, self.arclength, self.ds, self.mu0 = (
+            snap[k] for k in ("p", "tp", "point", "arclength", "ds", "mu"))
+        self._anchor_orbit()
         self._restore_last()
         self.p.assemble_dvolume(self.dV)
 
     def state_arrays(self) -> dict:
         """The continuation variables of the last point (this rank's owned part)."""
         return {"w": self.w0.getArray(readonly=True).copy(), "tw": self.tw.getArray(readonly=True).copy(),
-                "scalars": np.array([self.p0, self.tp, self.ds, self.arclength, self.step_index])}
+                "scalars": np.array([self.p0, self.tp, self.ds, self.arclength, self.step_index]),
+                "mu": np.array(self.mu0)}
 
     def restore(self, arrays: dict, point: PathPoint) -> None:
         self.w0.getArray()[:] = arrays["w"]
         self.tw.getArray()[:] = arrays["tw"]
         p0, tp, ds, arc, step = arrays["scalars"]
         self.p0, self.tp, self.ds, self.arclength, self.step_index = float(p0), float(tp), float(ds), float(arc), int(step)
+        self.mu0 = np.array(arrays.get("mu", np.zeros(0)))
+        if len(self.mu0) != len(self.orbit):
+            raise ValueError(f"restore: the checkpoint holds {len(self.mu0)} phase-condition multipliers, the "
+                             f"continuation {len(self.orbit)}: hold the same orbit before restoring")
+        self._anchor_orbit()
         self._restore_last()
         self.p.assemble_dvolume(self.dV)
         self.last = point
@@ -505,6 +580,6 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
         db = PETSc.Options()
         for name in self._opt_names:
             db.delValue(name)
-        for o in (self.J, self.R, self.dV, self._u1, self._u2, self._z1, self._z2, self.cw, self.tw, self.w0,
-                  self.Fvec):
+        for o in (self.J, self.R, self.dV, self._u1, self._u2, self._z1, self.cw, self.tw, self.w0,
+                  self.Fvec, *self._Z, *self.orbit):
             o.destroy()

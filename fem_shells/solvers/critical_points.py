@@ -31,6 +31,7 @@ class CriticalPoints:
         base["w"].copy(self.w0)
         base["tw"].copy(self.tw)
         self.p0, self.tp = base["p"], base["tp"]
+        self._anchor_orbit()
         its = self._correct(sigma - base["sigma"])
         self._tangent(base["tw"], base["tp"])
         self.arclength = prev["arclength"] + sigma
@@ -198,6 +199,7 @@ class CriticalPoints:
         predictor is X* + ds t, t = (d, d_p)/|(d, d_p)|, and its arc equation ⟨t, X − X*⟩ = ds."""
         state.copy(self.w0)
         self.p0 = float(pressure)
+        self._anchor_orbit()
         direction.copy(self.tw)
         nrm = self.norm(self.tw, direction_p)
         self.tw.scale(1.0 / nrm)
