@@ -98,13 +98,13 @@ def test_inertia_matches_slepc_dense_count():
 
 
 def _sphere_tracer(out, max_steps, switch, stop=None, gamma=GAMMA, size=0.3, control="pressure",
-                   until_volume_ratio=0.0, target_iterations=4, bending_model="koiter"):
+                   until_volume_ratio=0.0, target_iterations=4, bending_model="koiter", ds_max=0.15):
     """The stress-free sphere at ``gamma`` on a mesh of ``size`` and a PathTracer from p = 0 in steps
-    of 0.15 p_c."""
+    of 0.15 p_c (at most ``ds_max``)."""
     mesh = sphere_mesh(size=size, degree=2)
     params = ShellParameters.from_gamma(gamma, bending_model=bending_model)
     model = ShellModel(mesh, params)
-    settings = dict(ds=0.15, ds_min=1e-6, ds_max=0.15, target_iterations=target_iterations, max_steps=max_steps,
+    settings = dict(ds=min(0.15, ds_max), ds_min=1e-6, ds_max=ds_max, target_iterations=target_iterations, max_steps=max_steps,
                     until_pressure=0.0, until_volume_ratio=until_volume_ratio, direction="increasing",
                     switch=switch,
                     switch_ds=0.02, locate_tol=1e-3)
@@ -244,31 +244,40 @@ def test_volume_controlled_path_stops_at_the_unsplit_multiplet(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 31: the march lands on a neighbouring branch (count 3 under "
-                   "volume control, its pressure turning back at 0.40 p_c; docs/theory.md, 'Branch switching')")
 def test_switch_at_the_multiplet_follows_the_axisymmetric_dimple_to_0_8(tmp_path):
     """With switch = true the h = 0.1 sphere leaves its 11-fold l = 5 bifurcation along the
-    axisymmetric ray and follows the dimple branch under volume control to V/V0 = 0.8.
+    axisymmetric ray and follows the dimple branch under volume control to V/V0 = 0.8, its
+    axis held by the phase conditions on the two rotations ⊥ z.
 
     Independent references: the axisymmetric equilibria of the same energy
     (physics/axisymmetric.py, converged to 1e-7): the branch's fold in V and its pressure at
-    V/V0 = 0.85 and 0.8 agree to the FEM's mesh error (measured in the Y = 10⁴ run: +3.3e-4
-    at the fold, +0.13 % at 0.85 and 0.8, with 1.8 elements across the rim's width
-    γ^(-1/4) R; tolerance 0.5 %, four times that, since the mesh fixes the error's size, not
-    its sign); the pressure falls from the first point; every point is an equilibrium
-    (‖R‖ re-assembled)."""
+    V/V0 = 0.85 and 0.8 agree to the FEM's mesh error (measured: +3.3e-4 at the fold, +0.13 %
+    at 0.85 and 0.8, with 1.8 elements across the rim's width γ^(-1/4) R; tolerance 0.5 %,
+    four times that, since the mesh fixes the error's size, not its sign); the pressure
+    falls from the first point; the change of shape from the fundamental branch's last point
+    before the bifurcation stays axisymmetric about z (m ≠ 0 share of its harmonic power below 1e-3: an exactly axisymmetric field's
+    share on this mesh is its interpolation error; the unheld branch drifted to 9.8 % off its
+    best axis); every point is an equilibrium up to the force that holds its axis, ‖R‖ ≤
+    1e-4 ‖p dV‖ (R re-assembled; ten times below the mesh's error of the pressure), and that
+    force is the multipliers' (‖R‖ − ‖Gμ‖ within the corrector's 1e-8)."""
     from fem_shells.physics import axisymmetric
 
-    checks = []
+    checks, fundamental = [], []
 
     def record(pt):
         if tracer.branch == 1:
             residual = model.assemble_residual().norm() / (abs(pt.pressure) * model.assemble_dvolume().norm())
-            checks.append((pt.pressure / params.critical_pressure, pt.volume_ratio, residual))
+            shift = model.state_vector.copy()
+            shift.axpy(-1.0, fundamental[-1])
+            checks.append((pt.pressure / params.critical_pressure, pt.volume_ratio, residual,
+                           pt.extra["orbit_force"], tracer._non_axisymmetric_share(shift)))
+            shift.destroy()
+        else:           # the last point of the fundamental branch before the bifurcation
+            fundamental[:] = [model.state_vector.copy()]
         return None
 
     model, params, tracer = _sphere_tracer(tmp_path, 400, True, stop=record, size=0.1, control="volume",
-                                           until_volume_ratio=0.8, target_iterations=7)
+                                           until_volume_ratio=0.8, target_iterations=7, ds_max=0.04)
     summary = tracer.run()
     tracer.destroy()
     assert summary["stop"] == "until_volume_ratio"
@@ -277,14 +286,18 @@ def test_switch_at_the_multiplet_follows_the_axisymmetric_dimple_to_0_8(tmp_path
     pressures = [c[0] for c in checks]
     assert len(checks) >= 10 and all(b < a for a, b in zip(pressures, pressures[1:]))
     assert pressures[0] < crit["pressure_ratio"]
-    assert max(c[2] for c in checks) < 1e-8, max(c[2] for c in checks)
+    assert max(c[2] for c in checks) < 1e-4, max(c[2] for c in checks)
+    assert max(abs(c[2] - c[3]) for c in checks) < 1e-8
+    assert max(c[4] for c in checks) < 1e-3, max(c[4] for c in checks)
     folds = [c for c in summary["critical_points"] if c["type"] == "fold"]
     reference = axisymmetric.dimple_branch(GAMMA, until_volume_ratio=0.8)
     (fold,) = [f for f in reference.folds if f["kind"] == "volume"]
     assert len(folds) == 1
     assert folds[0]["pressure_ratio"] == pytest.approx(fold["p"], rel=5e-3)
     assert folds[0]["volume_ratio"] == pytest.approx(fold["volume_ratio"], abs=1e-3)
-    beyond = [c for c in checks if c[0] < folds[0]["pressure_ratio"]]      # V falls there
+    beyond = [(p["volume_ratio"], p["pressure_ratio"]) for p in summary["points"]
+              if p["branch"] == 1 and p["pressure_ratio"] < folds[0]["pressure_ratio"]]      # V falls there
     for v in (0.85, 0.8):
-        fem = np.interp(v, [c[1] for c in beyond][::-1], [c[0] for c in beyond][::-1])
+        near = sorted(beyond, key=lambda q: abs(q[0] - v))[:3]       # quadratic through the 3 nearest
+        fem = np.polyval(np.polyfit([q[0] for q in near], [q[1] for q in near], 2), v)
         assert fem == pytest.approx(axisymmetric.point_at_volume(reference, v)["p"], rel=5e-3)

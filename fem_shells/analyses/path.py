@@ -46,8 +46,11 @@ import os
 from pathlib import Path
 
 import dolfinx.fem
+import dolfinx.fem.petsc
 import numpy as np
+import ufl
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from fem_shells import compat, io
 from fem_shells.analyses.modes import HarmonicProjector
@@ -121,6 +124,34 @@ class ShellPathProblem:
         g.x.array[:] = f.x.array[umap]
         return g
 
+    def pattern_rotation(self, vec, axis):
+        """T_ω w: the shape of the state ``vec`` turned about the sphere's centre by the
+        infinitesimal rotation ω = ``axis`` (unit vector, per radian).  The rotated state
+        u'(X) = Q u(QᵀX) is an equal equilibrium of the stress-free sphere (its rest metric and
+        curvature are invariant), and to first order u' − u = α T_ω u with
+
+            T_ω u = ω × u − (∇u)(ω × X)        (length per radian),
+
+        in the state layout, σ part 0 and the pins' rows 0 (a new Vec): the direction of the
+        orbit of equal equilibria at ``vec``, for the continuation's phase conditions."""
+        model = self.model
+        Wu, Vu, umap = model.u_space
+        if not hasattr(self, "_rotation"):
+            u, omega = dolfinx.fem.Function(Vu), dolfinx.fem.Constant(model.mesh, PETSc.ScalarType((0.0, 0.0, 0.0)))
+            x = ufl.SpatialCoordinate(model.mesh)
+            expr = dolfinx.fem.Expression(ufl.cross(omega, u) - ufl.grad(u) * ufl.cross(omega, x),
+                                          compat.interpolation_points(Vu))
+            self._rotation = (u, omega, expr, dolfinx.fem.Function(Vu), dolfinx.fem.Function(model.space))
+        u, omega, expr, tu, out = self._rotation
+        u.x.array[:] = self.displacement_of(vec).x.array
+        omega.value[:] = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+        tu.interpolate(expr)
+        out.x.array[:] = 0.0
+        out.x.array[umap] = tu.x.array
+        t = compat.petsc_vec(out).copy()
+        dolfinx.fem.petsc.set_bc(t, model.bcs)
+        return t
+
 
 def critical_direction(modes, projector):
     """The first critical mode (the eigenvector of the tangent nearest 0 at the located
@@ -178,6 +209,7 @@ class PathTracer:
         self.critical: list[dict] = []
         self.branch = 0
         self.switched = False
+        self.orbit_axes = None               # the rotations held by phase conditions (a multiplet's switch)
         self.projector = HarmonicProjector(model.mesh, max(12, lmax_q or 0))
 
     # -- records ---------------------------------------------------------
@@ -190,6 +222,8 @@ class PathTracer:
                "potential": e["total"] + pt.pressure * pt.volume, "newton_iterations": pt.newton_iterations,
                "negative": n, "stable": n == 0, "dp_ds": pt.dp_ds, "dv_ds": pt.dv_ds, "ds": pt.ds,
                "branch": self.branch}
+        if "orbit_force" in pt.extra:
+            rec["orbit_force"] = pt.extra["orbit_force"]
         if self.lmax_q:
             pts, cells, disp = model_shape_arrays(self.model)
             q = spectrum_of_mesh(pts, cells, disp, lmax=self.lmax_q)["Q"] if self.comm.rank == 0 else None
@@ -230,7 +264,8 @@ class PathTracer:
     def _checkpoint(self):
         io.write_checkpoint(self.out, self.name, int(self.cont.step_index), self.cont.state_arrays(),
                             {"points": self.points, "critical_points": self.critical, "branch": self.branch,
-                             "switched": self.switched, "last": self.cont.last.as_dict()}, self.comm)
+                             "switched": self.switched, "orbit_axes": self.orbit_axes,
+                             "last": self.cont.last.as_dict()}, self.comm)
 
     def _resume(self):
         """The checkpointed point, the tracer and continuation restored to it (None: no checkpoint)."""
@@ -242,6 +277,8 @@ class PathTracer:
             return None
         arrays, meta = saved
         pt = PathPoint.from_dict(meta["last"])
+        if meta.get("orbit_axes"):
+            self._hold_dimple_axis(meta["orbit_axes"])
         self.cont.restore(arrays, pt)
         self.points, self.critical = meta["points"], meta["critical_points"]
         self.branch, self.switched = meta["branch"], meta["switched"]
@@ -426,11 +463,11 @@ class PathTracer:
         step is accepted when its E-component stays on the ray (cosine ≥ 0.9) and its change
         of shape from X* is axisymmetric (m ≠ 0 share of its harmonic power ≤ 5 %; a
         non-axisymmetric combination of the multiplet has most of its power there): one that slid
-        back to the fundamental branch, or onto another, is a failure, not a branch.  Close to the bifurcation
-        free steps fail: the dimple's two rotations about axes ⊥ z (zero modes of the perfect
-        sphere's buckled branch, split only by the mesh) leave the free corrector's Jacobian
-        near-singular, and Newton converges once the branch has moved off (docs/theory.md,
-        "Branch switching")."""
+        back to the fundamental branch, or onto another, is a failure, not a branch.  The
+        dimple's two rotations about axes ⊥ z are zero modes of the perfect sphere's buckled
+        branch, split only by the mesh: from the march on, the path holds the dimple's axis
+        by phase conditions on them (:meth:`_hold_dimple_axis`), so that neither Newton nor
+        the counts see those near-null directions (docs/theory.md, "Branch switching")."""
         l = entry["l"]
         phis, psis = self._arc_orthonormal([v for v, _ in modes])
         coefficients = np.array([self.projector.power(self.problem.displacement_of(v))[1][l * l:(l + 1) ** 2]
@@ -442,7 +479,12 @@ class PathTracer:
                 raise SolverError(f"branch switching at p = {entry['located_pressure']:.6g}: the {len(phis)} "
                                   f"critical modes hold the zonal Y_{l}0 only to {share:.3f} (not a sphere's "
                                   f"l = {l} multiplet)", load=entry["located_pressure"])
+            self._hold_dimple_axis()
             pt = self._ray_march(entry, state, phis, psis, ray, self.s["switch_ds"])
+        except SolverError:
+            self.cont.hold_orbit(None)
+            self.orbit_axes = None
+            raise
         finally:
             for v in (*phis, *psis):
                 v.destroy()
@@ -450,6 +492,14 @@ class PathTracer:
         self.branch += 1
         entry["switched"] = True
         return pt
+
+    def _hold_dimple_axis(self, axes=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))):
+        """Phase conditions on the rotations of the shape about ``axes`` (those ⊥ the dimple's
+        axis z): the continuation's steps may not turn the pattern
+        (:meth:`~fem_shells.solvers.continuation.ArcLengthContinuation.hold_orbit`, with the
+        orbit tangents :meth:`ShellPathProblem.pattern_rotation`)."""
+        self.orbit_axes = [list(a) for a in axes]
+        self.cont.hold_orbit(lambda w: [self.problem.pattern_rotation(w, a) for a in self.orbit_axes])
 
     def _arc_orthonormal(self, vecs):
         """The critical modes made orthonormal in the arc metric M (the displacement dofs' weights:
