@@ -10,7 +10,8 @@ from d3_problem import D3Problem, exact_multiplier, exact_pressure
 from scipy.spatial.transform import Rotation
 
 from fem_shells.shapes.spectroscopy import real_spherical_harmonics
-from fem_shells.solvers.multiplets import ray_point, refine_ray, zonal_ray
+from fem_shells.shapes.symmetry import axial_rays
+from fem_shells.solvers.multiplets import pattern_ray, ray_point, refine_ray
 
 pytestmark = pytest.mark.fast
 
@@ -67,9 +68,11 @@ def test_ray_search_finds_the_nearest_exact_ray(start, ray):
     assert its <= 6
 
 
-def test_zonal_ray_of_a_rotated_multiplet():
+@pytest.mark.parametrize("group", ["C∞v", "D5h", "D2d"])
+def test_pattern_ray_of_a_rotated_multiplet(group):
     """Modes that span level l in a rotated frame (the harmonics of rotated directions,
-    mixed by a random orthogonal matrix): the zonal ray gives Y_l0 about z exactly."""
+    mixed by a random orthogonal matrix): the combination for an axial ray's pattern (the
+    zonal Y_l0, and two with finite isotropy) gives that pattern exactly, with its sign."""
     l = 5
     rng = np.random.default_rng(3)
     pts = rng.normal(size=(4000, 3))
@@ -81,9 +84,8 @@ def test_zonal_ray_of_a_rotated_multiplet():
     modes = Yrot @ q                                         # 11 fields spanning level l
     # their coefficients on Y_lm by least squares on the sample (exact: both span level l)
     coefficients = np.linalg.lstsq(Y, modes, rcond=None)[0].T
-    a, share = zonal_ray(coefficients, l)
-    field = modes @ a
-    zonal = Y[:, l]
+    target = -{r.group: r.ray for r in axial_rays(l)}[group]
+    a, share = pattern_ray(coefficients, target)
+    field, pattern = modes @ a, Y @ target
     assert share == pytest.approx(1.0, abs=1e-12)
-    assert abs(field @ zonal) / (np.linalg.norm(field) * np.linalg.norm(zonal)) == pytest.approx(1.0, abs=1e-12)
-    assert field @ zonal < 0
+    assert field @ pattern / (np.linalg.norm(field) * np.linalg.norm(pattern)) == pytest.approx(1.0, abs=1e-12)

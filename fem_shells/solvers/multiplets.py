@@ -126,19 +126,15 @@ def _unit(a):
     return a / np.linalg.norm(a)
 
 
-def zonal_ray(coefficients: np.ndarray, l: int) -> tuple[np.ndarray, float]:
-    """The combination a of k modes whose level-l normal displacement is the zonal
-    harmonic Y_l0 (about z), by least squares: min ‖Cᵀa − e_0‖ with C the (k, 2l + 1)
-    coefficients of the modes on Y_l,−l … Y_l,l; a is scaled to unit length and signed so that
-    the zonal coefficient is negative (inward at the pole z = R, a dimple).  Returns (a, the
-    zonal share |c_l0|²/Σ_m c_lm² of Σ a_i c_i: 1 when the modes span level l)."""
+def pattern_ray(coefficients: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
+    """The combination a of k modes whose level-l normal displacement is the pattern
+    ``target`` (2l + 1 coefficients on Y_l,−l … Y_l,l, e.g. the zonal Y_l0 or a ray of
+    :func:`fem_shells.shapes.symmetry.axial_rays`), by least squares: min ‖Cᵀa − target‖
+    with C the (k, 2l + 1) coefficients of the modes.  a is scaled to unit length; returns
+    (a, the share (c·t)²/(|c|²|t|²) of the target in c = Cᵀa: 1 when the modes span level l)."""
     C = np.asarray(coefficients, dtype=float)
-    target = np.zeros(2 * l + 1)
-    target[l] = 1.0
-    a, *_ = np.linalg.lstsq(C.T, target, rcond=None)
+    t = np.asarray(target, dtype=float)
+    a, *_ = np.linalg.lstsq(C.T, t, rcond=None)
     c = C.T @ a
-    if c[l] > 0:
-        a = -a
-        c = -c
-    share = c[l] ** 2 / max(float(c @ c), 1e-300)
-    return a / np.linalg.norm(a), float(share)
+    share = float(c @ t) ** 2 / max(float(c @ c) * float(t @ t), 1e-300)
+    return a / np.linalg.norm(a), share
