@@ -19,6 +19,7 @@ from typing import Any
 from fem_shells.physics import defects as _defects
 from fem_shells.physics.parameters import BENDING_MODELS, POISSON_RANGE, ShellParameters
 from fem_shells.shapes import imperfections as _imperfections
+from fem_shells.shapes.symmetry import point_groups as _point_groups
 
 
 class SceneError(ValueError):
@@ -61,6 +62,8 @@ class Field:
 
 
 NUMBER = (float,)
+#: [analysis.path] switch: a bool, "all", "axisymmetric" or a point group's Schoenflies name (n ≤ 12)
+SWITCH_CHOICES = (True, False, "all", "axisymmetric", *_point_groups(12))
 LMAX_LIMIT = 40  # 3j tables and harmonic evaluations grow as l^3 and l^2: beyond 40 is not spectroscopy
 SCHEMA: dict[str, list[Field]] = {
     "shell": [
@@ -149,7 +152,12 @@ SCHEMA: dict[str, list[Field]] = {
         Field("until_volume_ratio", NUMBER, 0.0, "1", "stop when V/V0 crosses this value (0: unused)", at_least=0),
         Field("direction", str, "increasing", "-", "initial direction of the pressure",
               choices=("increasing", "decreasing")),
-        Field("switch", bool, False, "-", "switch onto the buckled branch at the first bifurcation"),
+        Field("switch", (bool, str), False, "-",
+              "switch onto a buckled branch at the first bifurcation: true (at a multiplet, the "
+              "lowest-energy of the branches along its axial rays, each traced a few points), "
+              "\"all\" (the same, named so), \"axisymmetric\", or the Schoenflies name of a ray's "
+              "symmetry (e.g. \"D5h\"; the rays of level l: fem_shells.shapes.symmetry.axial_rays)",
+              choices=SWITCH_CHOICES),
         Field("switch_ds", NUMBER, 0.02, "1", "first arc-length step off a bifurcation along the critical mode",
               low=0.0),
         Field("locate_tol", NUMBER, 1e-3, "1", "arc-length bracket to which critical points are located", low=0.0),

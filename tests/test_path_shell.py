@@ -270,7 +270,7 @@ def test_switch_at_the_multiplet_follows_the_axisymmetric_dimple_to_0_8(tmp_path
             shift = model.state_vector.copy()
             shift.axpy(-1.0, fundamental[-1])
             checks.append((pt.pressure / params.critical_pressure, pt.volume_ratio, residual,
-                           pt.extra["orbit_force"], tracer._non_axisymmetric_share(shift)))
+                           pt.extra["orbit_force"], tracer._symmetry_defect(shift, "C∞v")))
             shift.destroy()
         else:           # the last point of the fundamental branch before the bifurcation
             fundamental[:] = [model.state_vector.copy()]

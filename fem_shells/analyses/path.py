@@ -58,7 +58,8 @@ from fem_shells.physics.shell import model_shape_arrays
 from fem_shells.shapes.spectroscopy import spectrum_of_mesh
 from fem_shells.solvers.continuation import ArcLengthContinuation, PathPoint
 from fem_shells.solvers.errors import SolverError
-from fem_shells.solvers.multiplets import ray_point, zonal_ray
+from fem_shells.shapes.symmetry import axial_rays, fixed_space, point_groups
+from fem_shells.solvers.multiplets import pattern_ray, ray_point
 
 CSV_COLUMNS = ["step", "arclength", "pressure", "pressure_ratio", "volume_ratio", "stretching", "bending",
                "total_energy", "potential", "newton_iterations", "negative", "stable", "dp_ds", "dv_ds", "ds",
@@ -166,6 +167,27 @@ def critical_direction(modes, projector):
     return d
 
 
+#: points traced along each ray when a multiplet's switch compares its branches
+EXPLORE_POINTS = 4
+
+
+def lowest_energy_branch(records, control, start):
+    """The branch records (:meth:`PathTracer._follow_ray`) ordered by energy, lowest first:
+    under volume control the elastic energy U at the same V/V0, under pressure control the
+    potential U + pV at the same p/p_c (each linearly interpolated along the branch's points),
+    at the end of the range that all the branches cover farthest from the bifurcation's value
+    ``start``.  Branches that share no range keep their order."""
+    key = "volume_ratio" if control == "volume" else "pressure_ratio"
+    energy = "energy" if control == "volume" else "energy_potential"
+    curves = [(np.array([q[key] for q in r["points"]]), np.array([q[energy] for q in r["points"]])) for r in records]
+    lo, hi = max(x.min() for x, _ in curves), min(x.max() for x, _ in curves)
+    if len(records) < 2 or not lo < hi:
+        return list(records)
+    at = lo if abs(lo - start) > abs(hi - start) else hi
+    values = [float(np.interp(at, x[np.argsort(x)], y[np.argsort(x)])) for x, y in curves]
+    return [records[i] for i in np.argsort(values, kind="stable")]
+
+
 def cycle_settings(cycle: dict, pressure_scale: float) -> dict:
     """The tracer settings of a loading–unloading cycle ([analysis.cycle]): arc steps of
     ``p_step`` (default 0.05 p_c) in units of ``pressure_scale``, fixed, critical points located
@@ -211,6 +233,7 @@ class PathTracer:
         self.switched = False
         self.orbit_axes = None               # the rotations held by phase conditions (a multiplet's switch)
         self.projector = HarmonicProjector(model.mesh, max(12, lmax_q or 0))
+        self._fixed_projectors = {}          # Fix_l(group) bases for _symmetry_defect
 
     # -- records ---------------------------------------------------------
     def _record(self, pt: PathPoint) -> dict:
@@ -278,7 +301,7 @@ class PathTracer:
         arrays, meta = saved
         pt = PathPoint.from_dict(meta["last"])
         if meta.get("orbit_axes"):
-            self._hold_dimple_axis(meta["orbit_axes"])
+            self._hold_axes(meta["orbit_axes"])
         self.cont.restore(arrays, pt)
         self.points, self.critical = meta["points"], meta["critical_points"]
         self.branch, self.switched = meta["branch"], meta["switched"]
@@ -455,47 +478,104 @@ class PathTracer:
         raise SolverError(f"branch switching at p = {p_star:.6g} failed: {tried}", load=p_star)
 
     def _switch_multiplet(self, entry, state, modes):
-        """Leave a multiple bifurcation along the axisymmetric ray of its eigenspace E (the
-        combination of the critical modes whose normal displacement is Y_l0 about z,
-        :func:`~fem_shells.solvers.multiplets.zonal_ray`), by :meth:`_ray_march` in steps of
-        ε = ``switch_ds`` in the arc norm.  The constrained points
-        (:func:`~fem_shells.solvers.multiplets.ray_point`) hold the whole E-component; a free
-        step is accepted when its E-component stays on the ray (cosine ≥ 0.9) and its change
-        of shape from X* is axisymmetric (m ≠ 0 share of its harmonic power ≤ 5 %; a
-        non-axisymmetric combination of the multiplet has most of its power there): one that slid
-        back to the fundamental branch, or onto another, is a failure, not a branch.  The
-        dimple's two rotations about axes ⊥ z are zero modes of the perfect sphere's buckled
-        branch, split only by the mesh: from the march on, the path holds the dimple's axis
-        by phase conditions on them (:meth:`_hold_dimple_axis`), so that neither Newton nor
-        the counts see those near-null directions (docs/theory.md, "Branch switching")."""
+        """Leave a multiple bifurcation along the rays of its eigenspace E that the equivariant
+        branching lemma gives: the level-l patterns fixed by an axial subgroup of O(3)
+        (:func:`~fem_shells.shapes.symmetry.axial_rays`: for the sphere's l = 5 the
+        axisymmetric C∞v and D2d, D3h, D4d, D5h), each as the combination of the critical modes
+        that has that pattern (:func:`~fem_shells.solvers.multiplets.pattern_ray`; the zonal one
+        signed inward at the pole z = R, a dimple).  ``switch`` = "axisymmetric" (or the name
+        of a group) follows that ray; true and "all" trace each ray for :data:`EXPLORE_POINTS`
+        points (:meth:`_follow_ray`), record them in ``entry["branches"]``, and go on along the
+        one of lowest energy (:func:`lowest_energy_branch`).  A ray whose march fails, or whose
+        landing is not on it (a slide back to the fundamental branch, or onto another), is a
+        failed branch, recorded as such; the path fails only if every ray does."""
         l = entry["l"]
+        choice = self.s["switch"]
+        rays = sorted(axial_rays(l), key=lambda r: "∞" not in r.group)     # the axisymmetric ray first
+        if choice not in (True, "all"):
+            name = "C∞v" if choice == "axisymmetric" and l % 2 else "D∞h" if choice == "axisymmetric" else choice
+            rays = [r for r in rays if r.group == name]
+            if not rays:
+                raise SolverError(f"analysis.path.switch = {choice!r}: level l = {l} has no ray of that symmetry; "
+                                  f"its rays: {', '.join(r.group for r in axial_rays(l))}",
+                                  load=entry["located_pressure"])
         phis, psis = self._arc_orthonormal([v for v, _ in modes])
         coefficients = np.array([self.projector.power(self.problem.displacement_of(v))[1][l * l:(l + 1) ** 2]
                                  for v in phis])
-        ray, share = zonal_ray(coefficients, l)
-        entry.update(switch="axisymmetric", zonal_share=share)
+        explore = len(rays) > 1
+        entry["branches"], kept = [], []
         try:
-            if share < 0.99:
-                raise SolverError(f"branch switching at p = {entry['located_pressure']:.6g}: the {len(phis)} "
-                                  f"critical modes hold the zonal Y_{l}0 only to {share:.3f} (not a sphere's "
-                                  f"l = {l} multiplet)", load=entry["located_pressure"])
-            self._hold_dimple_axis()
-            pt = self._ray_march(entry, state, phis, psis, ray, self.s["switch_ds"])
-        except SolverError:
-            self.cont.hold_orbit(None)
-            self.orbit_axes = None
-            raise
+            for ray in rays:
+                record, saved = self._follow_ray(entry, state, phis, psis, coefficients, ray, explore)
+                entry["branches"].append(record)
+                if saved is not None:
+                    kept.append((record, saved))
         finally:
             for v in (*phis, *psis):
                 v.destroy()
+        if not kept:
+            raise SolverError(f"branch switching at p = {entry['located_pressure']:.6g}: no ray led to a branch ("
+                              + "; ".join(f"{r['symmetry']}: {r['failure']}" for r in entry["branches"]) + ")",
+                              load=entry["located_pressure"])
+        start = entry["volume_ratio"] if self.control == "volume" else entry["pressure_ratio"]
+        ranked = lowest_energy_branch([r for r, _ in kept], self.control, start)
+        record, (arrays, point, axes) = min(kept, key=lambda k: next(i for i, r in enumerate(ranked) if r is k[0]))
+        record["followed"] = True
+        self._hold_axes(axes)
+        self.cont.restore(arrays, point)
         self.switched = True
         self.branch += 1
-        entry["switched"] = True
-        return pt
+        entry.update(switched=True, switch=record["symmetry"])
+        return point
 
-    def _hold_dimple_axis(self, axes=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))):
-        """Phase conditions on the rotations of the shape about ``axes`` (those ⊥ the dimple's
-        axis z): the continuation's steps may not turn the pattern
+    def _follow_ray(self, entry, state, phis, psis, coefficients, ray, explore):
+        """March along one axial ray (:meth:`_ray_march`, in steps of switch_ds, else of a
+        quarter and a sixteenth of it) with the pattern's orbit held (the rotations about x, y
+        for a continuous isotropy group, about x, y, z otherwise), then, with ``explore``,
+        EXPLORE_POINTS − 1 free steps more.  Returns (the branch's record:
+        symmetry, share of the pattern in E, its first points or the failure; and (checkpoint
+        arrays, first point, held axes) for going on along it, or None)."""
+        l = entry["l"]
+        zonal = "∞" in ray.group
+        target = -ray.ray if zonal else ray.ray          # the zonal ray inward at z = R: a dimple
+        a, share = pattern_ray(coefficients, target)
+        record = {"symmetry": ray.group, "share": share, "pattern": target.tolist()}
+        axes = [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0)] + ([] if zonal else [(0.0, 0.0, 1.0)])
+        step0, arc0 = self.cont.step_index, self.cont.arclength
+        try:
+            if share < 0.99:
+                raise SolverError(f"the {len(phis)} critical modes hold the pattern only to {share:.3f} (not a "
+                                  f"sphere's l = {l} multiplet)")
+            self._hold_axes(axes)
+            failures = []
+            for eps in self.s["switch_ds"] * np.array([1.0, 0.25, 0.0625]):
+                try:
+                    first = self._ray_march(record, state, entry["located_pressure"], phis, psis, a, eps, ray.group)
+                    break
+                except SolverError as err:
+                    failures.append(f"ε = {eps:.3g}: {err}")
+            else:
+                raise SolverError("; ".join(failures))
+            saved = (self.cont.state_arrays(), first, axes)
+            points = [first]
+            while explore and len(points) < EXPLORE_POINTS:
+                points.append(self.cont.step())
+        except SolverError as err:
+            record["failure"] = str(err)
+            self.cont.hold_orbit(None)
+            self.orbit_axes = None
+            self.cont.step_index, self.cont.arclength = step0, arc0
+            return record, None
+        record["points"] = [{"pressure_ratio": q.pressure / self.pc, "volume_ratio": q.volume_ratio,
+                             "energy": q.energies["total"], "energy_potential": q.energies["total"] + q.pressure * q.volume,
+                             "negative": q.negative(self.control), "orbit_force": q.extra.get("orbit_force")}
+                            for q in points]
+        self.cont.step_index, self.cont.arclength = step0, arc0
+        return record, saved
+
+    def _hold_axes(self, axes):
+        """Phase conditions on the rotations of the shape about ``axes``: the continuation's
+        steps may not turn the pattern
         (:meth:`~fem_shells.solvers.continuation.ArcLengthContinuation.hold_orbit`, with the
         orbit tangents :meth:`ShellPathProblem.pattern_rotation`)."""
         self.orbit_axes = [list(a) for a in axes]
@@ -524,17 +604,18 @@ class PathTracer:
             mv.destroy()
         return phis, psis
 
-    def _ray_march(self, entry, state, phis, psis, ray, eps, max_points=8):
+    def _ray_march(self, record, state, p_star, phis, psis, ray, eps, group, max_points=8):
         """Constrained points at ε, 2ε, … along ``ray`` from the critical ``state`` (each
         predicted linearly from the two before; the first from w* + εΦa), and from the second on
         a free step from the last but one along the secant to the last: the first that lands on
-        the ray, axisymmetric, is the branch's first point (see :meth:`_switch_multiplet`);
-        ``entry["ray_points"]`` records them.  ``phis``: the modes Φ, ``psis``: ψ = MΦ."""
+        the ray, with the symmetry of ``group`` (its change of shape from X* has at most 5 % of
+        its harmonic power outside Fix(group), :meth:`_symmetry_defect`; a mix of the multiplet
+        has most of its power there), is the branch's first point; ``record["ray_points"]``
+        records them.  ``phis``: the modes Φ, ``psis``: ψ = MΦ.  SolverError when none lands."""
         c, prob = self.cont, self.cont.p
-        p_star = entry["located_pressure"]
         step0, arc0 = c.step_index, c.arclength
         points = [(state.copy(), p_star)]
-        entry["ray_points"], failures = [], []
+        record["ray_points"], failures = [], []
         max_it, cutbacks = c.snes.getTolerances()[3], c.max_cutbacks
         try:
             for n in range(1, max_points + 1):
@@ -551,9 +632,9 @@ class PathTracer:
                 prob.update_ghosts()
                 info = ray_point(prob, state, psis, ray, n * eps, c.snes.getTolerances()[1])
                 points.append((prob.state_vector.copy(), info["pressure"]))
-                record = {"epsilon": n * eps, "pressure_ratio": info["pressure"] / self.pc,
-                          **{k: info[k] for k in ("iterations", "residual", "multiplier")}}
-                entry["ray_points"].append(record)
+                point = {"epsilon": n * eps, "pressure_ratio": info["pressure"] / self.pc,
+                         **{k: info[k] for k in ("iterations", "residual", "multiplier")}}
+                record["ray_points"].append(point)
                 if n < 2:
                     continue
                 (w1, p1), (w2, p2) = points[-2:]
@@ -567,7 +648,7 @@ class PathTracer:
                 try:
                     pt = c.step(guard=False)
                 except SolverError as err:
-                    record["free_step"] = str(err)
+                    point["free_step"] = str(err)
                     failures.append(f"ε = {n * eps:.3g}: {err}")
                     continue
                 finally:
@@ -577,32 +658,40 @@ class PathTracer:
                 shift = c.w0.copy()
                 shift.axpy(-1.0, state)
                 along = np.array([v.dot(shift) for v in psis])
-                asymmetry = self._non_axisymmetric_share(shift)
+                asymmetry = self._symmetry_defect(shift, group)
                 shift.destroy()
                 cos = float(ray @ along / max(np.linalg.norm(along), 1e-300))
-                record.update(free_step="landed", ray_cos=cos, ray_distance=float(np.linalg.norm(along)) / eps,
-                              non_axisymmetric=asymmetry, newton_iterations=pt.newton_iterations)
+                point.update(free_step="landed", ray_cos=cos, ray_distance=float(np.linalg.norm(along)) / eps,
+                             symmetry_defect=asymmetry, newton_iterations=pt.newton_iterations)
                 if cos >= 0.9 and np.linalg.norm(along) >= (n - 1) * eps and asymmetry <= 0.05:
                     return pt
-                failures.append(f"ε = {n * eps:.3g}: the free step left the axisymmetric ray (cos = {cos:.3f}, "
-                                f"|Φᵀ(w − w*)| = {np.linalg.norm(along) / eps:.3g} ε, m ≠ 0 share {asymmetry:.2g})")
+                failures.append(f"ε = {n * eps:.3g}: the free step left the {group} ray (cos = {cos:.3f}, "
+                                f"|Φᵀ(w − w*)| = {np.linalg.norm(along) / eps:.3g} ε, {asymmetry:.2g} of its power "
+                                f"outside the {group} patterns)")
         except SolverError as err:
             failures.append(str(err))
         finally:
             for w, _ in points:
                 w.destroy()
         c.step_index, c.arclength = step0, arc0
-        raise SolverError(f"branch switching at p = {p_star:.6g} along the axisymmetric ray failed: no free step "
+        raise SolverError(f"branch switching at p = {p_star:.6g} along the {group} ray failed: no free step "
                           f"stayed on the ray ({'; '.join(failures)})", load=p_star)
 
-    def _non_axisymmetric_share(self, vec):
-        """The m ≠ 0 share (about z) of the harmonic power of the normal displacement of the
-        state-layout Vec ``vec``, levels 1 … lmax: 0 for an axisymmetric field."""
+    def _symmetry_defect(self, vec, group):
+        """The share of the harmonic power (levels 1 … lmax) of the normal displacement of the
+        state-layout Vec ``vec`` outside the patterns fixed by ``group`` (a Schoenflies name of
+        :func:`~fem_shells.shapes.symmetry.point_groups`, standard orientation): 0 for a field
+        with that symmetry; for C∞v, the m ≠ 0 share about z."""
+        if group not in self._fixed_projectors:
+            gens = point_groups(self.projector.lmax)[group]
+            self._fixed_projectors[group] = [fixed_space(l, gens) for l in range(1, self.projector.lmax + 1)]
         _, c, _ = self.projector.power(self.problem.displacement_of(vec))
-        lmax = self.projector.lmax
-        m = np.concatenate([np.arange(-l, l + 1) for l in range(lmax + 1)])
-        power = c[1:] ** 2
-        return float(power[m[1:] != 0].sum() / max(power.sum(), 1e-300))
+        total = outside = 0.0
+        for l, F in enumerate(self._fixed_projectors[group], start=1):
+            cl = c[l * l:(l + 1) ** 2]
+            total += float(cl @ cl)
+            outside += float(cl @ cl - np.sum((F.T @ cl) ** 2))
+        return outside / max(total, 1e-300)
 
     def _stop_reason(self, prev, pt):
         s = self.s
