@@ -105,6 +105,8 @@ benchmarks: setup
 	$(VPY) benchmarks/platonic_demos.py --size full
 	$(VPY) benchmarks/platonic_demos.py --size full --demos icosahedron mesh.size=0.2 mesh.core_size=0.07
 	$(VPY) benchmarks/platonic_from_defects.py --size 0.25 --gamma 5000
+	$(VPY) benchmarks/sphere_dimple.py --run 1e3:0.1 --run 1e4:0.05
+	$(VPY) benchmarks/sphere_dimple.py --run 1e3:0.1 --ranks 2
 	$(VPY) benchmarks/shallow_knockdown.py
 	$(VPY) benchmarks/axisymmetric_knockdown.py
 	$(VPY) benchmarks/fem_knockdown.py -j 2
