@@ -53,16 +53,20 @@ def test_the_zonal_ray_is_axisymmetric_with_its_parity(l, group):
 
 
 def test_lowest_energy_branch_compares_at_a_common_control_value():
-    """Three branches leaving V/V0 = 0.89 upwards: at V/V0 = 0.90 (the end of their common
-    range farthest from the bifurcation) U = 3, 1, 2 by linear interpolation: order 1, 2, 0;
-    a branch that leaves downwards shares no range with them, and the order is kept."""
+    """Three branches leaving the bifurcation (V/V0 = 0.89, U = 0) upwards: at V/V0 = 0.90 (the
+    end of their common range farthest from it) U = 3, 1, 2 by linear interpolation, the
+    bifurcation included: order b, c, a; with a branch that leaves downwards there is no common
+    range, and the order is kept."""
     from fem_shells.analyses.path import lowest_energy_branch
 
     def branch(name, vs, us):
         return {"symmetry": name, "points": [{"volume_ratio": v, "energy": u} for v, u in zip(vs, us)]}
 
-    up = [branch("a", [0.891, 0.90, 0.91], [0.5, 3.0, 4.0]), branch("b", [0.892, 0.895, 0.905], [0.4, 0.7, 1.3]),
-          branch("c", [0.8905, 0.90], [0.5, 2.0])]
-    assert [r["symmetry"] for r in lowest_energy_branch(up, "volume", 0.89)] == ["b", "c", "a"]
-    down = up + [branch("d", [0.889, 0.88], [0.1, 0.2])]
-    assert [r["symmetry"] for r in lowest_energy_branch(down, "volume", 0.89)] == ["a", "b", "c", "d"]
+    start = {"volume_ratio": 0.89, "energy": 0.0}
+    up = [branch("a", [0.891, 0.90, 0.91], [0.5, 3.0, 4.0]), branch("b", [0.895, 0.905], [0.7, 1.3]),
+          branch("c", [0.90], [2.0])]
+    assert [r["symmetry"] for r in lowest_energy_branch(up, "volume", start)] == ["b", "c", "a"]
+    assert [r["energy_compared"] for r in up] == pytest.approx([3.0, 1.0, 2.0])
+    down = [branch(r["symmetry"], [q["volume_ratio"] for q in r["points"]], [q["energy"] for q in r["points"]])
+            for r in up] + [branch("d", [0.889, 0.88], [0.1, 0.2])]
+    assert [r["symmetry"] for r in lowest_energy_branch(down, "volume", start)] == ["a", "b", "c", "d"]

@@ -174,17 +174,22 @@ EXPLORE_POINTS = 4
 def lowest_energy_branch(records, control, start):
     """The branch records (:meth:`PathTracer._follow_ray`) ordered by energy, lowest first:
     under volume control the elastic energy U at the same V/V0, under pressure control the
-    potential U + pV at the same p/p_c (each linearly interpolated along the branch's points),
-    at the end of the range that all the branches cover farthest from the bifurcation's value
-    ``start``.  Branches that share no range keep their order."""
+    potential U + pV at the same p/p_c, each linearly interpolated along the branch's points
+    from the bifurcation ``start`` (a point dict like theirs, shared by every branch), at the
+    end of the range that all the branches cover farthest from it.  Each record gets
+    ``compared_at`` and ``energy_compared``.  Branches that share no range keep their order."""
     key = "volume_ratio" if control == "volume" else "pressure_ratio"
     energy = "energy" if control == "volume" else "energy_potential"
-    curves = [(np.array([q[key] for q in r["points"]]), np.array([q[energy] for q in r["points"]])) for r in records]
+    curves = [(np.array([q[key] for q in [start, *r["points"]]]), np.array([q[energy] for q in [start, *r["points"]]]))
+              for r in records]
+    sides = {np.sign(x[-1] - x[0]) for x, _ in curves}
     lo, hi = max(x.min() for x, _ in curves), min(x.max() for x, _ in curves)
-    if len(records) < 2 or not lo < hi:
+    if len(records) < 2 or len(sides) > 1 or not lo < hi:
         return list(records)
-    at = lo if abs(lo - start) > abs(hi - start) else hi
+    at = lo if abs(lo - start[key]) > abs(hi - start[key]) else hi
     values = [float(np.interp(at, x[np.argsort(x)], y[np.argsort(x)])) for x, y in curves]
+    for r, v in zip(records, values):
+        r.update(compared_at=at, energy_compared=v)
     return [records[i] for i in np.argsort(values, kind="stable")]
 
 
@@ -517,8 +522,7 @@ class PathTracer:
             raise SolverError(f"branch switching at p = {entry['located_pressure']:.6g}: no ray led to a branch ("
                               + "; ".join(f"{r['symmetry']}: {r['failure']}" for r in entry["branches"]) + ")",
                               load=entry["located_pressure"])
-        start = entry["volume_ratio"] if self.control == "volume" else entry["pressure_ratio"]
-        ranked = lowest_energy_branch([r for r, _ in kept], self.control, start)
+        ranked = lowest_energy_branch([r for r, _ in kept], self.control, self._point_record(state, entry))
         record, (arrays, point, axes) = min(kept, key=lambda k: next(i for i, r in enumerate(ranked) if r is k[0]))
         record["followed"] = True
         self._hold_axes(axes)
@@ -554,6 +558,8 @@ class PathTracer:
                     break
                 except SolverError as err:
                     failures.append(f"ε = {eps:.3g}: {err}")
+                    if self.log:
+                        self.log.info("path: the %s ray at ε = %.3g failed: %s", ray.group, eps, err)
             else:
                 raise SolverError("; ".join(failures))
             saved = (self.cont.state_arrays(), first, axes)
@@ -566,12 +572,26 @@ class PathTracer:
             self.orbit_axes = None
             self.cont.step_index, self.cont.arclength = step0, arc0
             return record, None
+        if self.log:
+            self.log.info("path: the %s ray landed at %.5f p_c, V/V0 = %.6f; %d points traced", ray.group,
+                          first.pressure / self.pc, first.volume_ratio, len(points))
         record["points"] = [{"pressure_ratio": q.pressure / self.pc, "volume_ratio": q.volume_ratio,
                              "energy": q.energies["total"], "energy_potential": q.energies["total"] + q.pressure * q.volume,
                              "negative": q.negative(self.control), "orbit_force": q.extra.get("orbit_force")}
                             for q in points]
         self.cont.step_index, self.cont.arclength = step0, arc0
         return record, saved
+
+    def _point_record(self, state, entry):
+        """The bifurcation as a branch point record (its p/p_c, V/V0, U, U + pV), from ``state``."""
+        snap = self.model.snapshot()
+        state.copy(self.problem.state_vector)
+        self.problem.update_ghosts()
+        self.model.pressure.value = entry["located_pressure"]
+        u, v = self.model.energies()["total"], self.model.volume()
+        self.model.restore(snap)
+        return {"pressure_ratio": entry["located_pressure"] / self.pc, "volume_ratio": v / self.model.reference_volume,
+                "energy": u, "energy_potential": u + entry["located_pressure"] * v}
 
     def _hold_axes(self, axes):
         """Phase conditions on the rotations of the shape about ``axes``: the continuation's
@@ -604,7 +624,7 @@ class PathTracer:
             mv.destroy()
         return phis, psis
 
-    def _ray_march(self, record, state, p_star, phis, psis, ray, eps, group, max_points=8):
+    def _ray_march(self, record, state, p_star, phis, psis, ray, eps, group, max_points=4):
         """Constrained points at ε, 2ε, … along ``ray`` from the critical ``state`` (each
         predicted linearly from the two before; the first from w* + εΦa), and from the second on
         a free step from the last but one along the secant to the last: the first that lands on

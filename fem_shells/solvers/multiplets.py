@@ -26,6 +26,10 @@ from fem_shells.solvers.errors import SolverError
 from fem_shells.solvers.linear import LinearSolver
 
 
+#: ray_point gives up when the residual grows past this multiple of its first value
+DIVERGED = 1e4
+
+
 def ray_point(problem, base, modes, ray, eps, atol, max_it=25, petsc_options=None) -> dict:
     """Solve the constrained system of the module docstring at distance ``eps`` along
     ``ray`` (coefficients a, unit length) from the critical state ``base`` (a Vec); Newton
@@ -33,7 +37,8 @@ def ray_point(problem, base, modes, ray, eps, atol, max_it=25, petsc_options=Non
     (Φ; with a metric M on the state, MΦ for modes orthonormal in it, so that ε is measured
     in that metric).
 
-    Converged when ‖R + Φμ‖ ≤ ``atol``.  The problem is left at the solution.  Returns
+    Converged when ‖R + Φμ‖ ≤ ``atol``; given up after ``max_it`` iterations, or as soon as
+    ‖R + Φμ‖ exceeds :data:`DIVERGED` times its first value.  The problem is left at the solution.  Returns
     {"pressure", "iterations", "residual", "multiplier", "multipliers"}: the load p(ε), Newton
     iterations, ‖R + Φμ‖, ‖μ‖ and μ (the reduced equations' residual across the ray, in the
     units of R).
@@ -59,7 +64,8 @@ def ray_point(problem, base, modes, ray, eps, atol, max_it=25, petsc_options=Non
             if res <= atol and it > 0:
                 return {"pressure": p, "iterations": it, "residual": res, "multiplier": float(np.linalg.norm(mu)),
                         "multipliers": mu.tolist()}
-            if it == max_it:
+            res0 = res if it == 0 else res0
+            if it == max_it or not res <= DIVERGED * res0:
                 break
             problem.assemble_jacobian(J)
             problem.assemble_dvolume(dR)
@@ -91,8 +97,9 @@ def ray_point(problem, base, modes, ray, eps, atol, max_it=25, petsc_options=Non
         lin.destroy()
         for v in (J, dR, F, z0, dw, shift, *Z):
             v.destroy()
-    raise SolverError(f"the constrained step off the multiplet did not converge in {max_it} Newton iterations "
-                      f"(‖R + Φμ‖ = {res:.3g} > {atol:.3g}, ε = {eps:.3g})", load=p)
+    raise SolverError(f"the constrained step off the multiplet did not converge: {it} Newton iterations "
+                      f"(‖R + Φμ‖ = {res:.3g} > {atol:.3g}, ε = {eps:.3g}"
+                      + (f"; diverged past {DIVERGED:g} times the first residual)" if it < max_it else ")"), load=p)
 
 
 def refine_ray(multipliers, ray, tol, max_it=12, h=1e-6) -> tuple[np.ndarray, np.ndarray, int]:
