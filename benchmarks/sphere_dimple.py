@@ -42,6 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from axisymmetric_dimple import ALPHA_WINDOW  # noqa: E402
 from docs_section import head_commit, runs_stamp, write_table  # noqa: E402
+from workers import mpirun_prefix  # noqa: E402
 
 from fem_shells.physics import axisymmetric as ax  # noqa: E402
 from fem_shells.physics import theory  # noqa: E402
@@ -70,7 +71,7 @@ def run(gamma: float, size: float, ranks: int) -> dict:
            "--set", f"shell.fvk={gamma:g}", "--set", f"mesh.size={size:g}",
            "--set", f"analysis.path.ds_max={DS_MAX:g}", "--set", "analysis.path.switch=axisymmetric"]
     if ranks > 1:
-        cmd = ["mpirun", "-n", str(ranks), *cmd]
+        cmd = mpirun_prefix(ranks) + cmd
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
     t0 = time.perf_counter()
     with (out.parent / f"{out.name}.log").open("w") as log:
