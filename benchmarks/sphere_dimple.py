@@ -4,8 +4,8 @@
     .venv/bin/python benchmarks/sphere_dimple.py --render-only
 
 Each ``--run GAMMA:SIZE`` is ``fem-shells run scenes/sphere_dimple.toml`` with
-``shell.fvk = GAMMA``, ``mesh.size = SIZE``, ``analysis.path.ds_max = 0.05`` (points
-dense enough for the interpolation below) and ``analysis.path.switch = "axisymmetric"`` (the
+``shell.fvk = GAMMA``, ``mesh.size = SIZE`` and ``analysis.path.ds_max = 0.05`` (points
+dense enough for the interpolation below; the scene's switch = "axisymmetric" follows the
 dimple branch alone), in its own process with one BLAS thread (under
 ``mpirun -n N`` with ``--ranks N``): volume control from p = 0 to the first bifurcation (the
 sphere's l-multiplet), the switch along the zonal ray with the dimple's axis held by phase
@@ -69,7 +69,7 @@ def run(gamma: float, size: float, ranks: int) -> dict:
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = [str(Path(sys.executable).parent / "fem-shells"), "run", str(SCENE), "-o", str(out),
            "--set", f"shell.fvk={gamma:g}", "--set", f"mesh.size={size:g}",
-           "--set", f"analysis.path.ds_max={DS_MAX:g}", "--set", "analysis.path.switch=axisymmetric"]
+           "--set", f"analysis.path.ds_max={DS_MAX:g}"]
     if ranks > 1:
         cmd = mpirun_prefix(ranks) + cmd
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")

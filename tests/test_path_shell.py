@@ -245,8 +245,8 @@ def test_volume_controlled_path_stops_at_the_unsplit_multiplet(tmp_path):
 
 @pytest.mark.slow
 def test_switch_at_the_multiplet_follows_the_axisymmetric_dimple_to_0_8(tmp_path):
-    """With switch = true the h = 0.1 sphere leaves its 11-fold l = 5 bifurcation along the
-    axisymmetric ray and follows the dimple branch under volume control to V/V0 = 0.8, its
+    """With switch = "axisymmetric" the h = 0.1 sphere leaves its 11-fold l = 5 bifurcation
+    along the C∞v ray and follows the dimple branch under volume control to V/V0 = 0.8, its
     axis held by the phase conditions on the two rotations ⊥ z.
 
     Independent references: the axisymmetric equilibria of the same energy
@@ -276,13 +276,13 @@ def test_switch_at_the_multiplet_follows_the_axisymmetric_dimple_to_0_8(tmp_path
             fundamental[:] = [model.state_vector.copy()]
         return None
 
-    model, params, tracer = _sphere_tracer(tmp_path, 400, True, stop=record, size=0.1, control="volume",
+    model, params, tracer = _sphere_tracer(tmp_path, 400, "axisymmetric", stop=record, size=0.1, control="volume",
                                            until_volume_ratio=0.8, target_iterations=7, ds_max=0.04)
     summary = tracer.run()
     tracer.destroy()
     assert summary["stop"] == "until_volume_ratio"
     crit = summary["critical_points"][0]
-    assert crit["switched"] and crit["switch"] == "axisymmetric" and crit["multiplicity"] == 11
+    assert crit["switched"] and crit["switch"] == "C∞v" and crit["multiplicity"] == 11
     pressures = [c[0] for c in checks]
     assert len(checks) >= 10 and all(b < a for a, b in zip(pressures, pressures[1:]))
     assert pressures[0] < crit["pressure_ratio"]

@@ -53,20 +53,23 @@ def test_the_zonal_ray_is_axisymmetric_with_its_parity(l, group):
 
 
 def test_lowest_energy_branch_compares_at_a_common_control_value():
-    """Three branches leaving the bifurcation (V/V0 = 0.89, U = 0) upwards: at V/V0 = 0.90 (the
-    end of their common range farthest from it) U = 3, 1, 2 by linear interpolation, the
-    bifurcation included: order b, c, a; with a branch that leaves downwards there is no common
-    range, and the order is kept."""
+    """Three branches leaving the bifurcation v = V/V0 = 0.89 (U = 0, dU/dv = 0 there) upwards,
+    each with U(v) a cubic and its points carrying U and dU/dv: at v = 0.90 (the end of their common range farthest
+    from the bifurcation) the Hermite interpolant is exact, U = 3, 1, 2: order b, c, a, however
+    sparse their points; with a branch that leaves downwards there is no common range, and the
+    order is kept."""
     from fem_shells.analyses.path import lowest_energy_branch
 
-    def branch(name, vs, us):
-        return {"symmetry": name, "points": [{"volume_ratio": v, "energy": u} for v, u in zip(vs, us)]}
+    def branch(name, vs, c):
+        u = lambda v: c * 1e4 * (v - 0.89) ** 2 + 1e5 * (v - 0.89) ** 3          # noqa: E731
+        du = lambda v: 2e4 * c * (v - 0.89) + 3e5 * (v - 0.89) ** 2           # noqa: E731
+        return {"symmetry": name, "points": [{"volume_ratio": v, "energy": u(v), "slope": du(v)} for v in vs]}
 
-    start = {"volume_ratio": 0.89, "energy": 0.0}
-    up = [branch("a", [0.891, 0.90, 0.91], [0.5, 3.0, 4.0]), branch("b", [0.895, 0.905], [0.7, 1.3]),
-          branch("c", [0.90], [2.0])]
-    assert [r["symmetry"] for r in lowest_energy_branch(up, "volume", start)] == ["b", "c", "a"]
-    assert [r["energy_compared"] for r in up] == pytest.approx([3.0, 1.0, 2.0])
-    down = [branch(r["symmetry"], [q["volume_ratio"] for q in r["points"]], [q["energy"] for q in r["points"]])
-            for r in up] + [branch("d", [0.889, 0.88], [0.1, 0.2])]
+    start = {"volume_ratio": 0.89, "energy": 0.0, "slope": 0.0}
+    # U(0.90) = c + 0.1, so c = 2.9, 0.9, 1.9 give 3, 1, 2
+    up = [branch("a", [0.891, 0.90, 0.91], 2.9), branch("b", [0.895, 0.905], 0.9), branch("c", [0.90], 1.9)]
+    ordered = lowest_energy_branch(up, "volume", start)
+    assert [r["symmetry"] for r in ordered] == ["b", "c", "a"]
+    assert [r["energy_compared"] for r in up] == pytest.approx([3.0, 1.0, 2.0], rel=1e-12)
+    down = up + [{"symmetry": "d", "points": [{"volume_ratio": 0.88, "energy": 0.1, "slope": 0.0}]}]
     assert [r["symmetry"] for r in lowest_energy_branch(down, "volume", start)] == ["a", "b", "c", "d"]

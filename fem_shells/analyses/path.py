@@ -51,6 +51,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 from petsc4py import PETSc
+from scipy.interpolate import CubicHermiteSpline
 
 from fem_shells import compat, io
 from fem_shells.analyses.modes import HarmonicProjector
@@ -173,21 +174,25 @@ EXPLORE_POINTS = 4
 
 def lowest_energy_branch(records, control, start):
     """The branch records (:meth:`PathTracer._follow_ray`) ordered by energy, lowest first:
-    under volume control the elastic energy U at the same V/V0, under pressure control the
-    potential U + pV at the same p/p_c, each linearly interpolated along the branch's points
-    from the bifurcation ``start`` (a point dict like theirs, shared by every branch), at the
-    end of the range that all the branches cover farthest from it.  Each record gets
+    under volume control the elastic energy U at the same v = V/V0, under pressure control the
+    potential G = U + pV at the same p/p_c, at the end of the range that all the branches cover
+    farthest from the bifurcation ``start`` (a point dict like theirs, shared by every branch).
+    Along equilibria dU/dv = −p V0 and dG/dp = V exactly, so each branch's energy is the cubic
+    Hermite interpolant of its points' values and these slopes (``slope`` of each point): a
+    linear one would overestimate a convex U(v) between sparse points.  Each record gets
     ``compared_at`` and ``energy_compared``.  Branches that share no range keep their order."""
     key = "volume_ratio" if control == "volume" else "pressure_ratio"
     energy = "energy" if control == "volume" else "energy_potential"
-    curves = [(np.array([q[key] for q in [start, *r["points"]]]), np.array([q[energy] for q in [start, *r["points"]]]))
-              for r in records]
-    sides = {np.sign(x[-1] - x[0]) for x, _ in curves}
-    lo, hi = max(x.min() for x, _ in curves), min(x.max() for x, _ in curves)
+    curves = []
+    for r in records:
+        pts = sorted([start, *r["points"]], key=lambda q: q[key])
+        curves.append([np.array([q[f] for q in pts]) for f in (key, energy, "slope")])
+    sides = {np.sign(r["points"][-1][key] - start[key]) for r in records}
+    lo, hi = max(x.min() for x, _, _ in curves), min(x.max() for x, _, _ in curves)
     if len(records) < 2 or len(sides) > 1 or not lo < hi:
         return list(records)
     at = lo if abs(lo - start[key]) > abs(hi - start[key]) else hi
-    values = [float(np.interp(at, x[np.argsort(x)], y[np.argsort(x)])) for x, y in curves]
+    values = [float(CubicHermiteSpline(x, y, dy)(at)) for x, y, dy in curves]
     for r, v in zip(records, values):
         r.update(compared_at=at, energy_compared=v)
     return [records[i] for i in np.argsort(values, kind="stable")]
@@ -575,8 +580,7 @@ class PathTracer:
         if self.log:
             self.log.info("path: the %s ray landed at %.5f p_c, V/V0 = %.6f; %d points traced", ray.group,
                           first.pressure / self.pc, first.volume_ratio, len(points))
-        record["points"] = [{"pressure_ratio": q.pressure / self.pc, "volume_ratio": q.volume_ratio,
-                             "energy": q.energies["total"], "energy_potential": q.energies["total"] + q.pressure * q.volume,
+        record["points"] = [{**self._energy_record(q.pressure, q.volume, q.energies["total"]),
                              "negative": q.negative(self.control), "orbit_force": q.extra.get("orbit_force")}
                             for q in points]
         self.cont.step_index, self.cont.arclength = step0, arc0
@@ -590,8 +594,15 @@ class PathTracer:
         self.model.pressure.value = entry["located_pressure"]
         u, v = self.model.energies()["total"], self.model.volume()
         self.model.restore(snap)
-        return {"pressure_ratio": entry["located_pressure"] / self.pc, "volume_ratio": v / self.model.reference_volume,
-                "energy": u, "energy_potential": u + entry["located_pressure"] * v}
+        return self._energy_record(entry["located_pressure"], v, u)
+
+    def _energy_record(self, p, volume, u):
+        """A point's p/p_c, V/V0, U, G = U + pV and the slope of the compared energy along
+        equilibria (dU/dv = −p V0 under volume control, dG/d(p/p_c) = V p_c under pressure)."""
+        v0 = self.model.reference_volume
+        slope = -p * v0 if self.control == "volume" else volume * self.pc
+        return {"pressure_ratio": p / self.pc, "volume_ratio": volume / v0, "energy": u,
+                "energy_potential": u + p * volume, "slope": slope}
 
     def _hold_axes(self, axes):
         """Phase conditions on the rotations of the shape about ``axes``: the continuation's
