@@ -31,8 +31,10 @@ coefficient is positive (:func:`critical_direction`), with the short step ``swit
 the corrector lands farther than 3 switch_ds from the bifurcation (it can run off to the
 uniform branch), the other sign, then half the step, is tried.  At a multiple one (a
 symmetric multiplet: one eigenvector is an arbitrary mix of it, and no branch need leave
-along it) the path leaves along the multiplet's axisymmetric ray by constrained points
-(:meth:`PathTracer._switch_multiplet`; docs/theory.md, "Branch switching").
+along it) the path leaves along the multiplet's axial rays (the patterns fixed by a point
+group: the axisymmetric one, or the one named by ``switch``, or each in turn, keeping the
+lowest-energy branch) by constrained points, with the pattern's orbit of rotated copies held
+by phase conditions (:meth:`PathTracer._switch_multiplet`; docs/theory.md, "Branch switching").
 A bifurcation the path does not switch at whose count changes by more than one (a
 symmetric multiplet, e.g. the sphere's 2l + 1) stops the path (``stop`` =
 "multiple_bifurcation"): beyond it the branch is unstable, and the next multiplets, split
