@@ -25,6 +25,13 @@ VOLUMES = (0.95, 0.9, 0.85, 0.8)
 ALPHA_WINDOW = (0.25, 0.45)
 
 
+def pogorelov_window(dv) -> np.ndarray:
+    """The mask of a branch's points in the window 0.25 ≤ α ≤ 0.45 (ALPHA_WINDOW), α =
+    (2ΔV/π)^{1/4} the dimple's half-angle, ΔV = ΔV_dimple/R³ (points with ΔV ≤ 0 are outside)."""
+    alpha = (2 * np.clip(np.asarray(dv, float), 0, None) / math.pi) ** 0.25
+    return (alpha >= ALPHA_WINDOW[0]) & (alpha <= ALPHA_WINDOW[1])
+
+
 def ridge_constant():
     """J* of the nonlinear Pogorelov ridge (docs/axisymmetric.md): min ½∫f'² + ⅛∫g², g' = 1 − f²,
     f(∓∞) = ±1, g(±∞) = 0, from its Euler–Lagrange system on [0, 30] (f odd, g odd)."""
@@ -93,8 +100,7 @@ def main():
         vf = [f for f in br.folds if f["kind"] == "volume"]
         dv, p = br.dimple_volume[1:], br.p[1:]
         curves.append((g, dv, p))
-        alpha = (2 * dv / math.pi) ** 0.25
-        sel = (alpha >= ALPHA_WINDOW[0]) & (alpha <= ALPHA_WINDOW[1])
+        sel = pogorelov_window(dv)
         s, lnC = np.polyfit(np.log(dv[sel]), np.log(p[sel]), 1)
         C_fixed = np.exp(np.mean(np.log(p[sel] * g**0.25 * dv[sel] ** 0.25)))   # exponent held at −1/4
         local = np.gradient(np.log(p), np.log(dv))

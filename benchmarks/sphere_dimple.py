@@ -40,7 +40,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from axisymmetric_dimple import ALPHA_WINDOW  # noqa: E402
+from axisymmetric_dimple import ALPHA_WINDOW, pogorelov_window  # noqa: E402
 from docs_section import head_commit, runs_stamp, write_table  # noqa: E402
 from workers import mpirun_prefix  # noqa: E402
 
@@ -110,8 +110,7 @@ def pogorelov_fit(points, gamma):
     v0 = 4 * math.pi / 3
     dv = np.array([v0 * theory.uniform_equilibrium_stretch(p * pc, 1.0, nu, kappa) ** 3 - v * v0 for v, p in points])
     p = np.array([q[1] for q in points])
-    alpha = (2 * np.clip(dv, 0, None) / math.pi) ** 0.25
-    sel = (alpha >= ALPHA_WINDOW[0]) & (alpha <= ALPHA_WINDOW[1])
+    sel = pogorelov_window(dv)
     if sel.sum() < 3:
         return None
     s, _ = np.polyfit(np.log(dv[sel]), np.log(p[sel]), 1)
@@ -123,8 +122,7 @@ def reference(gamma):
     br = ax.dimple_branch(gamma, 1 / 3, until_volume_ratio=0.8)
     (fold,) = [f for f in br.folds if f["kind"] == "volume"]
     dv, p = br.dimple_volume[1:], br.p[1:]
-    alpha = (2 * dv / math.pi) ** 0.25
-    sel = (alpha >= ALPHA_WINDOW[0]) & (alpha <= ALPHA_WINDOW[1])
+    sel = pogorelov_window(dv)
     s = float(np.polyfit(np.log(dv[sel]), np.log(p[sel]), 1)[0])
     return {"fold": (fold["p"], fold["volume_ratio"]), "at": {str(v): ax.point_at_volume(br, v)["p"] for v in VOLUMES},
             "s": s}
