@@ -505,8 +505,7 @@ class PathTracer:
         choice = self.s["switch"]
         rays = sorted(axial_rays(l), key=lambda r: "∞" not in r.group)     # the axisymmetric ray first
         if choice not in (True, "all"):
-            name = "C∞v" if choice == "axisymmetric" and l % 2 else "D∞h" if choice == "axisymmetric" else choice
-            rays = [r for r in rays if r.group == name]
+            rays = [r for r in rays if ("∞" in r.group if choice == "axisymmetric" else r.group == choice)]
             if not rays:
                 raise SolverError(f"analysis.path.switch = {choice!r}: level l = {l} has no ray of that symmetry; "
                                   f"its rays: {', '.join(r.group for r in axial_rays(l))}",
@@ -529,8 +528,8 @@ class PathTracer:
             raise SolverError(f"branch switching at p = {entry['located_pressure']:.6g}: no ray led to a branch ("
                               + "; ".join(f"{r['symmetry']}: {r['failure']}" for r in entry["branches"]) + ")",
                               load=entry["located_pressure"])
-        ranked = lowest_energy_branch([r for r, _ in kept], self.control, self._point_record(state, entry))
-        record, (arrays, point, axes) = min(kept, key=lambda k: next(i for i, r in enumerate(ranked) if r is k[0]))
+        record = lowest_energy_branch([r for r, _ in kept], self.control, self._point_record(state, entry))[0]
+        arrays, point, axes = next(saved for r, saved in kept if r is record)
         record["followed"] = True
         self._hold_axes(axes)
         self.cont.restore(arrays, point)

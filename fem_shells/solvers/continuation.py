@@ -528,7 +528,7 @@ class ArcLengthContinuation(BorderedAlgebra, CriticalPoints):
             self._prev = {"w": self.w0.duplicate(), "tw": self.tw.duplicate()}
         self.w0.copy(self._prev["w"])
         self.tw.copy(self._prev["tw"])
-        self._prev.update(p=self.p0, tp=self.tp, point=self.last, arclength=self.arclength, mu=self.mu0)
+        self._prev.update(p=self.p0, tp=self.tp, point=self.last, arclength=self.arclength)
 
     def _snapshot(self):
         return {"w": self.w0.copy(), "tw": self.tw.copy(), "p": self.p0, "tp": self.tp, "point": self.last,
